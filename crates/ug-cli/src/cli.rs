@@ -1,0 +1,231 @@
+//! Command-line arguments.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use ug_motion::Units;
+
+/// Generate, retarget and inspect co-speech gesture motion for any motion-capture skeleton.
+#[derive(Debug, Parser)]
+#[command(name = "unigesture", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// Worker threads (default: all cores). Sets RAYON_NUM_THREADS for every stage.
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
+
+    /// More log output: -v for progress details, -vv for debugging.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+
+    /// Print only errors.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+
+    /// A folder of extra skeleton profiles (*.toml), searched after the built-in ones. May be
+    /// repeated; folders listed in UNIGESTURE_PROFILES are searched too.
+    #[arg(long = "profile-dir", global = true, value_name = "DIR")]
+    pub profile_dirs: Vec<PathBuf>,
+
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect, convert and retarget BVH motion files.
+    #[command(subcommand)]
+    Bvh(BvhCommand),
+    /// List and show skeleton profiles (the TOML files describing each skeleton standard).
+    #[command(subcommand)]
+    Profile(ProfileCommand),
+    /// Measure throughput and print the figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BvhCommand {
+    /// Print joints, channels, frames, rate, duration, units, height and matching profile of BVH
+    /// files. Folders are searched for *.bvh; every failing file is reported and the exit status
+    /// is non-zero if any failed.
+    Info(InfoArgs),
+    /// Convert a BVH file (or a folder of them): keep a profile's joints, unify the rest pose,
+    /// resample, change units or channel layout.
+    Convert(ConvertArgs),
+    /// Retarget a motion onto another skeleton by joint names (the classical baseline): rest
+    /// poses are unified, local rotations copied with rest-pose alignment, and the root
+    /// translation scaled by the height ratio.
+    RetargetClassic(RetargetArgs),
+    /// Print world joint positions (cm) of chosen frames as JSON, computed by forward kinematics.
+    Positions(PositionsArgs),
+}
+
+/// Length unit of an input file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnitsIn {
+    /// Guess from the rest pose's size (under 10 units tall: metres; over 1000: millimetres).
+    Auto,
+    /// Millimetres.
+    Mm,
+    /// Centimetres.
+    Cm,
+    /// Metres.
+    M,
+    /// Inches.
+    In,
+}
+
+impl UnitsIn {
+    pub fn units(self) -> Option<Units> {
+        match self {
+            UnitsIn::Auto => None,
+            other => Some(UnitsOut::from(other).units()),
+        }
+    }
+}
+
+/// Length unit of an output file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnitsOut {
+    /// Millimetres.
+    Mm,
+    /// Centimetres.
+    Cm,
+    /// Metres.
+    M,
+    /// Inches.
+    In,
+}
+
+impl From<UnitsIn> for UnitsOut {
+    fn from(u: UnitsIn) -> Self {
+        match u {
+            UnitsIn::Mm => UnitsOut::Mm,
+            UnitsIn::M => UnitsOut::M,
+            UnitsIn::In => UnitsOut::In,
+            UnitsIn::Cm | UnitsIn::Auto => UnitsOut::Cm,
+        }
+    }
+}
+
+impl UnitsOut {
+    pub fn units(self) -> Units {
+        match self {
+            UnitsOut::Mm => Units::Millimeters,
+            UnitsOut::Cm => Units::Centimeters,
+            UnitsOut::M => Units::Meters,
+            UnitsOut::In => Units::Inches,
+        }
+    }
+}
+
+/// Channel layout of written files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Layout {
+    /// Keep each joint's Euler order from the input.
+    Preserve,
+    /// XYZ rotation channels everywhere, position channels on the root.
+    Standard,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// BVH files or folders to inspect.
+    #[arg(required = true, value_name = "PATH")]
+    pub paths: Vec<PathBuf>,
+    /// Print one JSON array instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// List every joint with its parent, channels and offset.
+    #[arg(long)]
+    pub joints: bool,
+    /// Length unit of the files.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units: UnitsIn,
+}
+
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// Input BVH file, or a folder (searched recursively for *.bvh).
+    pub input: PathBuf,
+    /// Output BVH file, or a folder when the input is a folder.
+    pub output: PathBuf,
+    /// Resample to this rate (integer ratios such as 60 → 30 keep every k-th frame).
+    #[arg(long, value_name = "FPS")]
+    pub fps: Option<f64>,
+    /// Keep only this profile's joints, in its order (a name such as zeggs, or a .toml path).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub profile: Option<String>,
+    /// Unify the rest pose: T-pose, facing +z, feet on y = 0, root re-centred. Uses --profile, or
+    /// the profile that matches the file.
+    #[arg(long)]
+    pub unify: bool,
+    /// Length unit of the input.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units_in: UnitsIn,
+    /// Length unit of the output.
+    #[arg(long, value_enum, default_value_t = UnitsOut::Cm)]
+    pub units_out: UnitsOut,
+    /// Channel layout of the output.
+    #[arg(long, value_enum, default_value_t = Layout::Preserve)]
+    pub layout: Layout,
+}
+
+#[derive(Debug, Args)]
+pub struct RetargetArgs {
+    /// The motion to retarget.
+    pub input: PathBuf,
+    /// The target skeleton: a BVH file whose rest pose is used, or a profile (name or .toml)
+    /// whose joints the input contains.
+    #[arg(long, value_name = "PROFILE_OR_BVH")]
+    pub to: String,
+    /// Where to write the result.
+    pub output: PathBuf,
+    /// Profile of the input (default: the one that matches it).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub source_profile: Option<String>,
+    /// Profile of the target BVH (default: the one that matches it).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub target_profile: Option<String>,
+    /// Length unit of the input files.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units_in: UnitsIn,
+    /// Length unit of the output.
+    #[arg(long, value_enum, default_value_t = UnitsOut::Cm)]
+    pub units_out: UnitsOut,
+}
+
+#[derive(Debug, Args)]
+pub struct PositionsArgs {
+    /// The BVH file.
+    pub file: PathBuf,
+    /// 0-based frames to print (default: the first, middle and last).
+    #[arg(long, value_delimiter = ',', value_name = "N,N,…")]
+    pub frames: Vec<usize>,
+    /// Length unit of the file.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units: UnitsIn,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ProfileCommand {
+    /// List the known profiles and where they come from.
+    List,
+    /// Print a profile's TOML.
+    Show {
+        /// Profile name or .toml path.
+        name: String,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// BVH parse, forward-kinematics and write throughput on one file.
+    Bvh {
+        /// The file to measure (default: ../shared/data/zeggs/067_Speech_2_x_1_0.bvh).
+        file: Option<PathBuf>,
+        /// Repetitions; the median is reported.
+        #[arg(long, default_value_t = 10)]
+        repeat: usize,
+    },
+}

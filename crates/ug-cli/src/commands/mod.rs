@@ -1,0 +1,132 @@
+//! The subcommands. Each returns the process exit code; errors bubble up as `anyhow` chains and
+//! are printed on one line by `main`.
+
+mod bench;
+mod bvh;
+mod profile;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use ug_motion::{Profile, ProfileSet, Skeleton};
+
+use crate::cli::{Cli, Command};
+
+/// What every command may need.
+pub struct Context {
+    /// Built-in profiles plus those in --profile-dir and UNIGESTURE_PROFILES folders.
+    pub profiles: ProfileSet,
+    /// No progress bars or summaries.
+    pub quiet: bool,
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let mut dirs: Vec<PathBuf> =
+        std::env::var_os("UNIGESTURE_PROFILES").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
+    dirs.retain(|d| !d.as_os_str().is_empty());
+    dirs.extend(cli.profile_dirs.iter().cloned());
+    let profiles = ProfileSet::with_dirs(&dirs).context("loading skeleton profiles")?;
+    let ctx = Context { profiles, quiet: cli.quiet };
+    match cli.command {
+        Command::Bvh(c) => bvh::run(c, &ctx),
+        Command::Profile(c) => profile::run(c, &ctx),
+        Command::Bench(c) => bench::run(c),
+    }
+}
+
+impl Context {
+    /// The requested profile, or when `required` the best-matching one for `skeleton`.
+    pub fn choose_profile(
+        &self,
+        requested: Option<&str>,
+        skeleton: &Skeleton,
+        required: bool,
+    ) -> anyhow::Result<Option<Profile>> {
+        if let Some(name) = requested {
+            return Ok(Some(self.profiles.resolve(name)?));
+        }
+        if !required {
+            return Ok(None);
+        }
+        match self.profiles.matching(skeleton).first() {
+            Some(p) => Ok(Some((*p).clone())),
+            None => anyhow::bail!(
+                "no profile matches this skeleton{}; pass --profile NAME|FILE",
+                self.closest_hint(skeleton)
+            ),
+        }
+    }
+
+    /// ", closest: NAME (lacks A, B)" or nothing.
+    pub fn closest_hint(&self, skeleton: &Skeleton) -> String {
+        match self.closest(skeleton) {
+            Some((name, missing)) => format!(" (closest: '{name}', which needs {})", abbreviate(&missing, 5)),
+            None => String::new(),
+        }
+    }
+
+    /// The profile lacking the fewest joints, with those joints.
+    pub fn closest(&self, skeleton: &Skeleton) -> Option<(String, Vec<String>)> {
+        self.profiles
+            .iter()
+            .map(|(p, _)| (p.name.clone(), p.missing_joints(skeleton)))
+            .min_by_key(|(_, missing)| missing.len())
+    }
+
+    pub fn progress(&self, len: usize, what: &str) -> ProgressBar {
+        if self.quiet {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::new(len as u64);
+        let style = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} files, {per_sec}, ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> ");
+        bar.set_style(style);
+        bar.set_message(what.to_string());
+        bar
+    }
+}
+
+/// "A, B, C and 4 more".
+pub fn abbreviate(items: &[String], max: usize) -> String {
+    let shown = items.iter().take(max).cloned().collect::<Vec<_>>().join(", ");
+    if items.len() > max { format!("{shown} and {} more", items.len() - max) } else { shown }
+}
+
+/// A BVH file found from the command line, with its path relative to the folder it was found in.
+pub struct Found {
+    pub path: PathBuf,
+    pub relative: PathBuf,
+}
+
+/// Files given directly, plus every *.bvh below given folders, in a stable order.
+pub fn collect_bvh(paths: &[PathBuf]) -> anyhow::Result<Vec<Found>> {
+    let mut out = Vec::new();
+    for path in paths {
+        if path.is_dir() {
+            let mut found: Vec<Found> = walkdir::WalkDir::new(path)
+                .follow_links(true)
+                .into_iter()
+                .filter_map(Result::ok)
+                .filter(|e| e.file_type().is_file() && is_bvh(e.path()))
+                .map(|e| Found {
+                    relative: e.path().strip_prefix(path).unwrap_or(e.path()).to_path_buf(),
+                    path: e.path().to_path_buf(),
+                })
+                .collect();
+            anyhow::ensure!(!found.is_empty(), "{}: no .bvh files in this folder", path.display());
+            found.sort_by(|a, b| a.path.cmp(&b.path));
+            out.extend(found);
+        } else {
+            let relative = path.file_name().map(PathBuf::from).unwrap_or_else(|| path.clone());
+            out.push(Found { path: path.clone(), relative });
+        }
+    }
+    Ok(out)
+}
+
+fn is_bvh(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh"))
+}

@@ -1,0 +1,248 @@
+//! End-to-end tests of the `unigesture` binary.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn example() -> PathBuf {
+    root().join("assets/examples/wave.bvh")
+}
+
+fn shared(rel: &str) -> Option<PathBuf> {
+    let p = root().join("../shared/data").join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent (the shared test data is not part of the project)", p.display());
+        None
+    }
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_unigesture")).args(args).env_remove("UNIGESTURE_PROFILES").output().unwrap()
+}
+
+fn text(out: &Output) -> (String, String) {
+    (String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn info_on_the_shipped_example() {
+    let out = run(&["bvh", "info", s(&example())]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("joints     29"), "{stdout}");
+    assert!(stdout.contains("90 at 30.000 fps"), "{stdout}");
+    assert!(stdout.contains("profile    zeggs (27 joints kept)"), "{stdout}");
+    assert!(stdout.contains("T-pose"), "{stdout}");
+}
+
+#[test]
+fn info_json_lists_joints() {
+    let out = run(&["bvh", "info", "--json", "--joints", s(&example())]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v[0]["joints"], 29);
+    assert_eq!(v[0]["profile"]["name"], "zeggs");
+    assert_eq!(v[0]["joint_list"][1]["parent"], "Hips");
+}
+
+/// Writes broken variants of the example and checks each fails alone with a one-line located
+/// message, and that a folder run reports every one, still prints the good file, and fails.
+#[test]
+fn broken_files_fail_with_located_one_line_messages() {
+    let good = std::fs::read_to_string(example()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let motion_line = good.lines().position(|l| l == "MOTION").unwrap() + 1;
+    let first_frame = motion_line + 3;
+    let frame = good.lines().nth(first_frame - 1).unwrap();
+    let short = frame.rsplitn(4, ' ').nth(3).unwrap();
+    let nan = frame.replacen(' ', " nan ", 1).replacen("nan ", "", 0);
+    let cases = [
+        ("truncated.bvh", good[..good.find("JOINT LeftArm").unwrap()].to_string(), "found end of file".to_string()),
+        ("cut_frame.bvh", good[..good.len() / 3].to_string(), "values, expected 90".to_string()),
+        (
+            "no_motion.bvh",
+            good[..good.find("MOTION").unwrap()].to_string(),
+            "expected 'MOTION', found end of file".into(),
+        ),
+        (
+            "short_frame.bvh",
+            good.replacen(frame, short, 1),
+            format!("short_frame.bvh:{first_frame}: frame 0 has 87 values, expected 90"),
+        ),
+        ("nan.bvh", good.replacen(frame, &nan.replacen(" nan ", " NaN ", 1), 1), format!("nan.bvh:{first_frame}:")),
+    ];
+    for (name, content, expect) in &cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, content).unwrap();
+        let out = run(&["bvh", "info", s(&path)]);
+        let (_, stderr) = text(&out);
+        assert!(!out.status.success(), "{name} should fail");
+        assert_eq!(stderr.trim().lines().count(), 1, "{name}: {stderr}");
+        assert!(stderr.contains(expect.as_str()), "{name}: {stderr}");
+        let located = stderr.trim().strip_prefix("error: ").unwrap();
+        assert!(located.starts_with(s(&path)) && located[s(&path).len()..].starts_with(':'), "{name}: {stderr}");
+    }
+    assert!(text(&run(&["bvh", "info", s(&dir.path().join("nan.bvh"))])).1.contains("not a finite number"));
+    std::fs::copy(example(), dir.path().join("good.bvh")).unwrap();
+    let out = run(&["bvh", "info", s(dir.path())]);
+    let (stdout, stderr) = text(&out);
+    assert!(!out.status.success());
+    assert!(stdout.contains("good.bvh"), "{stdout}");
+    assert_eq!(stderr.matches("error: ").count(), 5, "{stderr}");
+    assert!(stderr.contains("5 of 6 files failed"), "{stderr}");
+}
+
+#[test]
+fn convert_with_profile_and_unify_then_reread() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_path = dir.path().join("unified.bvh");
+    let out = run(&["bvh", "convert", s(&example()), s(&out_path), "--profile", "zeggs", "--unify", "--fps", "15"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("T-pose by RightShoulder +90°, LeftShoulder -90°"), "{stdout}");
+    let info = run(&["bvh", "info", "--json", s(&out_path)]);
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(v[0]["joints"], 27);
+    assert_eq!(v[0]["frames"], 45);
+    let elevation = &v[0]["profile"]["arm_elevation_degrees"];
+    assert!(elevation[0].as_f64().unwrap().abs() < 1e-6 && elevation[1].as_f64().unwrap().abs() < 1e-6);
+    // Refuses to overwrite its input.
+    let again = run(&["bvh", "convert", s(&out_path), s(&out_path)]);
+    assert!(!again.status.success());
+    assert!(text(&again).1.contains("overwrite the input"));
+}
+
+#[test]
+fn convert_a_folder_reports_failures_and_converts_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    std::fs::create_dir_all(input.join("sub")).unwrap();
+    std::fs::copy(example(), input.join("a.bvh")).unwrap();
+    std::fs::copy(example(), input.join("sub/b.bvh")).unwrap();
+    std::fs::write(input.join("bad.bvh"), "HIERARCHY\nROOT Hips\n").unwrap();
+    let output = dir.path().join("out");
+    let out = run(&["bvh", "convert", s(&input), s(&output), "--layout", "standard", "--units-out", "m"]);
+    let (stdout, stderr) = text(&out);
+    assert!(!out.status.success());
+    assert!(stderr.contains("bad.bvh:2: expected '{' after joint 'Hips', found end of file"), "{stderr}");
+    assert!(stdout.contains("converted 2 of 3 files"), "{stdout}");
+    let written = std::fs::read_to_string(output.join("sub/b.bvh")).unwrap();
+    assert!(written.contains("CHANNELS 6 Xposition Yposition Zposition Xrotation Yrotation Zrotation"));
+    assert!(written.contains("OFFSET 0.000000 0.920000 0.000000"), "metres");
+    let info = run(&["bvh", "info", "--json", s(&output.join("a.bvh"))]);
+    let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(v[0]["units"], "m");
+}
+
+#[test]
+fn user_profile_file_adds_a_skeleton_standard() {
+    let Some(bvh) = shared("bvh/bvhtools_test2.bvh") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let toml = r#"
+name = "mixamo22"
+description = "22-joint Mixamo-style skeleton"
+joints = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToe", "RightUpLeg", "RightLeg", "RightFoot", "RightToe",
+          "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
+          "RightShoulder", "RightArm", "RightForeArm", "RightHand"]
+[end_effectors]
+left_foot = "LeftToe"
+right_foot = "RightToe"
+head = "Head"
+left_hand = "LeftHand"
+right_hand = "RightHand"
+[contact]
+right_toe = "RightToe"
+left_toe = "LeftToe"
+left_ankle = "LeftFoot"
+right_ankle = "RightFoot"
+[style]
+rule = "fixed"
+label = "Neutral"
+"#;
+    std::fs::write(dir.path().join("mixamo22.toml"), toml).unwrap();
+    let out = run(&["--profile-dir", s(dir.path()), "bvh", "info", s(&bvh)]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("profile    mixamo22 (22 joints kept)"), "{stdout}");
+    // Its rest pose lies along the bones' local axes, not upright: info says so instead of failing.
+    assert!(
+        stdout.contains("cannot be unified: profile mixamo22: in the rest pose the feet are not below the root"),
+        "{stdout}"
+    );
+    let list = text(&run(&["--profile-dir", s(dir.path()), "profile", "list"])).0;
+    assert!(list.contains("mixamo22") && list.contains("zeggs") && list.contains("trinity"), "{list}");
+    let converted = dir.path().join("out.bvh");
+    let profile_path = dir.path().join("mixamo22.toml");
+    let out = run(&["bvh", "convert", s(&bvh), s(&converted), "--profile", s(&profile_path)]);
+    assert!(out.status.success(), "{}", text(&out).1);
+}
+
+#[test]
+fn real_takes_convert_and_retarget() {
+    let (Some(zeggs), Some(trinity)) =
+        (shared("zeggs/067_Speech_2_x_1_0.bvh"), shared("trinity/gesticulatorUnity_gen_motion.bvh"))
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let z = dir.path().join("zeggs.bvh");
+    assert!(run(&["bvh", "convert", s(&zeggs), s(&z), "--profile", "zeggs", "--unify"]).status.success());
+    let t = dir.path().join("trinity.bvh");
+    assert!(
+        run(&["bvh", "convert", s(&trinity), s(&t), "--profile", "trinity", "--unify", "--fps", "30"]).status.success()
+    );
+    let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&z), s(&t)]).stdout).unwrap();
+    assert_eq!((v[0]["joints"].as_u64(), v[0]["frames"].as_u64()), (Some(27), Some(2065)));
+    assert_eq!((v[1]["joints"].as_u64(), v[1]["frames"].as_u64()), (Some(26), Some(779)));
+    let r = dir.path().join("zeggs_on_trinity.bvh");
+    let out = run(&["bvh", "retarget-classic", s(&zeggs), "--to", s(&trinity), s(&r)]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("LeftForeFoot, RightForeFoot"), "{stdout}");
+    let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&r)]).stdout).unwrap();
+    assert_eq!(v[0]["profile"]["name"], "trinity");
+    assert_eq!(v[0]["frames"], 2065);
+    // A profile whose joints the input lacks needs a target skeleton.
+    let out = run(&["bvh", "retarget-classic", s(&zeggs), "--to", "trinity", s(&r)]);
+    assert!(text(&out).1.contains("pass a BVH file of the target skeleton"));
+}
+
+#[test]
+fn positions_json_matches_rest_offsets_at_first_frame() {
+    let out = run(&["bvh", "positions", s(&example()), "--frames", "0"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["joints"][0], "Hips");
+    let hips = &v["frames"][0]["positions_cm"][0];
+    assert!((hips[1].as_f64().unwrap() - 91.0).abs() < 1e-6, "{hips}");
+    let bad = run(&["bvh", "positions", s(&example()), "--frames", "90"]);
+    assert!(text(&bad).1.contains("out of range"));
+}
+
+#[test]
+fn help_explains_every_command() {
+    for args in [
+        &["--help"][..],
+        &["bvh", "--help"],
+        &["bvh", "convert", "--help"],
+        &["bvh", "retarget-classic", "--help"],
+        &["bench", "bvh", "--help"],
+        &["profile", "--help"],
+    ] {
+        let out = run(args);
+        assert!(out.status.success(), "{args:?}");
+        assert!(text(&out).0.contains("Usage: unigesture"), "{args:?}");
+    }
+    let out = run(&["bvh", "frobnicate"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,415 @@
+//! The BVH reader.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::lexer::{Lexer, Token};
+use super::{BvhError, Channel, ParseErrorKind};
+use crate::motion::Motion;
+use crate::rotation::{Axis, Quat, RotationOrder, Vec3};
+use crate::skeleton::{Joint, Skeleton};
+use crate::units::Units;
+
+/// How to read a BVH file.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReadOptions {
+    /// The file's length unit; `None` guesses it from the rest pose's size ([`Units::detect`]).
+    pub units: Option<Units>,
+}
+
+/// A BVH file as read: the motion (converted to centimetres) and what the file declared.
+#[derive(Clone, Debug)]
+pub struct BvhFile {
+    /// The animation, in centimetres.
+    pub motion: Motion,
+    /// The channels of each joint, in the order the file lists them.
+    pub channels: Vec<Vec<Channel>>,
+    /// The unit the file is written in.
+    pub units: Units,
+    /// Whether `units` was guessed rather than given.
+    pub units_detected: bool,
+}
+
+impl BvhFile {
+    /// Total number of channels (values per frame line).
+    pub fn channel_count(&self) -> usize {
+        self.channels.iter().map(Vec::len).sum()
+    }
+}
+
+/// Reads and parses a BVH file.
+pub fn read_bvh(path: impl AsRef<Path>, options: &ReadOptions) -> Result<BvhFile, BvhError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| BvhError::Io { path: path.into(), source })?;
+    parse_bvh(&String::from_utf8_lossy(&bytes), path, options)
+}
+
+/// Parses BVH text; `path` is only used in error messages.
+pub fn parse_bvh(text: &str, path: &Path, options: &ReadOptions) -> Result<BvhFile, BvhError> {
+    let mut parser = Parser { lex: Lexer::new(text), path };
+    let joints = parser.hierarchy()?;
+    let channels: Vec<Vec<Channel>> = joints.iter().map(|j| j.channels.clone()).collect();
+    let width: usize = channels.iter().map(Vec::len).sum();
+    let header_line = parser.lex.line();
+    let (declared, frame_time) = parser.motion_header()?;
+    if width == 0 {
+        return Err(parser.error(header_line, ParseErrorKind::NoChannels));
+    }
+    let (rest, first_line) = parser.lex.remainder();
+    let values = parse_frames(rest, first_line, width, declared, path)?;
+
+    let mut skeleton = Skeleton::new(joints.into_iter().map(RawJoint::into_joint).collect())
+        .map_err(|source| BvhError::Skeleton { path: path.into(), source })?;
+    let (units, units_detected) = match options.units {
+        Some(u) => (u, false),
+        None => (Units::detect(skeleton.rest_extent()), true),
+    };
+    skeleton.scale(units.to_cm());
+    let motion = build_motion(skeleton, &channels, &values, frame_time, units.to_cm())
+        .map_err(|source| BvhError::Motion { path: path.into(), source })?;
+    Ok(BvhFile { motion, channels, units, units_detected })
+}
+
+struct RawJoint {
+    name: String,
+    parent: Option<usize>,
+    offset: Option<Vec3>,
+    channels: Vec<Channel>,
+    has_channels: bool,
+    end_sites: Vec<Vec3>,
+}
+
+impl RawJoint {
+    fn into_joint(self) -> Joint {
+        Joint {
+            name: self.name,
+            parent: self.parent,
+            offset: self.offset.unwrap_or_default(),
+            end_sites: self.end_sites,
+        }
+    }
+}
+
+struct Parser<'a> {
+    lex: Lexer<'a>,
+    path: &'a Path,
+}
+
+fn quoted(t: Option<Token<'_>>) -> String {
+    match t {
+        Some(t) => format!("'{}'", t.text.chars().take(60).collect::<String>()),
+        None => "end of file".into(),
+    }
+}
+
+impl<'a> Parser<'a> {
+    fn error(&self, line: usize, kind: ParseErrorKind) -> BvhError {
+        BvhError::Parse { path: PathBuf::from(self.path), line, kind }
+    }
+
+    fn expected(&self, found: Option<Token<'_>>, expected: impl Into<String>) -> BvhError {
+        let line = found.map_or(self.lex.last_token_line(), |t| t.line);
+        self.error(line, ParseErrorKind::Expected { expected: expected.into(), found: quoted(found) })
+    }
+
+    /// The next token, which must be `word` (ignoring case).
+    fn keyword(&mut self, word: &str) -> Result<Token<'a>, BvhError> {
+        match self.lex.next_token() {
+            Some(t) if t.text.eq_ignore_ascii_case(word) => Ok(t),
+            other => Err(self.expected(other, format!("'{word}'"))),
+        }
+    }
+
+    fn number(&mut self, what: &str) -> Result<f64, BvhError> {
+        let Some(t) = self.lex.next_token() else {
+            return Err(self.expected(None, format!("a number ({what})")));
+        };
+        let v: f64 = t.text.parse().map_err(|_| self.error(t.line, ParseErrorKind::Number(t.text.into())))?;
+        if !v.is_finite() {
+            let kind = ParseErrorKind::NonFinite { what: what.into(), text: t.text.into() };
+            return Err(self.error(t.line, kind));
+        }
+        Ok(v)
+    }
+
+    fn vec3(&mut self, what: &str) -> Result<Vec3, BvhError> {
+        Ok(Vec3::new(self.number(what)?, self.number(what)?, self.number(what)?))
+    }
+
+    /// `HIERARCHY`, then one `ROOT` block; returns the joints in file order.
+    fn hierarchy(&mut self) -> Result<Vec<RawJoint>, BvhError> {
+        self.keyword("HIERARCHY")?;
+        let root = self.keyword("ROOT")?;
+        let mut joints = Vec::new();
+        let mut names = HashMap::new();
+        let mut stack = vec![self.open_joint(&mut joints, &mut names, None, root.line)?];
+        while let Some(&(cur, opened)) = stack.last() {
+            let tok = self.lex.next_token();
+            let Some(tok) = tok else {
+                let what = format!("'}}' closing joint '{}' (opened at line {opened})", joints[cur].name);
+                return Err(self.expected(None, what));
+            };
+            match tok.text.to_ascii_uppercase().as_str() {
+                "OFFSET" => {
+                    if joints[cur].offset.is_some() {
+                        let joint = joints[cur].name.clone();
+                        return Err(self.error(tok.line, ParseErrorKind::Repeated { keyword: "OFFSET", joint }));
+                    }
+                    joints[cur].offset = Some(self.vec3("OFFSET value")?);
+                }
+                "CHANNELS" => self.channels(&mut joints[cur], tok.line)?,
+                "JOINT" => stack.push(self.open_joint(&mut joints, &mut names, Some(cur), tok.line)?),
+                "END" | "ENDSITE" => {
+                    let site = self.end_site(tok)?;
+                    joints[cur].end_sites.push(site);
+                }
+                "}" => {
+                    if joints[cur].offset.is_none() {
+                        let kind = ParseErrorKind::MissingOffset(joints[cur].name.clone());
+                        return Err(self.error(tok.line, kind));
+                    }
+                    stack.pop();
+                }
+                _ => return Err(self.expected(Some(tok), "'OFFSET', 'CHANNELS', 'JOINT', 'End Site' or '}'")),
+            }
+        }
+        Ok(joints)
+    }
+
+    /// Reads a joint name (the rest of the line, spaces allowed) and its opening brace.
+    fn open_joint(
+        &mut self,
+        joints: &mut Vec<RawJoint>,
+        names: &mut HashMap<String, usize>,
+        parent: Option<usize>,
+        line: usize,
+    ) -> Result<(usize, usize), BvhError> {
+        let name_tok = self.lex.rest_of_line();
+        let (name, braced) = match name_tok.text.strip_suffix('{') {
+            Some(n) => (n.trim_end(), true),
+            None => (name_tok.text, false),
+        };
+        if name.is_empty() || name == "{" || name == "}" {
+            let found = (!name_tok.text.is_empty()).then_some(name_tok);
+            let found = found.map_or_else(|| "end of line".into(), |t| quoted(Some(t)));
+            let kind = ParseErrorKind::Expected { expected: "a joint name".into(), found };
+            return Err(self.error(line, kind));
+        }
+        if !braced {
+            match self.lex.next_token() {
+                Some(t) if t.text == "{" => {}
+                other => return Err(self.expected(other, format!("'{{' after joint '{name}'"))),
+            }
+        }
+        if let Some(&first) = names.get(name) {
+            return Err(self.error(line, ParseErrorKind::DuplicateName(name.into(), first)));
+        }
+        names.insert(name.to_string(), line);
+        joints.push(RawJoint {
+            name: name.to_string(),
+            parent,
+            offset: None,
+            channels: Vec::new(),
+            has_channels: false,
+            end_sites: Vec::new(),
+        });
+        Ok((joints.len() - 1, line))
+    }
+
+    fn channels(&mut self, joint: &mut RawJoint, line: usize) -> Result<(), BvhError> {
+        if joint.has_channels {
+            let kind = ParseErrorKind::Repeated { keyword: "CHANNELS", joint: joint.name.clone() };
+            return Err(self.error(line, kind));
+        }
+        joint.has_channels = true;
+        let count = match self.lex.next_token() {
+            Some(t) => t
+                .text
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n <= 6)
+                .ok_or_else(|| self.expected(Some(t), "a channel count from 0 to 6"))?,
+            None => return Err(self.expected(None, "a channel count")),
+        };
+        for _ in 0..count {
+            let tok = self.lex.next_token();
+            let Some(ch) = tok.and_then(|t| Channel::parse(t.text)) else {
+                return Err(self.expected(tok, "a channel name (Xposition … Zrotation)"));
+            };
+            if joint.channels.contains(&ch) {
+                let kind = ParseErrorKind::DuplicateChannel(ch.name(), joint.name.clone());
+                return Err(self.error(tok.map_or(line, |t| t.line), kind));
+            }
+            joint.channels.push(ch);
+        }
+        Ok(())
+    }
+
+    /// `End Site { OFFSET x y z }` (also `End site`), after the `End` token.
+    fn end_site(&mut self, end: Token<'a>) -> Result<Vec3, BvhError> {
+        if end.text.eq_ignore_ascii_case("End") {
+            self.keyword("Site")?;
+        }
+        self.keyword("{")?;
+        self.keyword("OFFSET")?;
+        let offset = self.vec3("End Site OFFSET value")?;
+        self.keyword("}")?;
+        Ok(offset)
+    }
+
+    /// `MOTION`, `Frames: N`, `Frame Time: dt`.
+    fn motion_header(&mut self) -> Result<(usize, f64), BvhError> {
+        match self.lex.next_token() {
+            Some(t) if t.text.eq_ignore_ascii_case("MOTION") => {}
+            Some(t) if t.text.eq_ignore_ascii_case("ROOT") => {
+                let name = self.lex.rest_of_line().text.to_string();
+                return Err(self.error(t.line, ParseErrorKind::MultipleRoots(name)));
+            }
+            other => return Err(self.expected(other, "'MOTION'")),
+        }
+        let frames_tok = self.labelled("Frames:")?;
+        let frames: usize = frames_tok.text.parse().map_err(|_| self.expected(Some(frames_tok), "a frame count"))?;
+        self.keyword("Frame")?;
+        let dt_tok = self.labelled("Time:")?;
+        let dt: f64 =
+            dt_tok.text.parse().map_err(|_| self.error(dt_tok.line, ParseErrorKind::Number(dt_tok.text.into())))?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(self.error(dt_tok.line, ParseErrorKind::FrameTime(dt_tok.text.into())));
+        }
+        let rest = self.lex.rest_of_line();
+        if !rest.text.is_empty() {
+            return Err(self.expected(Some(rest), "the end of the 'Frame Time' line"));
+        }
+        Ok((frames, dt))
+    }
+
+    /// The value after a label such as `Frames:`, which may be glued to it (`Frames:455`).
+    fn labelled(&mut self, label: &str) -> Result<Token<'a>, BvhError> {
+        let Some(t) = self.lex.next_token() else {
+            return Err(self.expected(None, format!("'{label}'")));
+        };
+        let head = t.text.get(..label.len());
+        if !head.is_some_and(|h| h.eq_ignore_ascii_case(label)) {
+            return Err(self.expected(Some(t), format!("'{label}'")));
+        }
+        if t.text.len() > label.len() {
+            return Ok(Token { text: &t.text[label.len()..], line: t.line });
+        }
+        self.lex.next_token().ok_or_else(|| self.expected(None, format!("a value after '{label}'")))
+    }
+}
+
+/// Reads the frame lines: one frame per non-blank line, exactly `width` numbers each.
+fn parse_frames(
+    text: &str,
+    first_line: usize,
+    width: usize,
+    declared: usize,
+    path: &Path,
+) -> Result<Vec<f64>, BvhError> {
+    let error = |line, kind| BvhError::Parse { path: path.into(), line, kind };
+    // The declared count is untrusted: reserve no more than the text could hold.
+    let mut values = Vec::with_capacity(declared.saturating_mul(width).min(text.len() / 2 + 1));
+    let (mut frames, mut extra, mut last_line) = (0usize, 0usize, first_line);
+    for (i, line) in text.split('\n').enumerate() {
+        let line_no = first_line + i;
+        last_line = line_no;
+        if line.trim().is_empty() {
+            continue;
+        }
+        if frames == declared {
+            extra += 1;
+            continue;
+        }
+        let start = values.len();
+        for tok in line.split_ascii_whitespace() {
+            let v: f64 = tok.parse().map_err(|_| error(line_no, ParseErrorKind::Number(tok.into())))?;
+            if !v.is_finite() {
+                let what = format!("value {} of frame {frames}", values.len() - start + 1);
+                return Err(error(line_no, ParseErrorKind::NonFinite { what, text: tok.into() }));
+            }
+            values.push(v);
+        }
+        let found = values.len() - start;
+        if found != width {
+            return Err(error(line_no, ParseErrorKind::FrameLength { frame: frames, found, expected: width }));
+        }
+        frames += 1;
+    }
+    if frames < declared {
+        return Err(error(last_line, ParseErrorKind::Truncated { declared, found: frames }));
+    }
+    if extra > 0 {
+        tracing::warn!("{}: ignoring {extra} lines after the {declared} declared frames", path.display());
+    }
+    Ok(values)
+}
+
+/// Converts the channel values into local rotations and translations.
+fn build_motion(
+    skeleton: Skeleton,
+    channels: &[Vec<Channel>],
+    values: &[f64],
+    frame_time: f64,
+    scale: f64,
+) -> Result<Motion, crate::motion::MotionError> {
+    let joints = skeleton.len();
+    let width: usize = channels.iter().map(Vec::len).sum();
+    let frames = values.len() / width.max(1);
+    let orders: Vec<RotationOrder> = channels
+        .iter()
+        .map(|chs| {
+            let axes: Vec<Axis> = chs.iter().filter_map(|c| rotation_axis(*c)).collect();
+            // Duplicates were rejected while parsing, so completing cannot fail.
+            RotationOrder::completing(&axes).unwrap_or(RotationOrder::Zyx)
+        })
+        .collect();
+    let starts: Vec<usize> = channels
+        .iter()
+        .scan(0, |acc, chs| {
+            let s = *acc;
+            *acc += chs.len();
+            Some(s)
+        })
+        .collect();
+    let mut rotations = Vec::with_capacity(frames * joints);
+    let mut translations: Vec<Option<Vec<Vec3>>> =
+        channels.iter().map(|chs| chs.iter().any(|c| !c.is_rotation()).then(|| Vec::with_capacity(frames))).collect();
+    for row in values.chunks_exact(width) {
+        for j in 0..joints {
+            let mut q = Quat::identity();
+            let mut t = skeleton.joint(j).offset;
+            for (k, ch) in channels[j].iter().enumerate() {
+                let v = row[starts[j] + k];
+                match (rotation_axis(*ch), position_axis(*ch)) {
+                    (Some(axis), _) => q *= axis.rotation(v),
+                    (_, Some(i)) => t[i] = v * scale,
+                    _ => {}
+                }
+            }
+            rotations.push(q);
+            if let Some(track) = &mut translations[j] {
+                track.push(t);
+            }
+        }
+    }
+    Motion::new(skeleton, orders, frame_time, rotations, translations)
+}
+
+fn rotation_axis(c: Channel) -> Option<Axis> {
+    match c {
+        Channel::Xrotation => Some(Axis::X),
+        Channel::Yrotation => Some(Axis::Y),
+        Channel::Zrotation => Some(Axis::Z),
+        _ => None,
+    }
+}
+
+fn position_axis(c: Channel) -> Option<usize> {
+    match c {
+        Channel::Xposition => Some(0),
+        Channel::Yposition => Some(1),
+        Channel::Zposition => Some(2),
+        _ => None,
+    }
+}

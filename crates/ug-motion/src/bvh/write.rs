@@ -1,0 +1,150 @@
+//! The BVH writer. Output follows the layout Blender's importer expects: one keyword per line,
+//! `OFFSET` then `CHANNELS` right after each joint's opening brace, an `End Site` on every leaf.
+
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::Path;
+
+use super::BvhError;
+use crate::fsutil::write_atomic;
+use crate::motion::Motion;
+use crate::rotation::{RotationOrder, quat_to_euler, unwrap_degrees};
+use crate::units::Units;
+
+/// Which channels each joint is written with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ChannelLayout {
+    /// Each joint keeps its Euler order; joints with animated translation get position channels.
+    #[default]
+    Preserve,
+    /// `Xposition Yposition Zposition Xrotation Yrotation Zrotation` on the root and
+    /// `Xrotation Yrotation Zrotation` elsewhere (position channels too where translation is
+    /// animated).
+    Standard,
+}
+
+/// How to write a BVH file.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WriteOptions {
+    /// Length unit of the output (the motion is held in centimetres).
+    pub units: Units,
+    /// Channel layout.
+    pub layout: ChannelLayout,
+    /// Decimals of every value (the frame time gets two more).
+    pub decimals: usize,
+}
+
+impl Default for WriteOptions {
+    fn default() -> Self {
+        WriteOptions { units: Units::Centimeters, layout: ChannelLayout::Preserve, decimals: 6 }
+    }
+}
+
+/// Writes `motion` to `path` atomically (a temporary file in the same folder, then a rename), so
+/// an interrupted write never leaves a partial file.
+pub fn write_bvh(path: impl AsRef<Path>, motion: &Motion, options: &WriteOptions) -> Result<(), BvhError> {
+    let path = path.as_ref();
+    write_atomic(path, |w| write_bvh_to(w, motion, options))
+        .map_err(|source| BvhError::Io { path: path.into(), source })
+}
+
+struct Plan {
+    /// Joints in depth-first file order.
+    order: Vec<usize>,
+    translated: Vec<bool>,
+    rotation_orders: Vec<RotationOrder>,
+}
+
+fn plan(motion: &Motion, layout: ChannelLayout) -> Plan {
+    let children = motion.skeleton().children();
+    let mut order = Vec::with_capacity(motion.joints());
+    let mut stack = vec![0usize];
+    while let Some(j) = stack.pop() {
+        order.push(j);
+        stack.extend(children[j].iter().rev());
+    }
+    let translated = (0..motion.joints())
+        .map(|j| motion.translation_track(j).is_some() || (layout == ChannelLayout::Standard && j == 0))
+        .collect();
+    let rotation_orders = match layout {
+        ChannelLayout::Preserve => motion.rotation_orders().to_vec(),
+        ChannelLayout::Standard => vec![RotationOrder::Xyz; motion.joints()],
+    };
+    Plan { order, translated, rotation_orders }
+}
+
+/// Writes `motion` as BVH text to any writer.
+pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) -> std::io::Result<()> {
+    let plan = plan(motion, options.layout);
+    let scale = 1.0 / options.units.to_cm();
+    let d = options.decimals;
+    write_hierarchy(w, motion, &plan, scale, d)?;
+    writeln!(w, "MOTION")?;
+    writeln!(w, "Frames: {}", motion.frames())?;
+    writeln!(w, "Frame Time: {:.*}", d + 2, motion.frame_time())?;
+    let mut previous = vec![[0.0; 3]; motion.joints()];
+    let mut line = String::new();
+    for f in 0..motion.frames() {
+        line.clear();
+        for &j in &plan.order {
+            if plan.translated[j] {
+                let t = motion.translation(f, j) * scale;
+                let _ = write!(line, "{:.*} {:.*} {:.*} ", d, t.x, d, t.y, d, t.z);
+            }
+            let angles = quat_to_euler(plan.rotation_orders[j], &motion.rotation(f, j));
+            let angles = unwrap_degrees(angles, previous[j]);
+            previous[j] = angles;
+            let _ = write!(line, "{:.*} {:.*} {:.*} ", d, angles[0], d, angles[1], d, angles[2]);
+        }
+        line.pop();
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn write_hierarchy(w: &mut dyn Write, motion: &Motion, plan: &Plan, scale: f64, d: usize) -> std::io::Result<()> {
+    let skeleton = motion.skeleton();
+    let children = skeleton.children();
+    let depth = |mut j: usize| {
+        let mut n = 0;
+        while let Some(p) = skeleton.parent(j) {
+            n += 1;
+            j = p;
+        }
+        n
+    };
+    writeln!(w, "HIERARCHY")?;
+    for (k, &j) in plan.order.iter().enumerate() {
+        let joint = skeleton.joint(j);
+        let level = depth(j);
+        let pad = "\t".repeat(level);
+        let keyword = if level == 0 { "ROOT" } else { "JOINT" };
+        let o = joint.offset * scale;
+        writeln!(w, "{pad}{keyword} {}", joint.name)?;
+        writeln!(w, "{pad}{{")?;
+        writeln!(w, "{pad}\tOFFSET {:.*} {:.*} {:.*}", d, o.x, d, o.y, d, o.z)?;
+        let mut names: Vec<String> = Vec::with_capacity(6);
+        if plan.translated[j] {
+            names.extend(["Xposition", "Yposition", "Zposition"].map(String::from));
+        }
+        names.extend(plan.rotation_orders[j].axes().map(|a| format!("{}rotation", a.letter())));
+        writeln!(w, "{pad}\tCHANNELS {} {}", names.len(), names.join(" "))?;
+        let sites: Vec<_> = if joint.end_sites.is_empty() && children[j].is_empty() {
+            vec![nalgebra::Vector3::zeros()]
+        } else {
+            joint.end_sites.iter().map(|e| e * scale).collect()
+        };
+        for e in sites {
+            writeln!(w, "{pad}\tEnd Site\n{pad}\t{{")?;
+            writeln!(w, "{pad}\t\tOFFSET {:.*} {:.*} {:.*}", d, e.x, d, e.y, d, e.z)?;
+            writeln!(w, "{pad}\t}}")?;
+        }
+        // Close this joint and every ancestor whose subtree ends here.
+        let next_level = plan.order.get(k + 1).map_or(0, |&n| depth(n));
+        for l in (next_level..=level).rev() {
+            writeln!(w, "{}}}", "\t".repeat(l))?;
+        }
+    }
+    Ok(())
+}

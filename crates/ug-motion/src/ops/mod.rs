@@ -1,0 +1,14 @@
+//! Operations on motions. Each returns a new [`Motion`](crate::Motion) or edits one in place,
+//! keeping the skeleton valid.
+
+mod contact;
+mod resample;
+mod retarget;
+mod subset;
+mod unify;
+
+pub use contact::{CONTACT_FEATURES, contact_features, downsample_every};
+pub use resample::resample;
+pub use retarget::{RetargetOptions, retarget_classic};
+pub use subset::{apply_profile, select_joints};
+pub use unify::{UnifyReport, arm_elevation, rotate_rest_below, rotate_world, unify};

@@ -1,0 +1,389 @@
+//! Rotations: Euler angles in all six orders, unit quaternions (w-first), 3×3 matrices and the
+//! continuous 6-D representation.
+//!
+//! An Euler order names the axes as a BVH channel list does: `Zrotation Xrotation Yrotation` is
+//! [`RotationOrder::Zxy`] and means `R = Rz(z)·Rx(x)·Ry(y)` acting on column vectors, so the
+//! last-named axis is applied first. Angles are in degrees at this API, radians inside.
+
+use std::fmt;
+use std::str::FromStr;
+
+use nalgebra::{Matrix3, Quaternion, Unit, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A 3-vector in centimetres (positions, offsets) or a direction.
+pub type Vec3 = Vector3<f64>;
+/// A 3×3 rotation matrix acting on column vectors.
+pub type Mat3 = Matrix3<f64>;
+/// A unit quaternion; Hamilton product, `a * b` applies `b` first.
+pub type Quat = UnitQuaternion<f64>;
+
+/// One of the three coordinate axes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// The x axis (the character's left after unification).
+    X,
+    /// The y axis (up).
+    Y,
+    /// The z axis (forward after unification).
+    Z,
+}
+
+impl Axis {
+    /// 0, 1 or 2.
+    pub fn index(self) -> usize {
+        match self {
+            Axis::X => 0,
+            Axis::Y => 1,
+            Axis::Z => 2,
+        }
+    }
+
+    /// The unit vector along this axis.
+    pub fn unit(self) -> Unit<Vec3> {
+        match self {
+            Axis::X => Vec3::x_axis(),
+            Axis::Y => Vec3::y_axis(),
+            Axis::Z => Vec3::z_axis(),
+        }
+    }
+
+    /// The rotation by `degrees` about this axis (right-handed).
+    pub fn rotation(self, degrees: f64) -> Quat {
+        Quat::from_axis_angle(&self.unit(), degrees.to_radians())
+    }
+
+    /// Upper-case letter, as in channel names.
+    pub fn letter(self) -> char {
+        match self {
+            Axis::X => 'X',
+            Axis::Y => 'Y',
+            Axis::Z => 'Z',
+        }
+    }
+}
+
+/// The order in which three Euler angles are composed, named as a BVH channel list names them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum RotationOrder {
+    /// `R = Rx·Ry·Rz`.
+    Xyz,
+    /// `R = Rx·Rz·Ry`.
+    Xzy,
+    /// `R = Ry·Rx·Rz`.
+    Yxz,
+    /// `R = Ry·Rz·Rx`.
+    Yzx,
+    /// `R = Rz·Rx·Ry` (Trinity).
+    Zxy,
+    /// `R = Rz·Ry·Rx` (ZEGGS).
+    Zyx,
+}
+
+impl RotationOrder {
+    /// All six orders.
+    pub const ALL: [RotationOrder; 6] = [
+        RotationOrder::Xyz,
+        RotationOrder::Xzy,
+        RotationOrder::Yxz,
+        RotationOrder::Yzx,
+        RotationOrder::Zxy,
+        RotationOrder::Zyx,
+    ];
+
+    /// The axes in composition order (outermost first).
+    pub fn axes(self) -> [Axis; 3] {
+        use Axis::*;
+        match self {
+            RotationOrder::Xyz => [X, Y, Z],
+            RotationOrder::Xzy => [X, Z, Y],
+            RotationOrder::Yxz => [Y, X, Z],
+            RotationOrder::Yzx => [Y, Z, X],
+            RotationOrder::Zxy => [Z, X, Y],
+            RotationOrder::Zyx => [Z, Y, X],
+        }
+    }
+
+    /// The order with these three distinct axes, or `None` if an axis repeats.
+    pub fn from_axes(axes: [Axis; 3]) -> Option<RotationOrder> {
+        RotationOrder::ALL.into_iter().find(|o| o.axes() == axes)
+    }
+
+    /// Completes a partial list of distinct axes (as in a BVH joint with fewer than three rotation
+    /// channels) by appending the missing axes in x, y, z order.
+    pub fn completing(listed: &[Axis]) -> Option<RotationOrder> {
+        let mut axes: Vec<Axis> = Vec::with_capacity(3);
+        for &a in listed {
+            if axes.contains(&a) {
+                return None;
+            }
+            axes.push(a);
+        }
+        for a in [Axis::X, Axis::Y, Axis::Z] {
+            if !axes.contains(&a) {
+                axes.push(a);
+            }
+        }
+        match axes.as_slice() {
+            &[a, b, c] => RotationOrder::from_axes([a, b, c]),
+            _ => None,
+        }
+    }
+
+    /// +1 when the axes are a cyclic permutation of x, y, z, −1 otherwise.
+    fn parity(self) -> f64 {
+        match self {
+            RotationOrder::Xyz | RotationOrder::Yzx | RotationOrder::Zxy => 1.0,
+            _ => -1.0,
+        }
+    }
+}
+
+impl fmt::Display for RotationOrder {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for a in self.axes() {
+            write!(f, "{}", a.letter())?;
+        }
+        Ok(())
+    }
+}
+
+impl FromStr for RotationOrder {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let upper = s.to_ascii_uppercase();
+        RotationOrder::ALL
+            .into_iter()
+            .find(|o| o.to_string() == upper)
+            .ok_or_else(|| format!("unknown rotation order '{s}' (use one of XYZ, XZY, YXZ, YZX, ZXY, ZYX)"))
+    }
+}
+
+/// The rotation `R_a(e0)·R_b(e1)·R_c(e2)` for order `abc`; angles in degrees, in the order's axis
+/// order (so `[z, x, y]` for [`RotationOrder::Zxy`]).
+pub fn euler_to_quat(order: RotationOrder, degrees: [f64; 3]) -> Quat {
+    let [a, b, c] = order.axes();
+    a.rotation(degrees[0]) * b.rotation(degrees[1]) * c.rotation(degrees[2])
+}
+
+/// The rotation matrix of [`euler_to_quat`].
+pub fn euler_to_matrix(order: RotationOrder, degrees: [f64; 3]) -> Mat3 {
+    euler_to_quat(order, degrees).to_rotation_matrix().into_inner()
+}
+
+/// Decomposes a rotation matrix into Euler angles (degrees) of the given order.
+///
+/// The middle angle lies in [−90°, 90°], the outer ones in (−180°, 180°]. At gimbal lock (middle
+/// angle ±90°) the last angle is set to 0.
+pub fn matrix_to_euler(order: RotationOrder, m: &Mat3) -> [f64; 3] {
+    let [a, b, c] = order.axes().map(Axis::index);
+    let s = order.parity();
+    let sin_mid = (s * m[(a, c)]).clamp(-1.0, 1.0);
+    let mid = sin_mid.asin();
+    let (first, last) = if sin_mid.abs() < 1.0 - 1e-12 {
+        let first = (-s * m[(b, c)]).atan2(m[(c, c)]);
+        let last = (-s * m[(a, b)]).atan2(m[(a, a)]);
+        (first, last)
+    } else {
+        // cos(mid) = 0: only first ± last is determined. With last = 0, column b of R is
+        // R_a(first)·e_b = cos(first)·e_b + s·sin(first)·e_c.
+        ((s * m[(c, b)]).atan2(m[(b, b)]), 0.0)
+    };
+    [first.to_degrees(), mid.to_degrees(), last.to_degrees()]
+}
+
+/// Decomposes a quaternion into Euler angles (degrees) of the given order.
+pub fn quat_to_euler(order: RotationOrder, q: &Quat) -> [f64; 3] {
+    matrix_to_euler(order, &q.to_rotation_matrix().into_inner())
+}
+
+/// Adds multiples of 360° to each angle so that it is as close as possible to `previous`
+/// (keeps animation curves free of ±180° jumps).
+pub fn unwrap_degrees(angles: [f64; 3], previous: [f64; 3]) -> [f64; 3] {
+    let mut out = angles;
+    for (a, p) in out.iter_mut().zip(previous) {
+        *a -= 360.0 * ((*a - p) / 360.0).round();
+    }
+    out
+}
+
+/// A quaternion from (w, x, y, z) components, normalised. `None` for a zero or non-finite input.
+pub fn quat_from_wxyz(wxyz: [f64; 4]) -> Option<Quat> {
+    let q = Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
+    let n = q.norm();
+    (n.is_finite() && n > 1e-12).then(|| Quat::new_unchecked(q / n))
+}
+
+/// The (w, x, y, z) components of a quaternion.
+pub fn quat_to_wxyz(q: &Quat) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
+}
+
+/// The continuous 6-D representation (Zhou et al. 2019): the first two columns of the rotation
+/// matrix, column-major `[m00, m10, m20, m01, m11, m21]`.
+pub fn matrix_to_6d(m: &Mat3) -> [f64; 6] {
+    [m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]]
+}
+
+/// The rotation matrix nearest to a 6-D vector, by Gram–Schmidt on its two columns.
+/// `None` when the columns are (nearly) parallel or zero.
+pub fn matrix_from_6d(v: [f64; 6]) -> Option<Mat3> {
+    let a1 = Vec3::new(v[0], v[1], v[2]);
+    let a2 = Vec3::new(v[3], v[4], v[5]);
+    let b1 = a1.try_normalize(1e-12)?;
+    let b2 = (a2 - b1 * b1.dot(&a2)).try_normalize(1e-12)?;
+    let b3 = b1.cross(&b2);
+    Some(Mat3::from_columns(&[b1, b2, b3]))
+}
+
+/// The XYZ Euler angles (degrees) of a quaternion by the closed-form component formulas of the
+/// reference implementation (SPEC §2.1, step 2); the quaternion is normalised first.
+pub fn network_xyz_euler(wxyz: [f64; 4]) -> [f64; 3] {
+    let n = wxyz.iter().map(|c| c * c).sum::<f64>().sqrt();
+    let [q0, q1, q2, q3] = wxyz.map(|c| c / n);
+    let ez = (2.0 * (q0 * q3 - q1 * q2)).atan2(q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3);
+    let ey = (2.0 * (q1 * q3 + q0 * q2)).clamp(-1.0, 1.0).asin();
+    let ex = (2.0 * (q0 * q1 - q2 * q3)).atan2(q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3);
+    [ex.to_degrees(), ey.to_degrees(), ez.to_degrees()]
+}
+
+/// The "network quaternion" of SPEC §2.1: the file rotation converted to XYZ Euler angles and
+/// rebuilt as `q_x ⊗ q_y ⊗ q_z`. It is the same rotation as the input, possibly with the opposite
+/// sign; no hemisphere canonicalisation is applied (this sign behaviour is what released
+/// checkpoints were trained on). Returned as (w, x, y, z).
+pub fn network_quaternion(wxyz: [f64; 4]) -> [f64; 4] {
+    let [ex, ey, ez] = network_xyz_euler(wxyz);
+    let half = |d: f64| (d.to_radians() / 2.0).sin_cos();
+    let (sx, cx) = half(ex);
+    let (sy, cy) = half(ey);
+    let (sz, cz) = half(ez);
+    // (cx + sx i)(cy + sy j)(cz + sz k), written out so the sign follows the angles exactly.
+    let qx = Quaternion::new(cx, sx, 0.0, 0.0);
+    let qy = Quaternion::new(cy, 0.0, sy, 0.0);
+    let qz = Quaternion::new(cz, 0.0, 0.0, sz);
+    let q = qx * qy * qz;
+    [q.w, q.i, q.j, q.k]
+}
+
+/// Spherical linear interpolation along the shorter arc; `t` in [0, 1].
+pub fn slerp(a: &Quat, b: &Quat, t: f64) -> Quat {
+    let (qa, mut qb) = (a.into_inner(), b.into_inner());
+    let mut dot = qa.coords.dot(&qb.coords);
+    if dot < 0.0 {
+        qb = -qb;
+        dot = -dot;
+    }
+    if dot > 1.0 - 1e-10 {
+        // Nearly identical: normalised lerp is exact to rounding here.
+        return Quat::new_normalize(qa * (1.0 - t) + qb * t);
+    }
+    let theta = dot.clamp(-1.0, 1.0).acos();
+    let sin = theta.sin();
+    let wa = ((1.0 - t) * theta).sin() / sin;
+    let wb = (t * theta).sin() / sin;
+    Quat::new_normalize(qa * wa + qb * wb)
+}
+
+/// The rotation that best maps each `from[i]` onto `to[i]` (least squares over unit directions).
+///
+/// One pair gives the shortest-arc rotation; two or more non-parallel pairs give the Kabsch
+/// solution; no pairs give the identity.
+pub fn best_rotation(from: &[Vec3], to: &[Vec3]) -> Quat {
+    let pairs: Vec<(Vec3, Vec3)> =
+        from.iter().zip(to).filter_map(|(a, b)| Some((a.try_normalize(1e-9)?, b.try_normalize(1e-9)?))).collect();
+    let Some(&(a0, b0)) = pairs.first() else {
+        return Quat::identity();
+    };
+    if pairs.iter().all(|(a, b)| (a - b).norm() < 1e-12) {
+        // Already aligned: exact, where the SVD below is only accurate to ~1e-8 rad.
+        return Quat::identity();
+    }
+    let mut h = Mat3::zeros();
+    for (a, b) in &pairs {
+        h += b * a.transpose();
+    }
+    let svd = h.svd(true, true);
+    let rank = svd.singular_values.iter().filter(|s| **s > 1e-6).count();
+    if rank >= 2
+        && let (Some(u), Some(v_t)) = (svd.u, svd.v_t)
+    {
+        // A reflection is undone along the weakest singular direction (nalgebra does not sort
+        // singular values, so find it).
+        let weakest = svd.singular_values.imin();
+        let mut signs = Vec3::repeat(1.0);
+        signs[weakest] = (u * v_t).determinant().signum();
+        let r = u * Mat3::from_diagonal(&signs) * v_t;
+        return Quat::from_matrix(&r);
+    }
+    shortest_arc(&a0, &b0)
+}
+
+/// The smallest rotation taking direction `a` to direction `b` (both non-zero).
+pub fn shortest_arc(a: &Vec3, b: &Vec3) -> Quat {
+    Quat::rotation_between(a, b).unwrap_or_else(|| {
+        // Opposite directions: half a turn about any axis perpendicular to `a`.
+        let helper = if a.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+        let axis = Unit::new_normalize(a.cross(&helper));
+        Quat::from_axis_angle(&axis, std::f64::consts::PI)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_names_round_trip() {
+        for o in RotationOrder::ALL {
+            assert_eq!(o.to_string().parse::<RotationOrder>(), Ok(o));
+        }
+        assert!("XXY".parse::<RotationOrder>().is_err());
+        assert_eq!(RotationOrder::completing(&[Axis::Z]), Some(RotationOrder::Zxy));
+        assert_eq!(RotationOrder::completing(&[Axis::Y, Axis::Y]), None);
+    }
+
+    #[test]
+    fn gimbal_lock_decomposes_to_same_rotation() {
+        for o in RotationOrder::ALL {
+            for mid in [90.0, -90.0] {
+                let q = euler_to_quat(o, [30.0, mid, 40.0]);
+                let e = quat_to_euler(o, &q);
+                let back = euler_to_quat(o, e);
+                assert!(q.angle_to(&back) < 1e-6, "{o} {mid}: {e:?}");
+                assert!(e[2].abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn six_d_round_trip_and_degenerate() {
+        let m = euler_to_matrix(RotationOrder::Zyx, [30.0, -45.0, 60.0]);
+        let back = matrix_from_6d(matrix_to_6d(&m)).unwrap();
+        assert!((m - back).abs().max() < 1e-12);
+        assert!(matrix_from_6d([1.0, 0.0, 0.0, 2.0, 0.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn best_rotation_recovers_known_rotation() {
+        let r = euler_to_quat(RotationOrder::Xyz, [10.0, 20.0, 30.0]);
+        let from = [Vec3::new(1.0, 0.2, 0.0), Vec3::new(0.0, 1.0, 0.3), Vec3::new(0.1, 0.0, 1.0)];
+        let to: Vec<Vec3> = from.iter().map(|v| r * v).collect();
+        assert!(best_rotation(&from, &to).angle_to(&r) < 1e-9);
+        // One pair: the shortest arc.
+        let one = best_rotation(&from[..1], &to[..1]);
+        assert!(((one * from[0].normalize()) - to[0].normalize()).norm() < 1e-9);
+        assert_eq!(best_rotation(&[], &[]), Quat::identity());
+        let opposite = shortest_arc(&Vec3::x(), &-Vec3::x());
+        assert!((opposite * Vec3::x() + Vec3::x()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn slerp_takes_short_arc_and_hits_ends() {
+        let a = Axis::Z.rotation(10.0);
+        let b = Quat::new_unchecked(-Axis::Z.rotation(50.0).into_inner());
+        assert!(slerp(&a, &b, 0.0).angle_to(&a) < 1e-12);
+        assert!(slerp(&a, &b, 1.0).angle_to(&b) < 1e-12);
+        assert!(slerp(&a, &b, 0.5).angle_to(&Axis::Z.rotation(30.0)) < 1e-12);
+    }
+}
