@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ug_motion::Units;
 
-/// Generate, retarget and inspect co-speech gesture motion for any motion-capture skeleton.
+/// Co-speech gesture tools for any motion-capture skeleton: inspect, convert and retarget BVH files.
 #[derive(Debug, Parser)]
-#[command(name = "unigesture", version, about, long_about = None, propagate_version = true)]
+#[command(name = "unigesture", version, propagate_version = true)]
 pub struct Cli {
     /// Worker threads (default: all cores). Sets RAYON_NUM_THREADS for every stage.
     #[arg(long, global = true, value_name = "N")]

@@ -65,7 +65,7 @@ fn broken_files_fail_with_located_one_line_messages() {
     let first_frame = motion_line + 3;
     let frame = good.lines().nth(first_frame - 1).unwrap();
     let short = frame.rsplitn(4, ' ').nth(3).unwrap();
-    let nan = frame.replacen(' ', " nan ", 1).replacen("nan ", "", 0);
+    let nan = format!("NaN {}", frame.split_once(' ').unwrap().1);
     let cases = [
         ("truncated.bvh", good[..good.find("JOINT LeftArm").unwrap()].to_string(), "found end of file".to_string()),
         ("cut_frame.bvh", good[..good.len() / 3].to_string(), "values, expected 90".to_string()),
@@ -79,7 +79,11 @@ fn broken_files_fail_with_located_one_line_messages() {
             good.replacen(frame, short, 1),
             format!("short_frame.bvh:{first_frame}: frame 0 has 87 values, expected 90"),
         ),
-        ("nan.bvh", good.replacen(frame, &nan.replacen(" nan ", " NaN ", 1), 1), format!("nan.bvh:{first_frame}:")),
+        (
+            "nan.bvh",
+            good.replacen(frame, &nan, 1),
+            format!("nan.bvh:{first_frame}: value 1 of frame 0 'NaN' is not a finite number"),
+        ),
     ];
     for (name, content, expect) in &cases {
         let path = dir.path().join(name);
@@ -92,7 +96,6 @@ fn broken_files_fail_with_located_one_line_messages() {
         let located = stderr.trim().strip_prefix("error: ").unwrap();
         assert!(located.starts_with(s(&path)) && located[s(&path).len()..].starts_with(':'), "{name}: {stderr}");
     }
-    assert!(text(&run(&["bvh", "info", s(&dir.path().join("nan.bvh"))])).1.contains("not a finite number"));
     std::fs::copy(example(), dir.path().join("good.bvh")).unwrap();
     let out = run(&["bvh", "info", s(dir.path())]);
     let (stdout, stderr) = text(&out);

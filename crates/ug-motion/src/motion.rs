@@ -108,7 +108,7 @@ impl Motion {
     }
 
     /// A motion of `frames` frames that holds the rest pose, with the root translated by its
-    /// offset.
+    /// offset; every joint is written with ZYX channels.
     pub fn rest_pose(skeleton: Skeleton, frames: usize, frame_time: f64) -> Result<Motion, MotionError> {
         let joints = skeleton.len();
         let root = skeleton.joint(0).offset;

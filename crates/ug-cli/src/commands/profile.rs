@@ -15,18 +15,18 @@ pub fn run(cmd: ProfileCommand, ctx: &Context) -> anyhow::Result<ExitCode> {
             }
         }
         ProfileCommand::Show { name } => {
-            let profile = ctx.profiles.resolve(&name)?;
-            let source = ctx.profiles.iter().find(|(p, _)| p.name == profile.name).map(|(_, s)| s.clone());
-            let text = match source {
-                Some(ProfileSource::File(path)) => std::fs::read_to_string(path)?,
-                Some(ProfileSource::Builtin) if std::path::Path::new(&name).is_file() => {
-                    std::fs::read_to_string(&name)?
+            // A file is shown as written; a known profile as its file or built-in text.
+            let text = if std::path::Path::new(&name).is_file() {
+                std::fs::read_to_string(&name)?
+            } else {
+                let profile = ctx.profiles.resolve(&name)?;
+                match ctx.profiles.iter().find(|(p, _)| p.name == profile.name).map(|(_, s)| s) {
+                    Some(ProfileSource::File(path)) => std::fs::read_to_string(path)?,
+                    _ => BUILTIN_PROFILES
+                        .iter()
+                        .find(|(n, _)| *n == profile.name)
+                        .map_or_else(String::new, |(_, t)| t.to_string()),
                 }
-                Some(ProfileSource::Builtin) => BUILTIN_PROFILES
-                    .iter()
-                    .find(|(n, _)| *n == profile.name)
-                    .map_or_else(String::new, |(_, t)| t.to_string()),
-                None => std::fs::read_to_string(&name)?,
             };
             print!("{text}");
         }
