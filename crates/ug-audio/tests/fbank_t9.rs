@@ -1,6 +1,7 @@
 //! SPEC.md §12 T9: FBANK96 framing and values on a 200 Hz tone, and the interpolation positions.
 //! The expected numbers were computed for SPEC.md in float64 by an independent implementation of
 //! §3.3; tolerance 1e-5 absolute.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ug_audio::fbank::{self, Fbank96, layout};
 use ug_audio::interp::{interpolate_frames, source_positions};
@@ -46,18 +47,30 @@ fn t9_values() {
     check_t9(&Fbank96::new().compute(&f32_tone), 2e-4);
 }
 
+/// One row of SPEC T9's table.
+struct T9Row {
+    k: usize,
+    l7: f64,
+    l0: f64,
+    c1: f64,
+    energy: f64,
+    onset: f64,
+    voiced: f32,
+    f0: Option<f64>,
+}
+
 fn check_t9(f: &ug_audio::Features, tol: f64) {
     assert_eq!(f.frames, 239);
     let silent = -23.02585093;
-    // (frame, L_7, L_0, c1, log energy, onset, voiced, f0)
-    let rows: [(usize, f64, f64, f64, f64, f64, f32, Option<f64>); 5] = [
-        (10, silent, silent, 0.0, silent, 0.0, 0.0, None),
-        (49, 1.65277506, 1.16996200, 31.71297546, -3.68887945, 17.93255228, 0.0, None),
-        (50, 7.53222451, -3.76680220, 72.66167093, -2.07944154, 0.30778095, 0.0, None),
-        (60, 7.53222451, -3.76680220, 72.66167093, -2.07944154, 0.0, 1.0, Some(200.0156021)),
-        (101, silent, silent, 0.0, silent, 0.0, 0.0, None),
+    let row = |k, l7, l0, c1, energy, onset, voiced, f0| T9Row { k, l7, l0, c1, energy, onset, voiced, f0 };
+    let rows = [
+        row(10, silent, silent, 0.0, silent, 0.0, 0.0, None),
+        row(49, 1.65277506, 1.16996200, 31.71297546, -3.68887945, 17.93255228, 0.0, None),
+        row(50, 7.53222451, -3.76680220, 72.66167093, -2.07944154, 0.30778095, 0.0, None),
+        row(60, 7.53222451, -3.76680220, 72.66167093, -2.07944154, 0.0, 1.0, Some(200.0156021)),
+        row(101, silent, silent, 0.0, silent, 0.0, 0.0, None),
     ];
-    for (k, l7, l0, c1, energy, onset, voiced, f0) in rows {
+    for T9Row { k, l7, l0, c1, energy, onset, voiced, f0 } in rows {
         let r = f.frame(k);
         let check = |name: &str, got: f32, want: f64, tol: f64| {
             assert!((f64::from(got) - want).abs() < tol, "frame {k} {name}: {got} vs {want}");

@@ -1,5 +1,6 @@
 //! ug-audio against values computed independently by numpy/scipy/librosa
 //! (`scripts/golden_audio.py`; the fixture's `provenance` field names the versions).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use serde::Deserialize;
 use ug_audio::fbank::{self, Fbank96};

@@ -1,5 +1,6 @@
 //! Every common WAV encoding decodes; 48 and 44.1 kHz come out at 16 kHz with the right duration;
 //! what cannot be read gets a clear error. All fixtures are generated here.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 

@@ -35,6 +35,10 @@ pub enum Command {
     /// Inspect, convert and retarget BVH motion files.
     #[command(subcommand)]
     Bvh(BvhCommand),
+    /// Turn folders of BVH + WAV (one folder per skeleton standard) into a training corpus.
+    Prepare(PrepareArgs),
+    /// Generate a synthetic speech–gesture corpus (paired WAV + BVH) with known rules.
+    Synth(SynthArgs),
     /// List and show skeleton profiles (the TOML files describing each skeleton standard).
     #[command(subcommand)]
     Profile(ProfileCommand),
@@ -207,6 +211,63 @@ pub struct PositionsArgs {
     pub units: UnitsIn,
 }
 
+#[derive(Debug, Args)]
+pub struct PrepareArgs {
+    /// A skeleton standard and its folder, as PROFILE=DIR (a profile name or .toml path); BVH
+    /// and WAV files are paired by file stem. Repeat for each dataset.
+    #[arg(long = "skeleton", value_name = "PROFILE=DIR", required = true)]
+    pub skeletons: Vec<String>,
+    /// The corpus folder to write (created if needed; re-running reuses unchanged takes).
+    #[arg(long, value_name = "CORPUS")]
+    pub out: PathBuf,
+    /// What to do with takes whose style is not one of the seven (Happy, Sad, Neutral, Old,
+    /// Angry, Relaxed, Still): skip them (the paper's protocol) or keep them as Neutral.
+    #[arg(long, value_enum, default_value_t = UnknownStyleArg::Skip)]
+    pub unknown_style: UnknownStyleArg,
+}
+
+/// See [`PrepareArgs::unknown_style`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnknownStyleArg {
+    /// Leave such takes out.
+    Skip,
+    /// Keep them with the Neutral style.
+    Neutral,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Skeleton profiles to generate for (each needs a [rest] skeleton); repeat for several.
+    #[arg(long = "profile", value_name = "NAME|FILE", required = true)]
+    pub profiles: Vec<String>,
+    /// Minutes of takes per profile.
+    #[arg(long, default_value_t = 10.0)]
+    pub minutes: f64,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed: the same seed gives the same files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Speech source: espeak-ng sentences when installed (auto), or the procedural generator.
+    #[arg(long, value_enum, default_value_t = SpeechArg::Auto)]
+    pub speech: SpeechArg,
+    /// Shortest and longest take in seconds, as MIN..MAX.
+    #[arg(long, default_value = "15..40", value_name = "MIN..MAX")]
+    pub take_seconds: String,
+}
+
+/// See [`SynthArgs::speech`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SpeechArg {
+    /// espeak-ng when installed, else procedural.
+    Auto,
+    /// Procedural speech-like audio.
+    Procedural,
+    /// espeak-ng (fails when it is not installed).
+    Espeak,
+}
+
 #[derive(Debug, Subcommand)]
 pub enum ProfileCommand {
     /// List the known profiles and where they come from.
@@ -227,5 +288,17 @@ pub enum BenchCommand {
         /// Repetitions; the median is reported.
         #[arg(long, default_value_t = 10)]
         repeat: usize,
+    },
+    /// Audio decoding, resampling, FBANK96 and onset speed, in seconds of audio per second.
+    Audio {
+        /// A WAV file (default: ../shared/data/zeggs/067_Speech_2_x_1_0.wav, else 60 s of
+        /// procedural speech).
+        file: Option<PathBuf>,
+    },
+    /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
+    Prepare {
+        /// Minutes per profile (zeggs and trinity).
+        #[arg(long, default_value_t = 2.0)]
+        minutes: f64,
     },
 }

@@ -215,9 +215,18 @@ fn real_takes_convert_and_retarget() {
     let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&r)]).stdout).unwrap();
     assert_eq!(v[0]["profile"]["name"], "trinity");
     assert_eq!(v[0]["frames"], 2065);
-    // A profile whose joints the input lacks needs a target skeleton.
+    // A profile whose joints the input lacks is reached through the profile's rest skeleton.
     let out = run(&["bvh", "retarget-classic", s(&zeggs), "--to", "trinity", s(&r)]);
-    assert!(text(&out).1.contains("pass a BVH file of the target skeleton"));
+    assert!(out.status.success(), "{}", text(&out).1);
+    let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&r)]).stdout).unwrap();
+    assert_eq!((v[0]["joints"].as_u64(), v[0]["profile"]["name"].as_str()), (Some(26), Some("trinity")));
+    // A profile without one needs a BVH of the target skeleton.
+    let dir2 = tempfile::tempdir().unwrap();
+    let bare = std::fs::read_to_string(root().join("profiles/trinity.toml")).unwrap();
+    let bare = &bare[..bare.find("[rest]").unwrap()];
+    std::fs::write(dir2.path().join("bare.toml"), bare.replace("name = \"trinity\"", "name = \"bare\"")).unwrap();
+    let out = run(&["bvh", "retarget-classic", s(&zeggs), "--to", s(&dir2.path().join("bare.toml")), s(&r)]);
+    assert!(text(&out).1.contains("pass a BVH file of the target skeleton"), "{}", text(&out).1);
 }
 
 #[test]
@@ -248,4 +257,36 @@ fn help_explains_every_command() {
     }
     let out = run(&["bvh", "frobnicate"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn synth_then_prepare_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    let args = ["synth", "--profile", "zeggs", "--profile", "trinity", "--minutes", "0.2", "--take-seconds", "4..6"];
+    let out = run(&[&args[..], &["--speech", "procedural", "--seed", "9", "--out", s(&synth)]].concat());
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("procedural speech, seed 9"), "{stdout}");
+    assert!(synth.join("synth.json").is_file() && synth.join("zeggs/000_Happy_synth.bvh").is_file());
+    assert!(synth.join("trinity/trinity_synth_000.wav").is_file());
+    let corpus = dir.path().join("corpus");
+    let zeggs = format!("zeggs={}", s(&synth.join("zeggs")));
+    let trinity = format!("trinity={}", s(&synth.join("trinity")));
+    let prep = ["prepare", "--skeleton", &zeggs, "--skeleton", &trinity, "--out", s(&corpus)];
+    let out = run(&prep);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("skeleton") && stdout.contains("107") && stdout.contains("103"), "{stdout}");
+    assert!(corpus.join("corpus.json").is_file());
+    let (stdout, _) = text(&run(&prep));
+    assert!(stdout.contains("(0 takes computed"), "{stdout}");
+    // Mistakes get clear messages.
+    let bad = run(&["prepare", "--skeleton", "zeggs", "--out", s(&corpus)]);
+    assert!(text(&bad).1.contains("expected PROFILE=DIR"), "{}", text(&bad).1);
+    let bare = dir.path().join("bare.toml");
+    let toml = std::fs::read_to_string(root().join("profiles/zeggs.toml")).unwrap();
+    std::fs::write(&bare, toml[..toml.find("[rest]").unwrap()].replace("name = \"zeggs\"", "name = \"bare\"")).unwrap();
+    let no_rest = run(&["synth", "--profile", s(&bare), "--minutes", "0.1", "--out", s(&dir.path().join("x"))]);
+    assert!(text(&no_rest).1.contains("has no [rest] skeleton"), "{}", text(&no_rest).1);
 }

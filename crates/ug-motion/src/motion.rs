@@ -232,6 +232,18 @@ impl Motion {
             .collect()
     }
 
+    /// Keeps only the first `frames` frames (no-op if the motion is shorter).
+    pub fn truncate(&mut self, frames: usize) {
+        if frames >= self.frames {
+            return;
+        }
+        self.rotations.truncate(frames * self.joints());
+        for track in self.translations.iter_mut().flatten() {
+            track.truncate(frames);
+        }
+        self.frames = frames;
+    }
+
     /// Mutable rotations of one frame.
     pub(crate) fn frame_rotations_mut(&mut self, frame: usize) -> &mut [Quat] {
         let n = self.joints();

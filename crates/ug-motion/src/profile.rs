@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::rotation::Axis;
-use crate::skeleton::Skeleton;
+use crate::rotation::{Axis, RotationOrder, Vec3};
+use crate::skeleton::{Joint, Skeleton};
 
 /// The profiles shipped inside the library.
 pub const BUILTIN_PROFILES: [(&str, &str); 2] = [
@@ -36,6 +36,23 @@ pub struct Profile {
     /// Rest-pose unification rules.
     #[serde(default)]
     pub unify: UnifyRules,
+    /// A representative rest skeleton of the standard, for generating synthetic motion and as a
+    /// retargeting target when no BVH of the skeleton is at hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rest: Option<RestSkeleton>,
+}
+
+/// A skeleton in the unified rest pose (T-pose, facing +z, feet on y = 0), in centimetres,
+/// listed in the order of the profile's `joints`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestSkeleton {
+    /// Euler order of every joint's channels, e.g. "ZYX".
+    pub rotation_order: RotationOrder,
+    /// Parent index of each joint, −1 for the root.
+    pub parents: Vec<i64>,
+    /// Offset of each joint from its parent; the root's is its height above the floor.
+    pub offsets: Vec<[f64; 3]>,
 }
 
 /// The five end effectors of a profile.
@@ -292,7 +309,32 @@ impl Profile {
         {
             return Err("[style] separator is empty".into());
         }
+        if let Some(rest) = &self.rest {
+            let n = self.joints.len();
+            if rest.parents.len() != n || rest.offsets.len() != n {
+                let (p, o) = (rest.parents.len(), rest.offsets.len());
+                return Err(format!("[rest] has {p} parents and {o} offsets for {n} joints"));
+            }
+            self.build_rest(rest).map_err(|e| format!("[rest]: {e}"))?;
+        }
         Ok(())
+    }
+
+    fn build_rest(&self, rest: &RestSkeleton) -> Result<Skeleton, crate::skeleton::SkeletonError> {
+        let joints = self
+            .joints
+            .iter()
+            .zip(&rest.parents)
+            .zip(&rest.offsets)
+            .map(|((name, &p), o)| Joint::new(name.clone(), usize::try_from(p).ok(), Vec3::from(*o)))
+            .collect();
+        Skeleton::new(joints)
+    }
+
+    /// The profile's rest skeleton, if it has one.
+    pub fn rest_skeleton(&self) -> Option<Skeleton> {
+        // Validated when the profile was read.
+        self.rest.as_ref().and_then(|r| self.build_rest(r).ok())
     }
 
     /// The profile joints a skeleton lacks (matched by name without namespace prefix).

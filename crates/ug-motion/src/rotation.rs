@@ -65,7 +65,9 @@ impl Axis {
 }
 
 /// The order in which three Euler angles are composed, named as a BVH channel list names them.
+/// Written as `"ZYX"` in profiles and JSON.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum RotationOrder {
     /// `R = Rx·Ry·Rz`.
     Xyz,
@@ -149,6 +151,19 @@ impl fmt::Display for RotationOrder {
     }
 }
 
+impl TryFrom<String> for RotationOrder {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<RotationOrder> for String {
+    fn from(o: RotationOrder) -> String {
+        o.to_string()
+    }
+}
+
 impl FromStr for RotationOrder {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
@@ -177,19 +192,23 @@ pub fn euler_to_matrix(order: RotationOrder, degrees: [f64; 3]) -> Mat3 {
 /// The middle angle lies in [−90°, 90°], the outer ones in (−180°, 180°]. At gimbal lock (middle
 /// angle ±90°) the last angle is set to 0.
 pub fn matrix_to_euler(order: RotationOrder, m: &Mat3) -> [f64; 3] {
-    let [a, b, c] = order.axes().map(Axis::index);
+    let [ax, bx, cx] = order.axes();
+    let [a, b, c] = [ax, bx, cx].map(Axis::index);
     let s = order.parity();
-    let sin_mid = (s * m[(a, c)]).clamp(-1.0, 1.0);
-    let mid = sin_mid.asin();
-    let (first, last) = if sin_mid.abs() < 1.0 - 1e-12 {
-        let first = (-s * m[(b, c)]).atan2(m[(c, c)]);
-        let last = (-s * m[(a, b)]).atan2(m[(a, a)]);
-        (first, last)
+    // |cos(mid)| from the first row keeps the middle angle accurate right up to gimbal lock.
+    let cos_mid = m[(a, a)].hypot(m[(a, b)]);
+    let mid = (s * m[(a, c)]).atan2(cos_mid);
+    let first = if cos_mid > 1e-12 {
+        (-s * m[(b, c)]).atan2(m[(c, c)])
     } else {
-        // cos(mid) = 0: only first ± last is determined. With last = 0, column b of R is
-        // R_a(first)·e_b = cos(first)·e_b + s·sin(first)·e_c.
-        ((s * m[(c, b)]).atan2(m[(b, b)]), 0.0)
+        // cos(mid) = 0: only first ± last is determined; choose last = 0, where column b of R
+        // is R_a(first)·e_b = cos(first)·e_b + s·sin(first)·e_c.
+        (s * m[(c, b)]).atan2(m[(b, b)])
     };
+    // The last angle from R_a(first)ᵀ·R = R_b(mid)·R_c(last), whose row b is row b of
+    // R_c(last): well conditioned even where the entries used for `first` are tiny.
+    let p = ax.rotation(first.to_degrees()).to_rotation_matrix().into_inner().transpose() * m;
+    let last = (s * p[(b, a)]).atan2(p[(b, b)]);
     [first.to_degrees(), mid.to_degrees(), last.to_degrees()]
 }
 

@@ -158,3 +158,16 @@ fn strip_track(m: Motion, j: usize) -> Motion {
         (0..n).map(|k| if k == j { None } else { m.translation_track(k).map(<[Vec3]>::to_vec) }).collect();
     Motion::new(m.skeleton().clone(), m.rotation_orders().to_vec(), m.frame_time(), rotations, translations).unwrap()
 }
+
+/// Found by `matrix_and_quaternion_agree`: a micro-degree from gimbal lock the decomposition took
+/// the gimbal branch and was off by 6e-7.
+#[test]
+fn near_gimbal_lock_decomposition_is_exact() {
+    for order in RotationOrder::ALL {
+        for b in [-89.99996563725409, 89.9999999, -89.99999999999] {
+            let m = euler_to_matrix(order, [0.0, b, 127.47643324863458]);
+            let back = euler_to_matrix(order, matrix_to_euler(order, &m));
+            assert!((m - back).abs().max() < 1e-9, "{order} {b}");
+        }
+    }
+}

@@ -286,3 +286,27 @@ fn classic_retarget_zeggs_to_trinity_follows_bone_directions() {
         assert!((ft.position(f, 0) - fs.position(f, 0) * scale).norm() < 1e-9);
     }
 }
+
+#[test]
+fn builtin_rest_skeletons_are_unified_and_match_spec_topology() {
+    for name in ["zeggs", "trinity"] {
+        let p = profile(name);
+        let s = p.rest_skeleton().expect("built-in profiles carry a rest skeleton");
+        assert_eq!(s.len(), p.joints.len());
+        let spec: Vec<i64> = if name == "zeggs" {
+            vec![-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11, 12, 13, 14, 15, 16, 17, 14, 19, 20, 21, 14, 23, 24, 25]
+        } else {
+            vec![-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11, 12, 13, 14, 15, 16, 14, 18, 19, 20, 14, 22, 23, 24]
+        };
+        assert_eq!(s.parent_array(), spec, "{name}");
+        let m = Motion::rest_pose(s.clone(), 3, 1.0 / 30.0).unwrap();
+        let (u, report) = unify(&m, &p).unwrap();
+        assert_eq!(report.heading_degrees, 0.0, "{name}");
+        assert!(report.t_pose_degrees.iter().all(|(_, d)| *d == 0.0), "{name}");
+        assert!((report.hip_height - s.joint(0).offset.y).abs() < 1e-9, "{name}: feet on the floor");
+        assert!(report.arm_elevation_degrees.iter().all(|e| e.abs() < 1e-9), "{name}");
+        assert!(max_position_gap(&u, &m) < 1e-9, "{name}");
+        let h = p.height(&s).unwrap();
+        assert!((150.0..200.0).contains(&h), "{name}: height {h}");
+    }
+}

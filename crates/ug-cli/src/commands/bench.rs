@@ -12,10 +12,89 @@ use crate::cli::BenchCommand;
 
 const DEFAULT_BVH: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.bvh";
 
-pub fn run(cmd: BenchCommand) -> anyhow::Result<ExitCode> {
+pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Bvh { file, repeat } => bvh(file, repeat.max(1)),
+        BenchCommand::Audio { file } => audio(file),
+        BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
     }
+}
+
+const DEFAULT_WAV: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.wav";
+
+fn seconds_of(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64()
+}
+
+fn audio(file: Option<PathBuf>) -> anyhow::Result<ExitCode> {
+    use ug_audio::{Fbank96, onset, resample};
+    let path = file.unwrap_or_else(|| PathBuf::from(DEFAULT_WAV));
+    let (label, samples) = if path.is_file() {
+        let t = Instant::now();
+        let audio = ug_audio::read_wav(&path)?;
+        let decode = t.elapsed().as_secs_f64();
+        let label =
+            format!("{} ({}, {} Hz, {:.1} s)", path.display(), audio.encoding, audio.sample_rate, audio.duration());
+        println!("decode   {:8.1} ms  {:10.0} s of audio per second", decode * 1e3, audio.duration() / decode);
+        (label, ug_audio::to_16k(&audio)?)
+    } else {
+        let voice = ug_data::synth::speech::Voice::new(200.0, ug_data::Style::Neutral);
+        (
+            "60 s of procedural speech (no file given or found)".to_string(),
+            ug_data::synth::speech::procedural_speech(60.0, voice, 1),
+        )
+    };
+    let seconds = samples.len() as f64 / 16_000.0;
+    println!("audio    {label}");
+    println!("machine  {} logical cores, single-threaded timings", cores());
+    let fbank = Fbank96::new();
+    let t = seconds_of(|| drop(std::hint::black_box(fbank.compute(&samples))));
+    println!("fbank96  {:8.1} ms  {:10.0} s of audio per second", t * 1e3, seconds / t);
+    let t = seconds_of(|| drop(std::hint::black_box(onset::onset_times(&samples, 16_000.0))));
+    println!("onsets   {:8.1} ms  {:10.0} s of audio per second", t * 1e3, seconds / t);
+    let up: Vec<f32> = resample(&samples, 16_000, 48_000)?;
+    let t = seconds_of(|| drop(std::hint::black_box(resample(&up, 48_000, 16_000))));
+    println!("48k→16k  {:8.1} ms  {:10.0} s of audio per second", t * 1e3, seconds / t);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
+    use ug_data::synth::{SpeechSource, SynthOptions, synth_corpus};
+    let dir = tempfile::tempdir()?;
+    let profiles = vec![ctx.profiles.resolve("zeggs")?, ctx.profiles.resolve("trinity")?];
+    let synth = SynthOptions {
+        profiles: profiles.clone(),
+        minutes,
+        out: dir.path().join("synth"),
+        seed: 7,
+        speech: SpeechSource::Procedural,
+        take_seconds: (20.0, 40.0),
+    };
+    let t = Instant::now();
+    synth_corpus(&synth, &Silent)?;
+    let synth_s = t.elapsed().as_secs_f64();
+    println!("machine  {} logical cores, {} rayon threads", cores(), rayon::current_num_threads());
+    println!("synth    {:.1} min per profile × 2 in {synth_s:.2} s", minutes);
+    let options = PrepareOptions {
+        sources: profiles.iter().map(|p| (p.clone(), synth.out.join(&p.name))).collect(),
+        out: dir.path().join("corpus"),
+        unknown_style: UnknownStyle::Skip,
+    };
+    for pass in ["cold", "cached"] {
+        let report = ug_data::prepare(&options, &Silent)?;
+        let data_s: f64 = report.index.takes.iter().map(|t| t.duration_s).sum();
+        println!(
+            "prepare  {pass:<6} {:3} takes, {:6.1} s of data in {:6.2} s: {:7.1} s of data per second",
+            report.index.takes.len(),
+            data_s,
+            report.seconds,
+            data_s / report.seconds
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Median wall time of `repeat` runs of `f`.

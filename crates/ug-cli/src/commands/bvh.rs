@@ -381,15 +381,27 @@ fn retarget(args: &RetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         (m, profile)
     } else {
         let profile = ctx.profiles.resolve(&args.to)?;
-        let missing = profile.missing_joints(source_file.motion.skeleton());
-        anyhow::ensure!(
-            missing.is_empty(),
-            "profile '{}' carries no rest skeleton and {} lacks its joints {}; pass a BVH file of the target skeleton to --to",
-            profile.name,
-            args.input.display(),
-            abbreviate(&missing, 5)
-        );
-        let (m, _) = prepare(&source_file.motion, &profile, true)?;
+        let skeleton_source = source_file.motion.skeleton();
+        let m = if profile.missing_joints(skeleton_source).is_empty() {
+            // The input has the profile's joints: the target is the input's own body.
+            prepare(&source_file.motion, &profile, true)?.0
+        } else if let Some(rest) = profile.rest_skeleton() {
+            let order = profile.rest.as_ref().map_or(ug_motion::RotationOrder::Zyx, |r| r.rotation_order);
+            Motion::new(
+                rest,
+                vec![order; profile.joints.len()],
+                source.frame_time(),
+                Vec::new(),
+                vec![None; profile.joints.len()],
+            )?
+        } else {
+            anyhow::bail!(
+                "profile '{}' has no [rest] skeleton and {} lacks its joints {}; pass a BVH file of the target skeleton to --to",
+                profile.name,
+                args.input.display(),
+                abbreviate(&profile.missing_joints(skeleton_source), 5)
+            );
+        };
         (m, profile)
     };
     let (h_source, h_target) = (source_profile.height(source.skeleton())?, target_profile.height(target.skeleton())?);

@@ -3,6 +3,7 @@
 
 mod bench;
 mod bvh;
+mod data;
 mod profile;
 
 use std::path::{Path, PathBuf};
@@ -31,8 +32,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let ctx = Context { profiles, quiet: cli.quiet };
     match cli.command {
         Command::Bvh(c) => bvh::run(c, &ctx),
+        Command::Prepare(args) => data::prepare(&args, &ctx),
+        Command::Synth(args) => data::synth(&args, &ctx),
         Command::Profile(c) => profile::run(c, &ctx),
-        Command::Bench(c) => bench::run(c),
+        Command::Bench(c) => bench::run(c, &ctx),
     }
 }
 

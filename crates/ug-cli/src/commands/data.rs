@@ -1,0 +1,119 @@
+//! `unigesture prepare` and `unigesture synth`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use indicatif::ProgressBar;
+use ug_data::prepare::{PrepareOptions, PrepareReport, Progress, UnknownStyle};
+use ug_data::synth::{SpeechSource, SynthOptions};
+use ug_data::{Split, prepare as run_prepare};
+
+use super::Context;
+use crate::cli::{PrepareArgs, SpeechArg, SynthArgs, UnknownStyleArg};
+
+/// A progress bar as the libraries' progress sink.
+pub struct Bar(pub ProgressBar);
+
+impl Progress for Bar {
+    fn start(&self, takes: usize) {
+        self.0.set_length(takes as u64);
+    }
+    fn done(&self, _: &str) {
+        self.0.inc(1);
+    }
+}
+
+pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let mut sources = Vec::new();
+    for spec in &args.skeletons {
+        let (profile, dir) = spec
+            .split_once('=')
+            .with_context(|| format!("--skeleton {spec}: expected PROFILE=DIR, e.g. zeggs=data/zeggs"))?;
+        sources.push((ctx.profiles.resolve(profile)?, PathBuf::from(dir)));
+    }
+    let unknown_style = match args.unknown_style {
+        UnknownStyleArg::Skip => UnknownStyle::Skip,
+        UnknownStyleArg::Neutral => UnknownStyle::Neutral,
+    };
+    let options = PrepareOptions { sources, out: args.out.clone(), unknown_style };
+    let bar = Bar(ctx.progress(0, "preparing"));
+    let report = run_prepare(&options, &bar);
+    bar.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        print_report(&report, &args.out);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn print_report(report: &PrepareReport, out: &std::path::Path) {
+    let index = &report.index;
+    for s in &index.skipped {
+        eprintln!("skipped {}: {}", s.path, s.reason);
+    }
+    println!(
+        "{:<12} {:>6} {:>9} {:>16} {:>9} {:>10}",
+        "skeleton", "takes", "minutes", "train/val/test", "channels", "height cm"
+    );
+    for s in &index.skeletons {
+        let count = |split| index.takes.iter().filter(|t| t.skeleton == s.name && t.split == split).count();
+        let splits = format!("{}/{}/{}", count(Split::Train), count(Split::Val), count(Split::Test));
+        println!(
+            "{:<12} {:>6} {:>9.2} {:>16} {:>9} {:>10.2}",
+            s.name, s.takes, s.minutes, splits, s.channels, s.height_cm
+        );
+    }
+    let minutes: f64 = index.skeletons.iter().map(|s| s.minutes).sum();
+    println!("skipped      {:>6}", index.skipped.len());
+    println!(
+        "wrote {} ({} takes computed, {} reused from cache) in {:.1} s: {:.1} s of data per second",
+        out.display(),
+        report.computed,
+        report.cached,
+        report.seconds,
+        minutes * 60.0 / report.seconds.max(1e-9)
+    );
+}
+
+fn parse_range(s: &str) -> anyhow::Result<(f64, f64)> {
+    let (lo, hi) = s.split_once("..").with_context(|| format!("--take-seconds {s}: expected MIN..MAX, e.g. 15..40"))?;
+    let (lo, hi): (f64, f64) = (lo.trim().parse()?, hi.trim().parse()?);
+    anyhow::ensure!(lo > 0.5 && hi >= lo, "--take-seconds {s}: need 0.5 < MIN ≤ MAX");
+    Ok((lo, hi))
+}
+
+pub fn synth(args: &SynthArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.minutes > 0.0 && args.minutes.is_finite(), "--minutes must be positive");
+    let profiles = args.profiles.iter().map(|p| ctx.profiles.resolve(p)).collect::<Result<Vec<_>, _>>()?;
+    let speech = match args.speech {
+        SpeechArg::Auto => SpeechSource::Auto,
+        SpeechArg::Procedural => SpeechSource::Procedural,
+        SpeechArg::Espeak => SpeechSource::Espeak,
+    };
+    let options = SynthOptions {
+        profiles,
+        minutes: args.minutes,
+        out: args.out.clone(),
+        seed: args.seed,
+        speech,
+        take_seconds: parse_range(&args.take_seconds)?,
+    };
+    let bar = Bar(ctx.progress(0, "generating"));
+    let manifest = ug_data::synth::synth_corpus(&options, &bar);
+    bar.0.finish_and_clear();
+    let manifest = manifest?;
+    if !ctx.quiet {
+        for p in &options.profiles {
+            let takes: Vec<_> = manifest.takes.iter().filter(|t| t.profile == p.name).collect();
+            let seconds: f64 = takes.iter().map(|t| t.seconds).sum();
+            println!("{:<12} {:>4} takes, {:>7.2} min", p.name, takes.len(), seconds / 60.0);
+        }
+        let source = manifest
+            .takes
+            .first()
+            .map_or("procedural", |t| if t.speech == SpeechSource::Espeak { "espeak-ng" } else { "procedural" });
+        println!("wrote {} ({source} speech, seed {})", args.out.display(), args.seed);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,206 @@
+//! The gesture rules of the synthetic corpus: the "true" motion for a given audio and style.
+//!
+//! Everything is a deterministic function of the 16 kHz audio, the style, the skeleton (a
+//! profile's rest skeleton in the unified T-pose) and a seed (which only sets phases and the arm
+//! alternation). At 30 fps, with t = frame / 30:
+//!
+//! 1. **Energy** e(t): RMS of the audio over ±25 ms around t, divided by the take's 95th
+//!    percentile of that RMS and clipped to [0, 1.5].
+//! 2. **Beats**: the audio's onsets (the librosa-style detector of `ug_audio::onset`). Each onset
+//!    at t_b with e(t_b) ≥ 0.2 starts a stroke of strength e(t_b) and duration D (per style):
+//!    the pulse sin²(π(t − t_b)/D) for t_b ≤ t < t_b + D. Strokes go to the right arm, the left
+//!    arm, or both (when e(t_b) > 1 and the style's amplitude is at least 1), in an order drawn
+//!    from the seed. An arm's activation a(t) is the sum of its pulses, clipped to 1.5.
+//! 3. **Arms** (local rotations of the upper arm and forearm, T-pose convention): the upper arm
+//!    hangs 70° below horizontal and a stroke lifts it by 25·A·a degrees and swings it forward by
+//!    40·A·a; the elbow bends forward by 20 + 50·A·a degrees; the wrist turns by 10·A·a.
+//! 4. **Idle**: each spine joint sways sideways by 0.3·S·sin(2π f t + φ) and twists by
+//!    0.5·S·sin(2π 0.7 f t + φ′); the first spine joint breathes, Rx(1°·sin(2π 0.25 t)); the head
+//!    nods by 6·A times the mean of both arms' activation; sad and old bend the spine (and the
+//!    head) forward.
+//! 5. **Root**: it stays over the origin at its rest height, bobbing 0.5 cm at the breathing
+//!    rate and swaying 0.5·S cm sideways; legs keep their rest pose.
+//!
+//! | style | A (amplitude) | D (s) | S (sway, °) | f (Hz) | bend (°) |
+//! |---|---|---|---|---|---|
+//! | Happy | 1.2 | 0.25 | 3.0 | 0.35 | 0 |
+//! | Sad | 0.45 | 0.55 | 1.0 | 0.15 | 8 |
+//! | Neutral | 1.0 | 0.32 | 1.5 | 0.25 | 0 |
+//! | Old | 0.4 | 0.6 | 1.5 | 0.12 | 10 |
+//! | Angry | 1.5 | 0.18 | 2.0 | 0.3 | 0 |
+//! | Relaxed | 0.8 | 0.45 | 2.5 | 0.2 | 0 |
+//! | Still | 0.1 | 0.4 | 0.3 | 0.2 | 0 |
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use ug_motion::{Axis, Motion, Profile, ProfileError, Quat, RotationOrder, Skeleton, Vec3};
+
+use crate::styles::Style;
+
+/// Motion frames per second of synthetic takes.
+pub const FPS: f64 = 30.0;
+
+/// The per-style constants of the rules.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StyleParams {
+    /// Stroke amplitude A.
+    pub amplitude: f64,
+    /// Stroke duration D in seconds.
+    pub stroke_s: f64,
+    /// Idle sway S in degrees.
+    pub sway: f64,
+    /// Idle frequency f in Hz.
+    pub idle_hz: f64,
+    /// Forward bend of spine and head in degrees.
+    pub bend: f64,
+}
+
+impl StyleParams {
+    /// The constants of a style (the table in the module documentation).
+    pub fn of(style: Style) -> StyleParams {
+        let p = |amplitude, stroke_s, sway, idle_hz, bend| StyleParams { amplitude, stroke_s, sway, idle_hz, bend };
+        match style {
+            Style::Happy => p(1.2, 0.25, 3.0, 0.35, 0.0),
+            Style::Sad => p(0.45, 0.55, 1.0, 0.15, 8.0),
+            Style::Neutral => p(1.0, 0.32, 1.5, 0.25, 0.0),
+            Style::Old => p(0.4, 0.6, 1.5, 0.12, 10.0),
+            Style::Angry => p(1.5, 0.18, 2.0, 0.3, 0.0),
+            Style::Relaxed => p(0.8, 0.45, 2.5, 0.2, 0.0),
+            Style::Still => p(0.1, 0.4, 0.3, 0.2, 0.0),
+        }
+    }
+}
+
+/// The joints the rules drive, found from the profile's end effectors.
+struct Rig {
+    spine: Vec<usize>,
+    head: usize,
+    arms: [[usize; 3]; 2],
+}
+
+fn rig(skeleton: &Skeleton, profile: &Profile) -> Result<Rig, ProfileError> {
+    let [_, _, head, left_hand, right_hand] = profile.end_effector_indices(skeleton)?;
+    let mut spine = Vec::new();
+    let mut j = skeleton.parent(head);
+    while let Some(p) = j {
+        if p == 0 {
+            break;
+        }
+        spine.push(p);
+        j = skeleton.parent(p);
+    }
+    spine.reverse();
+    let arm = |hand: usize| {
+        let fore = skeleton.parent(hand).unwrap_or(hand);
+        let upper = skeleton.parent(fore).unwrap_or(fore);
+        [upper, fore, hand]
+    };
+    Ok(Rig { spine, head, arms: [arm(left_hand), arm(right_hand)] })
+}
+
+/// RMS energy per motion frame, normalised by its 95th percentile and clipped to [0, 1.5].
+pub fn energy_envelope(audio: &[f32], frames: usize) -> Vec<f64> {
+    let half = 400; // 25 ms at 16 kHz
+    let rms: Vec<f64> = (0..frames)
+        .map(|f| {
+            let centre = (f as f64 / FPS * 16_000.0) as usize;
+            let (lo, hi) = (centre.saturating_sub(half), (centre + half).min(audio.len()));
+            if hi <= lo {
+                return 0.0;
+            }
+            (audio[lo..hi].iter().map(|x| f64::from(*x).powi(2)).sum::<f64>() / (hi - lo) as f64).sqrt()
+        })
+        .collect();
+    let mut sorted = rms.clone();
+    sorted.sort_by(f64::total_cmp);
+    let p95 = sorted.get(sorted.len() * 95 / 100).copied().unwrap_or(0.0).max(1e-6);
+    rms.iter().map(|r| (r / p95).min(1.5)).collect()
+}
+
+/// Per-arm activation (left, right) per frame from the audio's beats.
+fn arm_activation(audio: &[f32], energy: &[f64], params: &StyleParams, rng: &mut ChaCha8Rng) -> [Vec<f64>; 2] {
+    let frames = energy.len();
+    let mut act = [vec![0.0; frames], vec![0.0; frames]];
+    let mut side = rng.random_range(0..2usize);
+    for t_b in ug_audio::onset::onset_times(audio, 16_000.0) {
+        let f_b = (t_b * FPS).round() as usize;
+        let Some(&strength) = energy.get(f_b) else { continue };
+        if strength < 0.2 {
+            continue;
+        }
+        let both = strength > 1.0 && params.amplitude >= 1.0;
+        if rng.random_bool(0.35) {
+            side = 1 - side;
+        }
+        let span = (params.stroke_s * FPS).ceil() as usize;
+        for f in f_b..(f_b + span).min(frames) {
+            let tau = (f as f64 / FPS - t_b) / params.stroke_s;
+            if !(0.0..1.0).contains(&tau) {
+                continue;
+            }
+            let pulse = strength * (std::f64::consts::PI * tau).sin().powi(2);
+            for (arm, a) in act.iter_mut().enumerate() {
+                if both || arm == side {
+                    a[f] = (a[f] + pulse).min(1.5);
+                }
+            }
+        }
+        side = 1 - side;
+    }
+    act
+}
+
+/// The synthetic gesture for 16 kHz `audio` on `skeleton` (a rest skeleton of `profile`):
+/// ⌊duration · 30⌋ frames at 30 fps, written with Euler order `order`.
+pub fn gesture_for_audio(
+    audio: &[f32],
+    style: Style,
+    skeleton: &Skeleton,
+    profile: &Profile,
+    order: RotationOrder,
+    seed: u64,
+) -> Result<Motion, ProfileError> {
+    let params = StyleParams::of(style);
+    let rig = rig(skeleton, profile)?;
+    let frames = (audio.len() as f64 / 16_000.0 * FPS).floor() as usize;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let phases: Vec<(f64, f64)> =
+        rig.spine.iter().map(|_| (rng.random::<f64>() * 6.3, rng.random::<f64>() * 6.3)).collect();
+    let sway_phase = rng.random::<f64>() * 6.3;
+    let energy = energy_envelope(audio, frames);
+    let act = arm_activation(audio, &energy, &params, &mut rng);
+    let n = skeleton.len();
+    let hip = skeleton.joint(0).offset;
+    let mut rotations = Vec::with_capacity(frames * n);
+    let mut root = Vec::with_capacity(frames);
+    let tau = std::f64::consts::TAU;
+    for (f, (left, right)) in act[0].iter().zip(&act[1]).enumerate() {
+        let t = f as f64 / FPS;
+        let mut pose = vec![Quat::identity(); n];
+        let bend_per_joint = params.bend / rig.spine.len().max(1) as f64;
+        for (k, &j) in rig.spine.iter().enumerate() {
+            let (p1, p2) = phases[k];
+            let side = 0.3 * params.sway * (tau * params.idle_hz * t + p1).sin();
+            let twist = 0.5 * params.sway * (tau * 0.7 * params.idle_hz * t + p2).sin();
+            let breathe = if k == 0 { (tau * 0.25 * t).sin() } else { 0.0 };
+            pose[j] = Axis::Y.rotation(twist) * Axis::Z.rotation(side) * Axis::X.rotation(breathe + bend_per_joint);
+        }
+        let nod = 6.0 * params.amplitude * 0.5 * (left + right);
+        pose[rig.head] = Axis::X.rotation(params.bend + nod);
+        for (arm, sign, activation) in [(0usize, -1.0, left), (1, 1.0, right)] {
+            let a = params.amplitude * activation;
+            let [upper, fore, hand] = rig.arms[arm];
+            pose[upper] = Axis::X.rotation(-40.0 * a) * Axis::Z.rotation(sign * (70.0 - 25.0 * a));
+            pose[fore] = Axis::Y.rotation(sign * (20.0 + 50.0 * a));
+            pose[hand] = Axis::Z.rotation(sign * 10.0 * a);
+        }
+        rotations.extend(pose);
+        let bob = 0.5 * (tau * 0.25 * t).cos();
+        let sway = 0.5 * params.sway * (tau * params.idle_hz * t + sway_phase).sin();
+        root.push(Vec3::new(sway, hip.y + bob, 0.0));
+    }
+    let mut translations = vec![None; n];
+    translations[0] = Some(root);
+    Motion::new(skeleton.clone(), vec![order; n], 1.0 / FPS, rotations, translations)
+        .map_err(|e| ProfileError::Invalid { origin: profile.name.clone(), message: e.to_string() })
+}

@@ -1,0 +1,269 @@
+//! The synthetic corpus and `prepare`: determinism, the known gesture rules, shapes and frame
+//! counts against SPEC.md, caching, and skipped files.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+
+use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
+use ug_data::representation::{channels, positions_from_edges};
+use ug_data::synth::{SpeechSource, SynthOptions, gesture, plan, synth_corpus};
+use ug_data::{Corpus, Split, Style, prepare};
+use ug_motion::{ProfileSet, ReadOptions, read_bvh};
+
+fn profiles() -> Vec<ug_motion::Profile> {
+    let set = ProfileSet::builtin();
+    vec![set.resolve("zeggs").unwrap(), set.resolve("trinity").unwrap()]
+}
+
+fn synth_into(dir: &Path, seed: u64) -> SynthOptions {
+    let options = SynthOptions {
+        profiles: profiles(),
+        minutes: 0.5,
+        out: dir.to_path_buf(),
+        seed,
+        speech: SpeechSource::Procedural,
+        take_seconds: (4.0, 8.0),
+    };
+    synth_corpus(&options, &Silent).unwrap();
+    options
+}
+
+/// Every file below `dir` with the SHA-256 of its content.
+fn files(dir: &Path) -> Vec<(String, String)> {
+    use sha2::{Digest, Sha256};
+    let mut out: Vec<(String, String)> = walkdir::WalkDir::new(dir)
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_file())
+        .map(|e| {
+            let hash = Sha256::digest(std::fs::read(e.path()).unwrap()).iter().map(|b| format!("{b:02x}")).collect();
+            (e.path().strip_prefix(dir).unwrap().display().to_string(), hash)
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn synth_is_deterministic_and_its_gesture_is_the_rule() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let options = synth_into(a.path(), 11);
+    synth_into(b.path(), 11);
+    assert_eq!(files(a.path()), files(b.path()), "same seed, same bytes");
+    let takes = plan(&options);
+    assert!(takes.iter().filter(|t| t.profile == "zeggs").map(|t| t.seconds).sum::<f64>() > 29.0);
+    for take in &takes {
+        let profile = options.profiles.iter().find(|p| p.name == take.profile).unwrap();
+        // Style labels round-trip through the profile's file-name rule.
+        let label = profile.style.label(&take.name).unwrap();
+        assert_eq!(Style::from_label(&label), Some(take.style), "{}", take.name);
+        // The written BVH is the rule applied to the written WAV.
+        let dir = a.path().join(&take.profile);
+        let audio = ug_audio::read_wav(dir.join(format!("{}.wav", take.name))).unwrap().samples;
+        let written = read_bvh(dir.join(format!("{}.bvh", take.name)), &ReadOptions::default()).unwrap().motion;
+        let rest = profile.rest_skeleton().unwrap();
+        let order = profile.rest.as_ref().unwrap().rotation_order;
+        let truth = gesture::gesture_for_audio(&audio, take.style, &rest, profile, order, take.seed).unwrap();
+        assert_eq!(written.frames(), truth.frames());
+        let (fw, ft) = (written.fk(), truth.fk());
+        for f in (0..truth.frames()).step_by(7) {
+            for j in 0..truth.joints() {
+                assert!((fw.position(f, j) - ft.position(f, j)).norm() < 1e-3, "{} frame {f} joint {j}", take.name);
+            }
+        }
+    }
+    assert_ne!(files(a.path()), files(synth_into(tempfile::tempdir().unwrap().path(), 12).out.as_path()));
+}
+
+/// Mean speed of both hands (cm per frame) of a motion.
+fn hand_speed(m: &ug_motion::Motion, profile: &ug_motion::Profile) -> f64 {
+    let [_, _, _, l, r] = profile.end_effector_indices(m.skeleton()).unwrap();
+    let fk = m.fk();
+    let mut total = 0.0;
+    for f in 1..m.frames() {
+        total +=
+            (fk.position(f, l) - fk.position(f - 1, l)).norm() + (fk.position(f, r) - fk.position(f - 1, r)).norm();
+    }
+    total / (m.frames() - 1) as f64
+}
+
+#[test]
+fn styles_shape_the_gesture_as_documented() {
+    let p = &profiles()[0];
+    let rest = p.rest_skeleton().unwrap();
+    let voice = ug_data::synth::speech::Voice::new(200.0, Style::Neutral);
+    let audio = ug_data::synth::speech::procedural_speech(12.0, voice, 5);
+    let speed = |style| {
+        let m = gesture::gesture_for_audio(&audio, style, &rest, p, ug_motion::RotationOrder::Zyx, 1).unwrap();
+        hand_speed(&m, p)
+    };
+    let (angry, neutral, sad, still) =
+        (speed(Style::Angry), speed(Style::Neutral), speed(Style::Sad), speed(Style::Still));
+    assert!(
+        angry > neutral && neutral > sad && sad > still,
+        "angry {angry}, neutral {neutral}, sad {sad}, still {still}"
+    );
+    // Silence gives no strokes: the hands only follow the slow idle sway.
+    let quiet =
+        gesture::gesture_for_audio(&vec![0.0; 16_000 * 4], Style::Angry, &rest, p, ug_motion::RotationOrder::Zyx, 1)
+            .unwrap();
+    assert!(hand_speed(&quiet, p) < 0.2 * angry, "silence {}", hand_speed(&quiet, p));
+}
+
+fn prepare_dirs(synth: &Path, out: &Path, unknown: UnknownStyle) -> ug_data::PrepareReport {
+    let sources = profiles().into_iter().map(|p| (p.clone(), synth.join(&p.name))).collect();
+    prepare(&PrepareOptions { sources, out: out.to_path_buf(), unknown_style: unknown }, &Silent).unwrap()
+}
+
+#[test]
+fn prepare_gives_spec_shapes_and_aligned_audio() {
+    let root = tempfile::tempdir().unwrap();
+    let synth = root.path().join("synth");
+    synth_into(&synth, 3);
+    let out = root.path().join("corpus");
+    let report = prepare_dirs(&synth, &out, UnknownStyle::Skip);
+    assert!(report.index.skipped.is_empty(), "{:?}", report.index.skipped);
+    let corpus = Corpus::open(&out).unwrap();
+    let by_name = |n: &str| corpus.skeleton(n).unwrap();
+    assert_eq!((by_name("trinity").channels, by_name("zeggs").channels), (103, 107));
+    assert_eq!((by_name("trinity").edges, by_name("zeggs").edges), (25, 26));
+    for take in &corpus.index.takes {
+        let data = corpus.load_take(take).unwrap();
+        let s = by_name(&take.skeleton);
+        assert_eq!(data.channels, s.channels);
+        assert_eq!(data.frames(), take.frames);
+        assert_eq!(take.frames % 4, 0);
+        assert_eq!(data.contact.len(), take.frames * 27);
+        assert_eq!(data.audio.len(), take.frames * 16_000 / 30);
+        assert_eq!(take.feature_frames, ug_audio::fbank::frame_count(data.audio.len()));
+        assert_eq!(data.fbank96.len(), take.feature_frames * 96);
+        // Audio, features and motion cover the same time to within one motion frame.
+        let wav = ug_audio::read_wav(&take.wav).unwrap();
+        assert!((wav.duration() - take.duration_s).abs() < 4.0 / 30.0 + 1e-9, "{}", take.name);
+        assert!((data.audio.len() as f64 / 16_000.0 - take.duration_s).abs() < 1.0 / 30.0);
+        assert!(
+            ((take.feature_frames as f64 - 1.0) * 0.02 + 0.025 - take.duration_s).abs() < 1.0 / 30.0,
+            "{}",
+            take.name
+        );
+        // The stored audio is the WAV's first samples.
+        assert!(data.audio.iter().zip(&wav.samples).all(|(a, b)| (a - b).abs() < 1e-6));
+        // The representation reproduces the BVH's joint positions (SPEC §2.6 FK).
+        let profile = &s.profile;
+        let bvh = read_bvh(&take.bvh, &ReadOptions::default()).unwrap().motion;
+        let kept = ug_motion::ops::apply_profile(&bvh, profile).unwrap();
+        let (unified, _) = ug_motion::ops::unify(&kept, profile).unwrap();
+        let fk = unified.fk();
+        let rest = ug_motion::Skeleton::new(
+            profile
+                .joints
+                .iter()
+                .enumerate()
+                .map(|(i, n)| {
+                    let o = &data.offsets[3 * i..3 * i + 3];
+                    ug_motion::Joint::new(
+                        n.clone(),
+                        usize::try_from(s.parents[i]).ok(),
+                        ug_motion::Vec3::new(f64::from(o[0]), f64::from(o[1]), f64::from(o[2])),
+                    )
+                })
+                .collect(),
+        )
+        .unwrap();
+        for f in [0, take.frames / 2, take.frames - 1] {
+            let p = positions_from_edges(&data.motion[f * s.channels..(f + 1) * s.channels], &rest);
+            for (j, pj) in p.iter().enumerate() {
+                assert!((pj - fk.position(f, j)).norm() < 1e-3, "{} frame {f} joint {j}", take.name);
+            }
+        }
+    }
+    let stats = corpus.load_stats(by_name("zeggs")).unwrap();
+    assert_eq!((stats.mean.len(), stats.std.len()), (107, 107));
+    // Quaternion w components of a body that hardly turns have means near 1.
+    assert!(stats.mean[0] > 0.9, "{}", stats.mean[0]);
+    let zeggs_takes: Vec<_> = corpus.index.takes.iter().filter(|t| t.skeleton == "zeggs").collect();
+    assert!(zeggs_takes.iter().any(|t| t.split == Split::Train));
+    assert_eq!(channels(27), 107);
+}
+
+#[test]
+fn prepare_is_incremental_and_reproducible() {
+    let root = tempfile::tempdir().unwrap();
+    let synth = root.path().join("synth");
+    synth_into(&synth, 4);
+    let out = root.path().join("corpus");
+    let first = prepare_dirs(&synth, &out, UnknownStyle::Skip);
+    let before = files(&out);
+    let again = prepare_dirs(&synth, &out, UnknownStyle::Skip);
+    assert_eq!((again.computed, again.cached), (0, first.computed));
+    assert_eq!(files(&out), before, "a re-run writes the same bytes");
+    // Changing one file recomputes only that take; its old shard is removed.
+    let take = &first.index.takes[0];
+    let mut text = std::fs::read_to_string(&take.bvh).unwrap();
+    text = text.replacen("Frame Time: 0.03333333", "Frame Time: 0.03333334", 1);
+    std::fs::write(&take.bvh, text).unwrap();
+    let third = prepare_dirs(&synth, &out, UnknownStyle::Skip);
+    assert_eq!((third.computed, third.cached), (1, first.computed - 1));
+    assert!(!out.join(&take.shard).exists());
+    assert_eq!(std::fs::read_dir(out.join("shards")).unwrap().count(), first.index.takes.len());
+    // A fresh corpus folder from the same inputs is identical to the incremental one.
+    let fresh = root.path().join("fresh");
+    prepare_dirs(&synth, &fresh, UnknownStyle::Skip);
+    assert_eq!(files(&fresh), files(&out));
+}
+
+#[test]
+fn broken_and_unpaired_files_are_skipped_with_reasons() {
+    let root = tempfile::tempdir().unwrap();
+    let synth = root.path().join("synth");
+    synth_into(&synth, 5);
+    let z = synth.join("zeggs");
+    std::fs::write(z.join("900_Happy_broken.bvh"), "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    std::fs::copy(z.join("000_Happy_synth.wav"), z.join("900_Happy_broken.wav")).unwrap();
+    std::fs::copy(z.join("000_Happy_synth.wav"), z.join("901_Sad_lonely.wav")).unwrap();
+    std::fs::write(z.join("902_Sad_noaudio.bvh"), std::fs::read(z.join("001_Sad_synth.bvh")).unwrap()).unwrap();
+    std::fs::copy(z.join("001_Sad_synth.bvh"), z.join("903_Speech_talk.bvh")).unwrap();
+    std::fs::copy(z.join("001_Sad_synth.wav"), z.join("903_Speech_talk.wav")).unwrap();
+    std::fs::write(z.join("904_Old_badwav.wav"), b"not audio at all").unwrap();
+    std::fs::copy(z.join("001_Sad_synth.bvh"), z.join("904_Old_badwav.bvh")).unwrap();
+    let report = prepare_dirs(&synth, &root.path().join("corpus"), UnknownStyle::Skip);
+    let reason = |stem: &str| {
+        report.index.skipped.iter().find(|s| s.path.contains(stem)).map(|s| s.reason.clone()).unwrap_or_default()
+    };
+    assert!(reason("900_Happy_broken").contains("900_Happy_broken.bvh:3:"), "{}", reason("900_Happy_broken"));
+    assert!(reason("901_Sad_lonely").contains("no BVH"));
+    assert!(reason("902_Sad_noaudio").contains("no WAV"));
+    assert!(reason("903_Speech_talk").contains("style 'Speech'"));
+    assert!(reason("904_Old_badwav").contains("not a WAV file"), "{}", reason("904_Old_badwav"));
+    let kept = prepare_dirs(&synth, &root.path().join("corpus2"), UnknownStyle::Neutral);
+    let talk = kept.index.takes.iter().find(|t| t.name == "903_Speech_talk").unwrap();
+    assert_eq!((talk.style_label.as_str(), talk.style), ("Speech", Style::Neutral.index()));
+}
+
+#[test]
+fn espeak_speech_when_installed() {
+    if !ug_data::synth::speech::espeak_available() {
+        eprintln!("skipping: espeak-ng is not installed (Debian: apt-get install espeak-ng)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let options = SynthOptions {
+        profiles: profiles(),
+        minutes: 0.1,
+        out: dir.path().to_path_buf(),
+        seed: 2,
+        speech: SpeechSource::Espeak,
+        take_seconds: (5.0, 6.0),
+    };
+    let manifest = synth_corpus(&options, &Silent).unwrap();
+    assert!(manifest.takes.iter().all(|t| t.speech == SpeechSource::Espeak));
+    let take = &manifest.takes[0];
+    let audio = ug_audio::read_wav(dir.path().join(&take.profile).join(format!("{}.wav", take.name))).unwrap();
+    assert!((audio.duration() - take.seconds).abs() < 1e-3);
+    let f = ug_audio::Fbank96::new().compute(&audio.samples);
+    let voiced = (0..f.frames).filter(|&k| f.frame(k)[95] == 1.0).count();
+    assert!(voiced > f.frames / 10, "espeak speech is voiced: {voiced} of {} frames", f.frames);
+    // And it prepares like any other take.
+    let report = prepare_dirs(dir.path(), &dir.path().join("corpus"), UnknownStyle::Skip);
+    assert_eq!(report.index.takes.len(), manifest.takes.len());
+}
