@@ -1,0 +1,17 @@
+//! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
+//! the skeleton-aware retargeting network and tensor forward kinematics.
+
+pub mod fk;
+pub mod retarget;
+
+pub use burn;
+
+/// The device everything runs on: burn's Flex CPU backend, or CUDA device 0 with the `cuda`
+/// feature when `UNIGESTURE_DEVICE=cuda` is set.
+pub fn default_device() -> burn::tensor::Device {
+    #[cfg(feature = "cuda")]
+    if std::env::var("UNIGESTURE_DEVICE").is_ok_and(|v| v == "cuda") {
+        return burn::tensor::Device::cuda(0);
+    }
+    burn::tensor::Device::flex()
+}

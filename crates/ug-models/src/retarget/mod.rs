@@ -1,0 +1,194 @@
+//! The skeleton-aware retargeting network (SPEC §4): per skeleton a static encoder, a dynamic
+//! encoder and a decoder around a shared primal latent (7 nodes × c channels at a quarter of the
+//! motion rate), plus a discriminator for training.
+
+pub mod graph;
+pub mod layers;
+pub mod nets;
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use ug_motion::{Joint, Profile, Skeleton, Vec3};
+
+pub use graph::{GlobalRule, GraphError, SkeletonGraph, build_graph};
+pub use nets::{Decoder, Discriminator, Encoder, SkeletonNets, StaticEncoder, Statics};
+
+/// Sizes of the retargeting networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RetargetConfig {
+    /// Name of the preset this came from.
+    pub preset: String,
+    /// Channels per node of the motion path: input (4, a quaternion), level 0, level 1 (the latent).
+    pub motion_channels: [usize; 3],
+    /// Channels per node of the static encoder: input (3, an offset), level 0, level 1.
+    pub static_channels: [usize; 3],
+    /// Channels per node of the discriminator: input (3, a position), level 0, level 1.
+    pub disc_channels: [usize; 3],
+    /// Temporal kernel of the skeletal convolutions (odd).
+    pub kernel: usize,
+    /// Neighbourhood radius in edges.
+    pub neighbour_distance: usize,
+    /// Whether the global node neighbours itself.
+    pub global_rule: GlobalRule,
+}
+
+impl RetargetConfig {
+    /// The paper's channel plan: 4 → 8 → 16 per node, kernel 15, distance 2 (latent 7 × 16).
+    pub fn paper() -> RetargetConfig {
+        RetargetConfig {
+            preset: "paper".into(),
+            motion_channels: [4, 8, 16],
+            static_channels: [3, 6, 12],
+            disc_channels: [3, 6, 12],
+            kernel: 15,
+            neighbour_distance: 2,
+            global_rule: GlobalRule::Paper,
+        }
+    }
+
+    /// A small model for tests: 4 → 4 → 8 per node, kernel 5 (latent 7 × 8).
+    pub fn tiny() -> RetargetConfig {
+        RetargetConfig {
+            preset: "tiny".into(),
+            motion_channels: [4, 4, 8],
+            static_channels: [3, 4, 8],
+            disc_channels: [3, 4, 8],
+            kernel: 5,
+            neighbour_distance: 2,
+            global_rule: GlobalRule::Paper,
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str) -> Option<RetargetConfig> {
+        match name {
+            "paper" => Some(RetargetConfig::paper()),
+            "tiny" => Some(RetargetConfig::tiny()),
+            _ => None,
+        }
+    }
+
+    /// Latent channels: 7 primal nodes × level-1 channels.
+    pub fn latent_channels(&self) -> usize {
+        7 * self.motion_channels[2]
+    }
+
+    /// Checks the values make a network.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.kernel % 2 == 0 || self.kernel < 3 {
+            return Err(format!("kernel must be odd and at least 3, not {}", self.kernel));
+        }
+        if self.motion_channels[0] != 4 || self.static_channels[0] != 3 || self.disc_channels[0] != 3 {
+            return Err("input channels are fixed: motion 4 (a quaternion), static 3 and discriminator 3".into());
+        }
+        if self.motion_channels.iter().chain(&self.static_channels).chain(&self.disc_channels).any(|&c| c == 0) {
+            return Err("channel counts must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// What the networks need to know about one skeleton: its profile, rest offsets and height.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkeletonSpec {
+    /// The profile's name.
+    pub name: String,
+    /// The profile.
+    pub profile: Profile,
+    /// Parent of each joint (−1 for the root).
+    pub parents: Vec<i64>,
+    /// Unified rest offsets (cm).
+    pub offsets: Vec<[f64; 3]>,
+    /// Skeleton height h (cm).
+    pub height: f64,
+}
+
+impl SkeletonSpec {
+    /// The skeleton (joints named as the profile names them).
+    pub fn skeleton(&self) -> Result<Skeleton, String> {
+        let joints = self
+            .profile
+            .joints
+            .iter()
+            .zip(&self.parents)
+            .zip(&self.offsets)
+            .map(|((name, &p), o)| Joint::new(name.clone(), usize::try_from(p).ok(), Vec3::from(*o)))
+            .collect();
+        Skeleton::new(joints).map_err(|e| format!("skeleton '{}': {e}", self.name))
+    }
+
+    /// Channels of the per-edge representation.
+    pub fn channels(&self) -> usize {
+        4 * (self.parents.len() - 1) + 3
+    }
+
+    /// The graph of this skeleton.
+    pub fn graph(&self, config: &RetargetConfig) -> Result<SkeletonGraph, String> {
+        let skeleton = self.skeleton()?;
+        build_graph(&skeleton, &self.profile, config.neighbour_distance, config.global_rule)
+            .map_err(|e| format!("skeleton '{}': {e}", self.name))
+    }
+
+    /// End-effector joint indices (left foot, right foot, head, left hand, right hand).
+    pub fn end_effectors(&self) -> Result<[usize; 5], String> {
+        let s = self.skeleton()?;
+        self.profile.end_effector_indices(&s).map_err(|e| e.to_string())
+    }
+
+    /// The static encoder's input for these offsets: joint 1…J−1 then the root (edge-aligned,
+    /// the paper's pairing), flattened, as a `(1, 3·J)` tensor.
+    pub fn static_input(offsets: &[[f64; 3]], device: &Device) -> Tensor<2> {
+        let j = offsets.len();
+        let ordered: Vec<f32> = offsets[1..].iter().chain(&offsets[..1]).flat_map(|o| o.map(|x| x as f32)).collect();
+        Tensor::from_data(TensorData::new(ordered, [1, 3 * j]), device)
+    }
+}
+
+/// The generator of all skeletons.
+#[derive(Module, Debug)]
+pub struct RetargetModel {
+    /// One per skeleton, in the order of the specs.
+    pub skeletons: Vec<SkeletonNets>,
+}
+
+/// The discriminators of all skeletons.
+#[derive(Module, Debug)]
+pub struct Discriminators {
+    /// One per skeleton.
+    pub skeletons: Vec<Discriminator>,
+}
+
+impl RetargetModel {
+    /// Builds the generator with weights from `seed`.
+    pub fn new(config: &RetargetConfig, specs: &[SkeletonSpec], seed: u64, device: &Device) -> Result<RetargetModel, String> {
+        config.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut skeletons = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let g = spec.graph(config)?;
+            skeletons.push(SkeletonNets {
+                statics: StaticEncoder::new(&g, config, &mut rng, device),
+                encoder: Encoder::new(&g, config, &mut rng, device),
+                decoder: Decoder::new(&g, config, spec.channels(), &mut rng, device),
+            });
+        }
+        Ok(RetargetModel { skeletons })
+    }
+}
+
+impl Discriminators {
+    /// Builds the discriminators with weights from `seed`.
+    pub fn new(config: &RetargetConfig, specs: &[SkeletonSpec], seed: u64, device: &Device) -> Result<Discriminators, String> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD15C);
+        let skeletons = specs
+            .iter()
+            .map(|spec| Ok(Discriminator::new(&spec.graph(config)?, config, &mut rng, device)))
+            .collect::<Result<Vec<_>, String>>()?;
+        Ok(Discriminators { skeletons })
+    }
+}
