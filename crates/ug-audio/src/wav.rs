@@ -215,28 +215,18 @@ pub fn decode_wav(bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError> {
     Ok(Audio { samples, sample_rate: format.sample_rate, channels, encoding: format.encoding() })
 }
 
-/// Writes mono samples as 16-bit PCM WAV, atomically (temporary file, then rename). Samples are
-/// clipped to [−1, 1].
-pub fn write_wav_pcm16(path: impl AsRef<Path>, samples: &[f32], sample_rate: u32) -> Result<(), AudioError> {
-    let path = path.as_ref();
-    let io = |source: std::io::Error| AudioError::Io { path: path.into(), source };
-    let hound_err = |e: hound::Error| match e {
-        hound::Error::IoError(source) => AudioError::Io { path: path.into(), source },
-        other => AudioError::Decode { path: path.into(), message: other.to_string() },
-    };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let tmp = tempfile::Builder::new().prefix(".unigesture-").suffix(".tmp").tempfile_in(dir).map_err(io)?;
+/// Encodes mono samples as a 16-bit PCM WAV file in memory (samples clipped to [−1, 1]). Write
+/// it with an atomic writer (`ug_motion::fsutil::write_atomic`).
+pub fn wav_pcm16_bytes(samples: &[f32], sample_rate: u32) -> Vec<u8> {
     let spec =
         hound::WavSpec { channels: 1, sample_rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
-    let mut writer = hound::WavWriter::new(std::io::BufWriter::new(tmp.as_file()), spec).map_err(hound_err)?;
-    for &s in samples {
-        writer.write_sample((s.clamp(-1.0, 1.0) * 32767.0).round() as i16).map_err(hound_err)?;
+    let mut bytes = std::io::Cursor::new(Vec::with_capacity(44 + 2 * samples.len()));
+    // Writing into memory cannot fail for lengths a Vec can hold.
+    if let Ok(mut writer) = hound::WavWriter::new(&mut bytes, spec) {
+        for &s in samples {
+            let _ = writer.write_sample((s.clamp(-1.0, 1.0) * 32767.0).round() as i16);
+        }
+        let _ = writer.finalize();
     }
-    writer.finalize().map_err(hound_err)?;
-    tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    bytes.into_inner()
 }

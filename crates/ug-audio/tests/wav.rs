@@ -185,7 +185,7 @@ fn written_pcm16_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("out.wav");
     let x: Vec<f32> = sine(16_000, 0.2, 300.0, 0.7).iter().map(|&v| v as f32).collect();
-    ug_audio::write_wav_pcm16(&path, &x, 16_000).unwrap();
+    std::fs::write(&path, ug_audio::wav_pcm16_bytes(&x, 16_000)).unwrap();
     let audio = read_wav(&path).unwrap();
     assert_eq!(audio.encoding, "PCM 16-bit");
     assert!(audio.samples.iter().zip(&x).all(|(a, b)| (a - b).abs() < 1e-4));

@@ -39,6 +39,16 @@ pub enum Command {
     Prepare(PrepareArgs),
     /// Generate a synthetic speech–gesture corpus (paired WAV + BVH) with known rules.
     Synth(SynthArgs),
+    /// Train a model stage.
+    #[command(subcommand)]
+    Train(TrainCommand),
+    /// Retarget a BVH file from one trained skeleton to another with a retargeting run.
+    Retarget(RetargetNetArgs),
+    /// Encode a corpus to primal latents with a retargeting run (the input of later stages).
+    Encode(EncodeArgs),
+    /// Measure a retargeting run's error (height-normalised squared joint-position error) and
+    /// the classical baseline's.
+    EvalRetarget(EvalRetargetArgs),
     /// List and show skeleton profiles (the TOML files describing each skeleton standard).
     #[command(subcommand)]
     Profile(ProfileCommand),
@@ -269,6 +279,102 @@ pub enum SpeechArg {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum TrainCommand {
+    /// Train the skeleton-aware retargeting networks of every skeleton in a corpus.
+    Retarget(TrainRetargetArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainRetargetArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS", required_unless_present = "resume")]
+    pub corpus: Option<PathBuf>,
+    /// The run directory (created; it records config, seed, statistics, checkpoints, losses).
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Total steps (default: the preset's; with --resume, extends the run).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Windows per skeleton per step.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Steps between checkpoints.
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue the run from its newest checkpoint with its saved configuration.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RetargetNetArgs {
+    /// The motion to retarget (any skeleton the run was trained on).
+    pub input: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The target skeleton (a profile name the run was trained on).
+    #[arg(long, value_name = "PROFILE")]
+    pub to: String,
+    /// Where to write the result.
+    pub output: PathBuf,
+    /// The input's skeleton (default: the run's profile that matches it).
+    #[arg(long, value_name = "PROFILE")]
+    pub from: Option<String>,
+    /// Output layout: `virtual` writes the decoder's output exactly (SPEC §2.9: a zero-offset
+    /// joint before each child of a branching joint); `skeleton` writes the target's own joints.
+    #[arg(long, value_enum, default_value_t = OutputLayout::Virtual)]
+    pub layout: OutputLayout,
+}
+
+/// See [`RetargetNetArgs::layout`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OutputLayout {
+    /// Exact decoder output with `_virtual` joints.
+    Virtual,
+    /// The profile's joints (a branching joint takes its first branch's rotation).
+    Skeleton,
+}
+
+#[derive(Debug, Args)]
+pub struct EncodeArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Output folder (default: RUN/latents).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalRetargetArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Which takes: test, val, train or all.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
 pub enum ProfileCommand {
     /// List the known profiles and where they come from.
     List,
@@ -294,6 +400,15 @@ pub enum BenchCommand {
         /// A WAV file (default: ../shared/data/zeggs/067_Speech_2_x_1_0.wav, else 60 s of
         /// procedural speech).
         file: Option<PathBuf>,
+    },
+    /// Retargeting training steps per second (paper and tiny presets) and encode throughput.
+    Retarget {
+        /// Steps timed per preset.
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+        /// Windows per skeleton per step for the paper preset (its default is 256).
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
     },
     /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
     Prepare {

@@ -290,3 +290,78 @@ fn synth_then_prepare_from_the_command_line() {
     let no_rest = run(&["synth", "--profile", s(&bare), "--minutes", "0.1", "--out", s(&dir.path().join("x"))]);
     assert!(text(&no_rest).1.contains("has no [rest] skeleton"), "{}", text(&no_rest).1);
 }
+
+#[test]
+fn train_retarget_encode_and_evaluate_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    let out = run(&[
+        "synth",
+        "--profile",
+        "zeggs",
+        "--profile",
+        "trinity",
+        "--minutes",
+        "0.15",
+        "--take-seconds",
+        "4..5",
+        "--speech",
+        "procedural",
+        "--out",
+        s(&synth),
+    ]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let corpus = dir.path().join("corpus");
+    let zeggs = format!("zeggs={}", s(&synth.join("zeggs")));
+    let trinity = format!("trinity={}", s(&synth.join("trinity")));
+    assert!(
+        run(&["-q", "prepare", "--skeleton", &zeggs, "--skeleton", &trinity, "--out", s(&corpus)]).status.success()
+    );
+    let run_dir = dir.path().join("run");
+    let train = [
+        "train",
+        "retarget",
+        "--corpus",
+        s(&corpus),
+        "--run",
+        s(&run_dir),
+        "--preset",
+        "tiny",
+        "--batch",
+        "2",
+        "--checkpoint-every",
+        "5",
+    ];
+    let out = run(&[&train[..], &["--steps", "10"]].concat());
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("10 steps from step 0") && stdout.contains("rec "), "{stdout}");
+    assert!(run_dir.join("losses.png").is_file() && run_dir.join("config.toml").is_file());
+    // Training again into the same folder without --resume is refused; with it, it continues.
+    let again = run(&[&train[..], &["--steps", "12"]].concat());
+    assert!(!again.status.success() && text(&again).1.contains("--resume"));
+    let resumed = run(&["train", "retarget", "--run", s(&run_dir), "--resume", "--steps", "12"]);
+    assert!(text(&resumed).0.contains("2 steps from step 10"), "{}", text(&resumed).0);
+    // Retarget a ZEGGS take to Trinity in both layouts.
+    let take = synth.join("zeggs/000_Happy_synth.bvh");
+    for (layout, joints) in [("virtual", 32), ("skeleton", 26)] {
+        let bvh = dir.path().join(format!("{layout}.bvh"));
+        let out = run(&["retarget", s(&take), "--run", s(&run_dir), "--to", "trinity", s(&bvh), "--layout", layout]);
+        assert!(out.status.success(), "{}", text(&out).1);
+        let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&bvh)]).stdout).unwrap();
+        assert_eq!(v[0]["joints"].as_u64(), Some(joints), "{layout}");
+    }
+    let bad = run(&["retarget", s(&take), "--run", s(&run_dir), "--to", "beat", s(&dir.path().join("x.bvh"))]);
+    assert!(text(&bad).1.contains("not 'beat'"), "{}", text(&bad).1);
+    // Encode the corpus and evaluate.
+    let out = run(&["encode", "--corpus", s(&corpus), "--run", s(&run_dir)]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("latents/latents.json")).unwrap()).unwrap();
+    assert_eq!(index["channels"], 56);
+    assert_eq!(index["upper"], serde_json::json!([16, 48]));
+    let out = run(&["eval-retarget", "--corpus", s(&corpus), "--run", s(&run_dir), "--split", "all", "--json"]);
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 4, "{rows}");
+    assert!(rows[0]["network"].as_f64().unwrap().is_finite());
+}

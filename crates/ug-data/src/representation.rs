@@ -51,3 +51,118 @@ pub fn positions_from_edges(frame: &[f32], skeleton: &Skeleton) -> Vec<Vec3> {
     }
     positions
 }
+
+fn quat_of(frame: &[f32], edge: usize) -> Quat {
+    let wxyz = [frame[4 * edge], frame[4 * edge + 1], frame[4 * edge + 2], frame[4 * edge + 3]].map(f64::from);
+    quat_from_wxyz(wxyz).unwrap_or_else(Quat::identity)
+}
+
+fn root_of(frame: &[f32]) -> Vec3 {
+    let n = frame.len();
+    Vec3::new(f64::from(frame[n - 3]), f64::from(frame[n - 2]), f64::from(frame[n - 1]))
+}
+
+/// A motion on `skeleton` from `frames × channels` representation rows: each joint takes the
+/// rotation its first child edge carries (branch copies agree for data made from a BVH; for
+/// decoder output see [`virtual_joint_motion`]), leaves keep the identity, the root gets the
+/// root position.
+pub fn motion_from_edges(
+    rows: &[f32],
+    skeleton: &ug_motion::Skeleton,
+    frame_time: f64,
+) -> Result<Motion, ug_motion::MotionError> {
+    let n = skeleton.len();
+    let c = channels(n);
+    let children = skeleton.children();
+    let mut rotations = Vec::with_capacity(rows.len() / c * n);
+    let mut root = Vec::new();
+    for frame in rows.chunks_exact(c) {
+        for kids in &children {
+            rotations.push(kids.first().map_or_else(Quat::identity, |&child| quat_of(frame, child - 1)));
+        }
+        root.push(root_of(frame));
+    }
+    let mut translations = vec![None; n];
+    translations[0] = Some(root);
+    Motion::new(skeleton.clone(), vec![ug_motion::RotationOrder::Xyz; n], frame_time, rotations, translations)
+}
+
+/// The "virtual-joint" layout of SPEC §2.9 for writing decoder output exactly: the root has a
+/// zero offset and the root position in its channels; before each child of a joint with several
+/// children a zero-offset joint `<child>_virtual` is inserted, which carries that branch's copy
+/// of the parent's rotation (the branching joint itself keeps the identity); leaves keep the
+/// identity. FK of the result equals the per-edge FK of the rows.
+pub fn virtual_joint_motion(
+    rows: &[f32],
+    skeleton: &ug_motion::Skeleton,
+    frame_time: f64,
+) -> Result<Motion, ug_motion::MotionError> {
+    let n = skeleton.len();
+    let c = channels(n);
+    let children = skeleton.children();
+    // Written joints: (name, parent in the new list, offset, edge whose rotation it carries).
+    let mut joints: Vec<(String, Option<usize>, Vec3, Option<usize>)> = Vec::new();
+    let mut stack: Vec<(usize, Option<usize>)> = vec![(0, None)];
+    while let Some((j, parent)) = stack.pop() {
+        let kids = &children[j];
+        let branching = kids.len() > 1;
+        let own_edge = if branching { None } else { kids.first().map(|&k| k - 1) };
+        let offset = if j == 0 { Vec3::zeros() } else { skeleton.joint(j).offset };
+        joints.push((skeleton.name(j).to_string(), parent, offset, own_edge));
+        let me = joints.len() - 1;
+        let mut next = Vec::with_capacity(kids.len());
+        for &k in kids {
+            if branching {
+                joints.push((format!("{}_virtual", skeleton.name(k)), Some(me), Vec3::zeros(), Some(k - 1)));
+                next.push((k, Some(joints.len() - 1)));
+            } else {
+                next.push((k, Some(me)));
+            }
+        }
+        stack.extend(next.into_iter().rev());
+    }
+    let list: Vec<ug_motion::Joint> =
+        joints.iter().map(|(name, p, o, _)| ug_motion::Joint::new(name.clone(), *p, *o)).collect();
+    let written = ug_motion::Skeleton::new(reorder_parents_first(list))?;
+    let edge_of: Vec<Option<usize>> = written
+        .joints()
+        .iter()
+        .map(|wj| joints.iter().find(|(n, ..)| *n == wj.name).and_then(|(_, _, _, e)| *e))
+        .collect();
+    let m = written.len();
+    let mut rotations = Vec::with_capacity(rows.len() / c * m);
+    let mut root = Vec::new();
+    for frame in rows.chunks_exact(c) {
+        rotations.extend(edge_of.iter().map(|e| e.map_or_else(Quat::identity, |e| quat_of(frame, e))));
+        root.push(root_of(frame));
+    }
+    let mut translations = vec![None; m];
+    translations[0] = Some(root);
+    Motion::new(written, vec![ug_motion::RotationOrder::Xyz; m], frame_time, rotations, translations)
+}
+
+/// Reorders joints depth-first (children in the order given), fixing parent indices, so that
+/// parents come first and the BVH writer's order matches SPEC §2.9's listing.
+fn reorder_parents_first(joints: Vec<ug_motion::Joint>) -> Vec<ug_motion::Joint> {
+    let n = joints.len();
+    let mut children = vec![Vec::new(); n];
+    for (i, j) in joints.iter().enumerate() {
+        if let Some(p) = j.parent {
+            children[p].push(i);
+        }
+    }
+    let mut order = Vec::with_capacity(n);
+    let mut stack = vec![0usize];
+    while let Some(i) = stack.pop() {
+        order.push(i);
+        stack.extend(children[i].iter().rev());
+    }
+    let mut new_index = vec![0usize; n];
+    for (k, &i) in order.iter().enumerate() {
+        new_index[i] = k;
+    }
+    order
+        .iter()
+        .map(|&i| ug_motion::Joint { parent: joints[i].parent.map(|p| new_index[p]), ..joints[i].clone() })
+        .collect()
+}

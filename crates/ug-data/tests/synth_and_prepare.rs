@@ -267,3 +267,76 @@ fn espeak_speech_when_installed() {
     let report = prepare_dirs(dir.path(), &dir.path().join("corpus"), UnknownStyle::Skip);
     assert_eq!(report.index.takes.len(), manifest.takes.len());
 }
+
+#[test]
+fn virtual_joint_layout_reproduces_edge_fk_and_spec_order() {
+    let profile = ProfileSet::builtin().resolve("zeggs").unwrap();
+    let rest = profile.rest_skeleton().unwrap();
+    let voice = ug_data::synth::speech::Voice::new(200.0, Style::Happy);
+    let audio = ug_data::synth::speech::procedural_speech(2.0, voice, 3);
+    let m =
+        gesture::gesture_for_audio(&audio, Style::Happy, &rest, &profile, ug_motion::RotationOrder::Zyx, 3).unwrap();
+    let mut rows = ug_data::representation::edge_frames(&m);
+    // Make the branch copies of Spine3 disagree, as decoder output can.
+    let c = channels(rest.len());
+    let spine3_children: Vec<usize> = (1..rest.len()).filter(|&k| rest.parent(k) == Some(14)).collect();
+    for frame in rows.chunks_exact_mut(c) {
+        let e = spine3_children[1] - 1;
+        let q = ug_motion::rotation::quat_to_wxyz(&ug_motion::Axis::Z.rotation(10.0));
+        frame[4 * e..4 * e + 4].copy_from_slice(&q.map(|x| x as f32));
+    }
+    let v = ug_data::representation::virtual_joint_motion(&rows, &rest, 1.0 / 30.0).unwrap();
+    let names: Vec<&str> = v.skeleton().joints().iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "Hips",
+            "LeftUpLeg_virtual",
+            "LeftUpLeg",
+            "LeftLeg",
+            "LeftFoot",
+            "LeftToeBase",
+            "LeftToeBaseEnd",
+            "RightUpLeg_virtual",
+            "RightUpLeg",
+            "RightLeg",
+            "RightFoot",
+            "RightToeBase",
+            "RightToeBaseEnd",
+            "Spine_virtual",
+            "Spine",
+            "Spine1",
+            "Spine2",
+            "Spine3",
+            "Neck_virtual",
+            "Neck",
+            "Neck1",
+            "Head",
+            "HeadEnd",
+            "LeftShoulder_virtual",
+            "LeftShoulder",
+            "LeftArm",
+            "LeftForeArm",
+            "LeftHand",
+            "RightShoulder_virtual",
+            "RightShoulder",
+            "RightArm",
+            "RightForeArm",
+            "RightHand",
+        ]
+    );
+    let fk = v.fk();
+    for f in [0, 30, 59] {
+        let expected = positions_from_edges(&rows[f * c..(f + 1) * c], &rest);
+        for (j, p) in expected.iter().enumerate() {
+            let k = v.skeleton().find(rest.name(j)).unwrap();
+            assert!((fk.position(f, k) - p).norm() < 1e-3, "frame {f} joint {}", rest.name(j));
+        }
+    }
+    // Without disagreeing copies, the plain layout reproduces the motion too.
+    let plain =
+        ug_data::representation::motion_from_edges(&ug_data::representation::edge_frames(&m), &rest, 1.0 / 30.0)
+            .unwrap();
+    let (fa, fb) = (plain.fk(), m.fk());
+    assert!((fa.position(20, 26) - fb.position(20, 26)).norm() < 1e-3);
+}

@@ -23,7 +23,7 @@ fn spec(name: &str) -> SkeletonSpec {
 }
 
 fn values(t: Tensor<3>) -> Vec<f32> {
-    t.into_data().to_vec::<f32>().unwrap()
+    t.into_data().try_to_vec::<f32>().unwrap()
 }
 
 #[test]
@@ -57,7 +57,7 @@ fn skeletal_convolution_only_sees_neighbours() {
     // Output node 0 (channels 0..3) must not depend on input node 2 (channels 4..6).
     let out = conv.forward(x.clone()).narrow(1, 0, 3).sum();
     let grads = out.backward();
-    let g = x.grad(&grads).unwrap().into_data().to_vec::<f32>().unwrap();
+    let g = x.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
     assert!(g[4 * 16..].iter().all(|v| *v == 0.0));
     assert!(g[..4 * 16].iter().any(|v| *v != 0.0));
 }
@@ -76,7 +76,7 @@ fn skeletal_convolution_gradient_matches_finite_differences() {
     };
     let (loss, x) = loss_of(&base);
     let grads = loss.backward();
-    let analytic = x.grad(&grads).unwrap().into_data().to_vec::<f32>().unwrap();
+    let analytic = x.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
     let eps = 1e-2;
     for i in [0, 1, 5, 11, 12, 23, 30, 47] {
         let mut plus = base.clone();
@@ -85,7 +85,11 @@ fn skeletal_convolution_gradient_matches_finite_differences() {
         minus[i] -= eps;
         let f = |v: &[f32]| loss_of(v).0.into_scalar::<f32>();
         let numeric = (f(&plus) - f(&minus)) / (2.0 * eps);
-        assert!((numeric - analytic[i]).abs() < 2e-2 * numeric.abs().max(1.0), "input {i}: {numeric} vs {}", analytic[i]);
+        assert!(
+            (numeric - analytic[i]).abs() < 2e-2 * numeric.abs().max(1.0),
+            "input {i}: {numeric} vs {}",
+            analytic[i]
+        );
     }
 }
 
@@ -119,13 +123,28 @@ fn tensor_fk_matches_motion_fk() {
     let root = (0..frames).map(|f| ug_motion::Vec3::new(f as f64, 90.0, -2.0 * f as f64)).collect();
     let mut tracks = vec![None; skeleton.len()];
     tracks[0] = Some(root);
-    let m = Motion::new(skeleton.clone(), vec![ug_motion::RotationOrder::Zyx; skeleton.len()], 1.0 / 30.0, rotations, tracks).unwrap();
+    let m = Motion::new(
+        skeleton.clone(),
+        vec![ug_motion::RotationOrder::Zyx; skeleton.len()],
+        1.0 / 30.0,
+        rotations,
+        tracks,
+    )
+    .unwrap();
     // (frames, channels) → (1, channels, frames)
     let rows: Vec<f32> = ug_data::representation::edge_frames(&m);
     let c = s.channels();
     let x = Tensor::<2>::from_data(TensorData::new(rows, [frames, c]), &dev).transpose().unsqueeze_dim::<3>(0);
-    let out = TensorFk::new(&s.parents, &s.offsets).forward(x);
-    let global = out.global.into_data().to_vec::<f32>().unwrap();
+    let fk_t = TensorFk::new(&s.parents, &s.offsets);
+    let (fast, slow) = (fk_t.forward(x.clone()), fk_t.forward_reference(x.clone()));
+    for (a, b) in
+        [(fast.local, slow.local), (fast.global, slow.global.clone()), (fast.root_relative, slow.root_relative)]
+    {
+        let (a, b) = (a.into_data().try_to_vec::<f32>().unwrap(), b.into_data().try_to_vec::<f32>().unwrap());
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-3), "level-by-level FK differs from the reference");
+    }
+    let out = fk_t.forward(x);
+    let global = out.global.into_data().try_to_vec::<f32>().unwrap();
     let fk = m.fk();
     for f in 0..frames {
         for j in 0..skeleton.len() {
@@ -137,8 +156,8 @@ fn tensor_fk_matches_motion_fk() {
         }
     }
     // Local slot j is joint j minus its parent; root-relative slots exclude the root position.
-    let local = out.local.into_data().to_vec::<f32>().unwrap();
-    let rel = out.root_relative.into_data().to_vec::<f32>().unwrap();
+    let local = out.local.into_data().try_to_vec::<f32>().unwrap();
+    let rel = out.root_relative.into_data().try_to_vec::<f32>().unwrap();
     let (j, parent) = (3, 2);
     let d = fk.position(0, j) - fk.position(0, parent);
     assert!((f64::from(local[j * 3]) - d.x).abs() < 1e-4);

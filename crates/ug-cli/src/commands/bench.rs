@@ -17,6 +17,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Bvh { file, repeat } => bvh(file, repeat.max(1)),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
+        BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
     }
 }
 
@@ -158,4 +159,65 @@ fn bvh(file: Option<PathBuf>, repeat: usize) -> anyhow::Result<ExitCode> {
 
 fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+struct NoProgress;
+
+impl ug_train::retarget::TrainProgress for NoProgress {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &ug_train::retarget::Losses) {}
+    fn checkpoint(&self, _: usize, _: &Path) {}
+}
+
+fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
+    use ug_data::synth::{SpeechSource, SynthOptions, synth_corpus};
+    use ug_train::retarget::{RetargetRun, RetargetTrainConfig, train_retarget};
+    let dir = tempfile::tempdir()?;
+    let profiles = vec![ctx.profiles.resolve("zeggs")?, ctx.profiles.resolve("trinity")?];
+    let synth = SynthOptions {
+        profiles: profiles.clone(),
+        minutes: 1.0,
+        out: dir.path().join("synth"),
+        seed: 3,
+        speech: SpeechSource::Procedural,
+        take_seconds: (20.0, 30.0),
+    };
+    synth_corpus(&synth, &Silent)?;
+    let corpus = dir.path().join("corpus");
+    let sources = profiles.iter().map(|p| (p.clone(), synth.out.join(&p.name))).collect();
+    ug_data::prepare(&PrepareOptions { sources, out: corpus.clone(), unknown_style: UnknownStyle::Skip }, &Silent)?;
+    println!(
+        "machine  {} logical cores, {} rayon threads; corpus: 1 min synthetic speech per skeleton (zeggs, trinity)",
+        cores(),
+        rayon::current_num_threads()
+    );
+    for (preset, b) in [("tiny", 8), ("paper", batch)] {
+        let mut config = RetargetTrainConfig::preset(preset, &corpus.display().to_string())
+            .ok_or_else(|| anyhow::anyhow!("preset"))?;
+        config.batch_size = b;
+        config.checkpoint_every = 1_000_000;
+        // One warm-up step, then the timed ones.
+        config.steps = 1;
+        let run = dir.path().join(format!("run_{preset}"));
+        train_retarget(&run, &config, false, &NoProgress)?;
+        config.steps = 1 + steps;
+        let report = train_retarget(&run, &config, true, &NoProgress)?;
+        println!(
+            "train    {preset:<5} batch {b:>3} × 2 skeletons, 64 frames: {:6.3} s/step, {:6.2} steps/s",
+            report.seconds / report.steps_run as f64,
+            report.steps_run as f64 / report.seconds
+        );
+        let loaded = RetargetRun::open(&run)?;
+        let corpus = ug_data::Corpus::open(&corpus)?;
+        let take =
+            corpus.index.takes.iter().find(|t| t.skeleton == "zeggs").ok_or_else(|| anyhow::anyhow!("no take"))?;
+        let data = corpus.load_take(take)?;
+        let frames = data.frames() / 4 * 4;
+        let motion = &data.motion[..frames * data.channels];
+        let k = loaded.skeleton_index("zeggs").unwrap_or(0);
+        let t = seconds_of(|| drop(std::hint::black_box(loaded.encode(k, motion))));
+        println!("encode   {preset:<5} {frames} frames in {:7.2} ms: {:9.0} frames/s", t * 1e3, frames as f64 / t);
+    }
+    Ok(ExitCode::SUCCESS)
 }

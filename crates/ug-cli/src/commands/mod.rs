@@ -5,6 +5,7 @@ mod bench;
 mod bvh;
 mod data;
 mod profile;
+mod retarget;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -34,6 +35,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bvh(c) => bvh::run(c, &ctx),
         Command::Prepare(args) => data::prepare(&args, &ctx),
         Command::Synth(args) => data::synth(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
+        Command::Retarget(args) => retarget::retarget(&args, &ctx),
+        Command::Encode(args) => retarget::encode(&args, &ctx),
+        Command::EvalRetarget(args) => retarget::eval(&args),
         Command::Profile(c) => profile::run(c, &ctx),
         Command::Bench(c) => bench::run(c, &ctx),
     }

@@ -228,7 +228,8 @@ fn write_take(take: &SynthTake, profile: &Profile, out: &Path) -> Result<(), Syn
     let motion = gesture::gesture_for_audio(&audio, take.style, &skeleton, profile, rest.rotation_order, take.seed)
         .map_err(|e| SynthError::Other(e.to_string()))?;
     let wav = dir.join(format!("{}.wav", take.name));
-    ug_audio::write_wav_pcm16(&wav, &audio, 16_000).map_err(|e| SynthError::Other(e.to_string()))?;
+    let bytes = ug_audio::wav_pcm16_bytes(&audio, 16_000);
+    write_atomic(&wav, |w| w.write_all(&bytes)).map_err(|e| SynthError::Other(format!("{}: {e}", wav.display())))?;
     let bvh = dir.join(format!("{}.bvh", take.name));
     ug_motion::write_bvh(&bvh, &motion, &WriteOptions::default()).map_err(|e| SynthError::Other(e.to_string()))?;
     Ok(())

@@ -106,7 +106,9 @@ pub struct Pooling {
 }
 
 /// The chains (sequences of edges between branching joints and leaves) of a level, found by a
-/// depth-first search from joint 0 that visits child edges in ascending edge index.
+/// depth-first search from joint 0 that visits child edges in ascending edge index. Unlike the
+/// reference implementation, a root with a single child (a "world" joint above the hips) starts
+/// a chain instead of ending the search.
 pub fn chains(edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
     let joints = edges.iter().map(|&(a, b)| a.max(b)).max().map_or(1, |m| m + 1);
     let mut degree = vec![0usize; joints];
@@ -121,7 +123,8 @@ pub fn chains(edges: &[(usize, usize)]) -> Vec<Vec<usize>> {
         if degree[j] > 2 && j != 0 {
             out.push(std::mem::take(&mut seq));
         }
-        if degree[j] == 1 {
+        // A leaf ends its chain; a root with a single child is not a leaf.
+        if degree[j] == 1 && j != 0 {
             out.push(seq);
             continue;
         }
@@ -196,7 +199,12 @@ impl SkeletonGraph {
 /// Builds the graph of a skeleton (its joints in profile order) and checks that the last pooling
 /// gives the six body-part chains in the order the primal skeleton needs, ending at the
 /// profile's end effectors.
-pub fn build_graph(skeleton: &Skeleton, profile: &Profile, distance: usize, rule: GlobalRule) -> Result<SkeletonGraph, GraphError> {
+pub fn build_graph(
+    skeleton: &Skeleton,
+    profile: &Profile,
+    distance: usize,
+    rule: GlobalRule,
+) -> Result<SkeletonGraph, GraphError> {
     if skeleton.len() < 2 {
         return Err(GraphError::TooSmall);
     }
@@ -210,13 +218,17 @@ pub fn build_graph(skeleton: &Skeleton, profile: &Profile, distance: usize, rule
     Ok(SkeletonGraph { edges0, neighbours0, pool1, neighbours1, pool2, pool_disc, joints: skeleton.len() })
 }
 
-fn check_primal(skeleton: &Skeleton, profile: &Profile, edges0: &[(usize, usize)], pool1: &Pooling, pool2: &Pooling) -> Result<(), GraphError> {
+fn check_primal(
+    skeleton: &Skeleton,
+    profile: &Profile,
+    edges0: &[(usize, usize)],
+    pool1: &Pooling,
+    pool2: &Pooling,
+) -> Result<(), GraphError> {
     let chain_groups = &pool2.groups[..pool2.groups.len() - 1];
     // The joint each primal chain ends at (its last level-1 edge's child).
-    let ends: Vec<usize> = chain_groups
-        .iter()
-        .map(|g| g.last().map_or(0, |&e1| pool1.edges.get(e1).map_or(0, |e| e.1)))
-        .collect();
+    let ends: Vec<usize> =
+        chain_groups.iter().map(|g| g.last().map_or(0, |&e1| pool1.edges.get(e1).map_or(0, |e| e.1))).collect();
     let name = |j: usize| skeleton.name(j).to_string();
     if chain_groups.len() != 6 {
         let chains = ends.iter().map(|&j| format!("…→{}", name(j))).collect::<Vec<_>>().join(", ");

@@ -31,7 +31,13 @@ pub fn skeletal_mask(neighbours: &[Vec<usize>], c_in: usize, c_out: usize) -> Ve
 }
 
 /// Weights uniform in ±1/√fan_in per output block, fan_in = unmasked inputs × kernel (SPEC §4.1).
-fn masked_uniform(rng: &mut ChaCha8Rng, neighbours: &[Vec<usize>], c_in: usize, c_out: usize, kernel: usize) -> (Vec<f32>, Vec<f32>) {
+fn masked_uniform(
+    rng: &mut ChaCha8Rng,
+    neighbours: &[Vec<usize>],
+    c_in: usize,
+    c_out: usize,
+    kernel: usize,
+) -> (Vec<f32>, Vec<f32>) {
     let n = neighbours.len();
     let cols = n * c_in;
     let mut w = vec![0.0f32; n * c_out * cols * kernel];
@@ -116,7 +122,13 @@ pub struct SkeletalLinear {
 impl SkeletalLinear {
     /// A skeletal linear layer over `neighbours` from `c_in` to `c_out` channels per node. The
     /// bias bound uses the full input width, ±1/√(n·c_in).
-    pub fn new(neighbours: &[Vec<usize>], c_in: usize, c_out: usize, rng: &mut ChaCha8Rng, device: &Device) -> SkeletalLinear {
+    pub fn new(
+        neighbours: &[Vec<usize>],
+        c_in: usize,
+        c_out: usize,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+    ) -> SkeletalLinear {
         let n = neighbours.len();
         let (rows, cols) = (n * c_out, n * c_in);
         let (w, _) = masked_uniform(rng, neighbours, c_in, c_out, 1);

@@ -79,7 +79,7 @@ impl RetargetConfig {
 
     /// Checks the values make a network.
     pub fn validate(&self) -> Result<(), String> {
-        if self.kernel % 2 == 0 || self.kernel < 3 {
+        if self.kernel.is_multiple_of(2) || self.kernel < 3 {
             return Err(format!("kernel must be odd and at least 3, not {}", self.kernel));
         }
         if self.motion_channels[0] != 4 || self.static_channels[0] != 3 || self.disc_channels[0] != 3 {
@@ -165,7 +165,12 @@ pub struct Discriminators {
 
 impl RetargetModel {
     /// Builds the generator with weights from `seed`.
-    pub fn new(config: &RetargetConfig, specs: &[SkeletonSpec], seed: u64, device: &Device) -> Result<RetargetModel, String> {
+    pub fn new(
+        config: &RetargetConfig,
+        specs: &[SkeletonSpec],
+        seed: u64,
+        device: &Device,
+    ) -> Result<RetargetModel, String> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut skeletons = Vec::with_capacity(specs.len());
@@ -183,7 +188,12 @@ impl RetargetModel {
 
 impl Discriminators {
     /// Builds the discriminators with weights from `seed`.
-    pub fn new(config: &RetargetConfig, specs: &[SkeletonSpec], seed: u64, device: &Device) -> Result<Discriminators, String> {
+    pub fn new(
+        config: &RetargetConfig,
+        specs: &[SkeletonSpec],
+        seed: u64,
+        device: &Device,
+    ) -> Result<Discriminators, String> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD15C);
         let skeletons = specs
             .iter()

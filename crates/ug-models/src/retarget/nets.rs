@@ -155,7 +155,12 @@ impl Discriminator {
             norm: BatchNormConfig::new(n0 * d1).init(dev),
             pool1: ChannelMap::new(pool_matrix(&g.pool1.groups, n0, d1), n1 * d1, n0 * d1, dev),
             conv1: SkeletalConv::new(&g.neighbours1, (d1, d2), (k + 1, 2, 0), true, rng, dev),
-            pool2: ChannelMap::new(pool_matrix(&g.pool_disc.groups, n1, d2), g.pool_disc.groups.len() * d2, n1 * d2, dev),
+            pool2: ChannelMap::new(
+                pool_matrix(&g.pool_disc.groups, n1, d2),
+                g.pool_disc.groups.len() * d2,
+                n1 * d2,
+                dev,
+            ),
         }
     }
 

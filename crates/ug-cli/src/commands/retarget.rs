@@ -1,0 +1,195 @@
+//! `unigesture train retarget`, `retarget`, `encode`, `eval-retarget`.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
+use ug_data::{Corpus, Split};
+use ug_motion::ops::{apply_profile, resample, unify};
+use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
+use ug_train::retarget::encode::encode_corpus;
+use ug_train::retarget::eval::evaluate;
+use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
+
+use super::Context;
+use crate::cli::{EncodeArgs, EvalRetargetArgs, OutputLayout, RetargetNetArgs, TrainRetargetArgs};
+
+struct Bar(ProgressBar);
+
+impl TrainProgress for Bar {
+    fn start(&self, step: usize, total: usize) {
+        self.0.set_length(total as u64);
+        self.0.set_position(step as u64);
+        self.0.reset_eta();
+    }
+    fn step(&self, step: usize, l: &Losses) {
+        self.0.set_position(step as u64);
+        self.0.set_message(format!(
+            "rec {:.4} latent {:.4} ee {:.4} adv {:.3} disc {:.3}",
+            l.rec, l.latent, l.ee, l.adv, l.disc
+        ));
+    }
+    fn checkpoint(&self, step: usize, path: &Path) {
+        self.0.println(format!("step {step}: checkpoint {}", path.display()));
+    }
+}
+
+fn bar(ctx: &Context) -> ProgressBar {
+    if ctx.quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(0);
+    let style = ProgressStyle::with_template("[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    b.set_style(style);
+    b
+}
+
+pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let corpus = args.corpus.as_ref().map(|c| c.display().to_string()).unwrap_or_default();
+    let mut config = RetargetTrainConfig::preset(&args.preset, &corpus)
+        .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
+    if let Some(v) = args.steps {
+        config.steps = v;
+    }
+    if let Some(v) = args.batch {
+        config.batch_size = v;
+    }
+    if let Some(v) = args.lr {
+        config.learning_rate = v;
+    }
+    if let Some(v) = args.checkpoint_every {
+        config.checkpoint_every = v;
+    }
+    if let Some(v) = args.seed {
+        config.seed = v;
+    }
+    let progress = Bar(bar(ctx));
+    let report = train_retarget(&args.run, &config, args.resume, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        let last = report.losses.last().map(|(_, v)| v.clone()).unwrap_or_default();
+        let named: Vec<String> = Losses::NAMES.iter().zip(&last).map(|(n, v)| format!("{n} {v:.4}")).collect();
+        println!(
+            "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); last losses: {}",
+            args.run.display(),
+            report.steps_run,
+            report.started_at,
+            report.seconds,
+            report.steps_run as f64 / report.seconds.max(1e-9),
+            named.join(", ")
+        );
+        println!(
+            "losses: {}, curves: {}",
+            args.run.join("losses.csv").display(),
+            args.run.join("losses.png").display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn retarget(args: &RetargetNetArgs, _ctx: &Context) -> anyhow::Result<ExitCode> {
+    let run = RetargetRun::open(&args.run)?;
+    let names = || run.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
+    let dst = run
+        .skeleton_index(&args.to)
+        .with_context(|| format!("the run knows the skeletons {}, not '{}'", names(), args.to))?;
+    let file = read_bvh(&args.input, &ReadOptions::default())?;
+    let src = match &args.from {
+        Some(n) => {
+            run.skeleton_index(n).with_context(|| format!("the run knows the skeletons {}, not '{n}'", names()))?
+        }
+        None => run
+            .skeletons
+            .iter()
+            .position(|s| s.spec.profile.missing_joints(file.motion.skeleton()).is_empty())
+            .with_context(|| {
+                format!("{} matches none of the run's skeletons ({}); pass --from", args.input.display(), names())
+            })?,
+    };
+    let profile = &run.skeletons[src].spec.profile;
+    let kept = apply_profile(&file.motion, profile)?;
+    let (unified, _) = unify(&kept, profile)?;
+    let mut motion = resample(&unified, 30.0)?;
+    let frames = motion.frames() / 4 * 4;
+    anyhow::ensure!(
+        frames >= 4,
+        "{}: too short to retarget ({} frames at 30 fps)",
+        args.input.display(),
+        motion.frames()
+    );
+    motion.truncate(frames);
+    let out = run.retarget(src, dst, &edge_frames(&motion));
+    let target = run.skeletons[dst].spec.skeleton().map_err(anyhow::Error::msg)?;
+    let written = match args.layout {
+        OutputLayout::Virtual => virtual_joint_motion(&out, &target, 1.0 / 30.0)?,
+        OutputLayout::Skeleton => motion_from_edges(&out, &target, 1.0 / 30.0)?,
+    };
+    write_bvh(&args.output, &written, &WriteOptions::default())?;
+    println!(
+        "{} → {}: {} frames from '{}' to '{}' (run step {}, {} joints written)",
+        args.input.display(),
+        args.output.display(),
+        frames,
+        run.skeletons[src].spec.name,
+        run.skeletons[dst].spec.name,
+        run.step,
+        written.joints()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn encode(args: &EncodeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let run = RetargetRun::open(&args.run)?;
+    let corpus = Corpus::open(&args.corpus)?;
+    let out = args.out.clone().unwrap_or_else(|| args.run.join("latents"));
+    let bar = ctx.progress(corpus.index.takes.len(), "encoding");
+    let index = encode_corpus(&run, &args.run, &corpus, &out, &|_| bar.inc(1)).map_err(anyhow::Error::msg)?;
+    bar.finish_and_clear();
+    if !ctx.quiet {
+        let frames: usize = index.takes.iter().map(|t| t.frames).sum();
+        println!(
+            "wrote {} latents ({} × {} channels at 7.5 fps, {} latent frames) to {}",
+            index.takes.len(),
+            index.takes.len(),
+            index.channels,
+            frames,
+            out.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn eval(args: &EvalRetargetArgs) -> anyhow::Result<ExitCode> {
+    let run = RetargetRun::open(&args.run)?;
+    let corpus = Corpus::open(&args.corpus)?;
+    let split = match args.split.as_str() {
+        "all" => None,
+        "train" => Some(Split::Train),
+        "val" => Some(Split::Val),
+        "test" => Some(Split::Test),
+        other => anyhow::bail!("--split {other}: use test, val, train or all"),
+    };
+    let rows = evaluate(&run, &corpus, split).map_err(anyhow::Error::msg)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "retargeting error: mean over frames and joints of |P - P̂|² / h² (run step {}, split {})",
+        run.step, args.split
+    );
+    println!("{:<15} {:<10} {:<28} {:>5} {:>12} {:>12}", "kind", "source", "target", "takes", "network", "classical");
+    for r in rows {
+        let classical = r.classical.map_or("-".to_string(), |v| format!("{v:.3e}"));
+        println!(
+            "{:<15} {:<10} {:<28} {:>5} {:>12.3e} {:>12}",
+            r.kind, r.source, r.target, r.takes, r.network, classical
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,111 @@
+//! Training windows of the retargeting stage (SPEC §2.7, §4.8): 64-frame windows at stride 32
+//! of each skeleton's training takes, normalised with the skeleton's statistics.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use ug_data::stats::window_starts;
+use ug_data::{Corpus, Split};
+use ug_models::retarget::SkeletonSpec;
+
+/// One skeleton's share of the training data.
+#[derive(Clone, Debug)]
+pub struct SkeletonData {
+    /// The skeleton.
+    pub spec: SkeletonSpec,
+    /// Per-channel mean.
+    pub mean: Vec<f32>,
+    /// Per-channel standard deviation.
+    pub std: Vec<f32>,
+    /// Channels of the representation.
+    pub channels: usize,
+    /// Normalised windows, each channel-major `channels × window`.
+    pub windows: Vec<Vec<f32>>,
+}
+
+/// The skeleton specs of a corpus (profile, parents, rest offsets, height), in index order.
+pub fn corpus_specs(corpus: &Corpus) -> Vec<SkeletonSpec> {
+    corpus
+        .index
+        .skeletons
+        .iter()
+        .map(|s| SkeletonSpec {
+            name: s.name.clone(),
+            profile: s.profile.clone(),
+            parents: s.parents.clone(),
+            offsets: s.offsets.clone(),
+            height: s.height_cm,
+        })
+        .collect()
+}
+
+/// Normalises `frames × channels` motion in place.
+pub fn normalise(motion: &mut [f32], mean: &[f32], std: &[f32]) {
+    let c = mean.len();
+    for (i, v) in motion.iter_mut().enumerate() {
+        *v = (*v - mean[i % c]) / std[i % c];
+    }
+}
+
+/// Loads the windows of every skeleton from the takes of `split` (all takes when a skeleton has
+/// none in that split).
+pub fn load_windows(corpus: &Corpus, window: usize, stride: usize, split: Split) -> Result<Vec<SkeletonData>, String> {
+    let mut out = Vec::new();
+    for (entry, spec) in corpus.index.skeletons.iter().zip(corpus_specs(corpus)) {
+        let stats = corpus.load_stats(entry).map_err(|e| e.to_string())?;
+        let mut takes: Vec<_> =
+            corpus.index.takes.iter().filter(|t| t.skeleton == entry.name && t.split == split).collect();
+        if takes.is_empty() {
+            takes = corpus.index.takes.iter().filter(|t| t.skeleton == entry.name).collect();
+        }
+        let c = entry.channels;
+        let mut windows = Vec::new();
+        for take in takes {
+            let mut data = corpus.load_take(take).map_err(|e| e.to_string())?;
+            normalise(&mut data.motion, &stats.mean, &stats.std);
+            let frames = data.motion.len() / c;
+            let starts: Vec<usize> = if stride == ug_data::stats::STRIDE && window == ug_data::stats::WINDOW {
+                window_starts(frames)
+            } else {
+                (0..).map(|i| i * stride).take_while(|s| s + window <= frames).collect()
+            };
+            for s in starts {
+                let mut w = vec![0.0f32; c * window];
+                for t in 0..window {
+                    for ch in 0..c {
+                        w[ch * window + t] = data.motion[(s + t) * c + ch];
+                    }
+                }
+                windows.push(w);
+            }
+        }
+        if windows.is_empty() {
+            return Err(format!("skeleton '{}' has no take of {window} frames or more to train on", entry.name));
+        }
+        out.push(SkeletonData { spec, mean: stats.mean, std: stats.std, channels: c, windows });
+    }
+    if out.is_empty() {
+        return Err("the corpus has no skeletons".into());
+    }
+    Ok(out)
+}
+
+impl SkeletonData {
+    /// A batch of `size` windows drawn with `rng`, each reversed in time with probability
+    /// `reverse` (the augmentation), as `(size, channels, window)`.
+    pub fn batch(&self, size: usize, reverse: f64, rng: &mut ChaCha8Rng, device: &Device) -> Tensor<3> {
+        let window = self.windows[0].len() / self.channels;
+        let mut values = Vec::with_capacity(size * self.channels * window);
+        for _ in 0..size {
+            let w = &self.windows[rng.random_range(0..self.windows.len())];
+            if rng.random_bool(reverse) {
+                for ch in 0..self.channels {
+                    values.extend(w[ch * window..(ch + 1) * window].iter().rev());
+                }
+            } else {
+                values.extend_from_slice(w);
+            }
+        }
+        Tensor::from_data(TensorData::new(values, [size, self.channels, window]), device)
+    }
+}

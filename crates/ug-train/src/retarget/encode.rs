@@ -1,0 +1,116 @@
+//! Encoding a whole corpus to primal latents for the next stages (SPEC §4.9).
+//!
+//! ```text
+//! OUT/latents.json                  index: run, corpus, channel ranges, takes
+//! OUT/<skeleton>__<take>.safetensors   `latent` (T/4 × L) and `aux` (T/4 × 27)
+//! ```
+//! Latents are kept unnormalised. `aux` holds the 27 foot-contact features at 7.5 fps (motion
+//! frames 0, 4, 8, …; the velocities stay one-motion-frame differences).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use ug_data::corpus::tensors_to_bytes;
+use ug_data::{Corpus, Split};
+use ug_motion::fsutil::write_atomic;
+
+use super::RetargetRun;
+
+/// One encoded take.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentTake {
+    /// Take name.
+    pub name: String,
+    /// Skeleton.
+    pub skeleton: String,
+    /// One-hot style index.
+    pub style: usize,
+    /// Split.
+    pub split: Split,
+    /// Latent frames (7.5 fps).
+    pub frames: usize,
+    /// The file, relative to the index.
+    pub file: String,
+    /// The corpus shard of the take (audio and features).
+    pub shard: String,
+}
+
+/// `latents.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentIndex {
+    /// The retargeting run.
+    pub run: String,
+    /// Its checkpoint step.
+    pub step: usize,
+    /// The corpus.
+    pub corpus: String,
+    /// Latent channels (7 nodes × c).
+    pub channels: usize,
+    /// Latent frames per second.
+    pub fps: f64,
+    /// Channel ranges of the lower body (legs), upper body (spine, head, arms) and root nodes.
+    pub lower: [usize; 2],
+    /// See `lower`.
+    pub upper: [usize; 2],
+    /// See `lower`.
+    pub root: [usize; 2],
+    /// The takes.
+    pub takes: Vec<LatentTake>,
+}
+
+/// Encodes every take of `corpus` whose skeleton the run knows into `out`.
+pub fn encode_corpus(
+    run: &RetargetRun,
+    run_path: &Path,
+    corpus: &Corpus,
+    out: &Path,
+    on_take: &(dyn Fn(&str) + Sync),
+) -> Result<LatentIndex, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let node = run.latent_channels() / 7;
+    let mut takes = Vec::new();
+    for t in &corpus.index.takes {
+        let Some(k) = run.skeleton_index(&t.skeleton) else { continue };
+        let data = corpus.load_take(t).map_err(|e| e.to_string())?;
+        let c = data.channels;
+        let frames = data.frames() / 4 * 4;
+        let latent = run.encode(k, &data.motion[..frames * c]);
+        let latent_frames = frames / 4;
+        let aux: Vec<f32> =
+            (0..latent_frames).flat_map(|i| data.contact[i * 4 * 27..i * 4 * 27 + 27].to_vec()).collect();
+        let file = format!("{}__{}.safetensors", t.skeleton, t.name);
+        let bytes = tensors_to_bytes(
+            &[("latent", vec![latent_frames, run.latent_channels()], &latent), ("aux", vec![latent_frames, 27], &aux)],
+            &t.name,
+        )?;
+        let path: PathBuf = out.join(&file);
+        write_atomic(&path, |w| w.write_all(&bytes)).map_err(|e| format!("{}: {e}", path.display()))?;
+        takes.push(LatentTake {
+            name: t.name.clone(),
+            skeleton: t.skeleton.clone(),
+            style: t.style,
+            split: t.split,
+            frames: latent_frames,
+            file,
+            shard: t.shard.clone(),
+        });
+        on_take(&t.name);
+    }
+    let index = LatentIndex {
+        run: run_path.display().to_string(),
+        step: run.step,
+        corpus: corpus.dir.display().to_string(),
+        channels: run.latent_channels(),
+        fps: 7.5,
+        lower: [0, 2 * node],
+        upper: [2 * node, 6 * node],
+        root: [6 * node, 7 * node],
+        takes,
+    };
+    let json = serde_json::to_string_pretty(&index).map_err(|e| e.to_string())?;
+    let path = out.join("latents.json");
+    write_atomic(&path, |w| w.write_all(json.as_bytes())).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(index)
+}

@@ -1,0 +1,251 @@
+//! The training loop: per step a generator update (discriminators frozen) then a discriminator
+//! update, with checkpoints that `resume` continues from exactly.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use ug_data::corpus::{tensors_from_bytes, tensors_to_bytes};
+use ug_data::{Corpus, Split};
+use ug_models::retarget::{Discriminators, RetargetModel, SkeletonSpec};
+
+use super::RetargetTrainConfig;
+use super::data::{SkeletonData, load_windows};
+use super::losses::{Losses, SkeletonCtx, discriminator_loss, generator_step};
+use super::pool::ImagePool;
+use crate::run::{LossLog, RunDir, RunError, RunMeta};
+
+/// Progress callbacks of a training run.
+pub trait TrainProgress {
+    /// Training starts at `step` of `total`.
+    fn start(&self, step: usize, total: usize);
+    /// A step finished with these losses.
+    fn step(&self, step: usize, losses: &Losses);
+    /// A checkpoint was written.
+    fn checkpoint(&self, step: usize, path: &Path);
+}
+
+/// What a training run did.
+#[derive(Clone, Debug)]
+pub struct TrainReport {
+    /// The step training started at (0, or the checkpoint resumed from).
+    pub started_at: usize,
+    /// Steps run now.
+    pub steps_run: usize,
+    /// Wall time of those steps.
+    pub seconds: f64,
+    /// Every logged step, including those of earlier sessions.
+    pub losses: Vec<(usize, Vec<f64>)>,
+}
+
+fn other(e: impl std::fmt::Display) -> RunError {
+    RunError::Other(e.to_string())
+}
+
+/// A per-step random stream that depends only on the seed and the step, so a resumed run draws
+/// the same batches as an uninterrupted one.
+fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(step as u64 + 1);
+    rng
+}
+
+fn adam() -> ModuleOptimizer {
+    AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init()
+}
+
+struct State {
+    model: RetargetModel,
+    discs: Discriminators,
+    optim_g: ModuleOptimizer,
+    optim_d: ModuleOptimizer,
+    pools: Vec<ImagePool>,
+    step: usize,
+}
+
+fn save_checkpoint(run: &RunDir, state: &State, keep: usize) -> Result<std::path::PathBuf, RunError> {
+    run.checkpoint(state.step, keep, |dir| {
+        state.model.clone().save_file(dir.join("generator.bpk")).map_err(other)?;
+        state.discs.clone().save_file(dir.join("discriminators.bpk")).map_err(other)?;
+        state.optim_g.save(dir.join("optim_generator.bpk")).map_err(other)?;
+        state.optim_d.save(dir.join("optim_discriminators.bpk")).map_err(other)?;
+        let mut named = Vec::new();
+        for (k, pool) in state.pools.iter().enumerate() {
+            for (i, s) in pool.samples.iter().enumerate() {
+                named.push((format!("pool{k}.{i:03}"), vec![pool.shape[0], pool.shape[1]], s.as_slice()));
+            }
+        }
+        let refs: Vec<(&str, Vec<usize>, &[f32])> = named.iter().map(|(n, s, v)| (n.as_str(), s.clone(), *v)).collect();
+        let bytes = tensors_to_bytes(&refs, &state.step.to_string()).map_err(other)?;
+        std::fs::write(dir.join("pools.safetensors"), bytes)
+            .map_err(|source| RunError::Io { path: dir.join("pools.safetensors"), source })
+    })
+}
+
+fn load_pools(path: &Path, skeletons: usize, capacity: usize) -> Result<Vec<ImagePool>, RunError> {
+    let bytes = std::fs::read(path).map_err(|source| RunError::Io { path: path.into(), source })?;
+    let mut tensors = tensors_from_bytes(&bytes).map_err(other)?;
+    // Names are pool<k>.<index>, zero-padded, so sorting restores the order of the samples.
+    let mut names: Vec<String> = tensors.keys().cloned().collect();
+    names.sort();
+    let mut pools: Vec<ImagePool> = (0..skeletons).map(|_| ImagePool::new(capacity)).collect();
+    for name in names {
+        let k: usize = name
+            .strip_prefix("pool")
+            .and_then(|r| r.split('.').next())
+            .and_then(|s| s.parse().ok())
+            .filter(|&k| k < skeletons)
+            .ok_or_else(|| other(format!("bad pool tensor '{name}'")))?;
+        let Some((shape, values)) = tensors.remove(&name) else { continue };
+        let mut samples = std::mem::take(&mut pools[k].samples);
+        samples.push(values);
+        pools[k] = ImagePool::with_samples(capacity, [shape[0], shape[1]], samples);
+    }
+    Ok(pools)
+}
+
+fn init_state(
+    config: &RetargetTrainConfig,
+    specs: &[SkeletonSpec],
+    run: &RunDir,
+    resume: bool,
+    device: &Device,
+) -> Result<State, RunError> {
+    let model = RetargetModel::new(&config.model, specs, config.seed, device).map_err(other)?;
+    let discs = Discriminators::new(&config.model, specs, config.seed, device).map_err(other)?;
+    let fresh = State {
+        model,
+        discs,
+        optim_g: adam(),
+        optim_d: adam(),
+        pools: (0..specs.len()).map(|_| ImagePool::new(config.pool_size)).collect(),
+        step: 0,
+    };
+    let latest = if resume { run.latest_checkpoint()? } else { None };
+    let Some((step, dir)) = latest else { return Ok(fresh) };
+    Ok(State {
+        model: fresh.model.try_load_file(dir.join("generator.bpk")).map_err(other)?,
+        discs: fresh.discs.try_load_file(dir.join("discriminators.bpk")).map_err(other)?,
+        optim_g: fresh.optim_g.load(dir.join("optim_generator.bpk")).map_err(other)?,
+        optim_d: fresh.optim_d.load(dir.join("optim_discriminators.bpk")).map_err(other)?,
+        pools: load_pools(&dir.join("pools.safetensors"), specs.len(), config.pool_size)?,
+        step,
+    })
+}
+
+/// Writes what describes a new run: config, metadata, skeletons and normalisation statistics.
+fn describe_run(run: &RunDir, config: &RetargetTrainConfig, data: &[SkeletonData]) -> Result<(), RunError> {
+    run.write_toml("config.toml", config)?;
+    run.write_json("meta.json", &RunMeta::now("retarget", config.seed))?;
+    let specs: Vec<&SkeletonSpec> = data.iter().map(|d| &d.spec).collect();
+    run.write_json("skeletons.json", &specs)?;
+    std::fs::create_dir_all(run.path.join("stats"))
+        .map_err(|source| RunError::Io { path: run.path.join("stats"), source })?;
+    for d in data {
+        let c = d.channels;
+        let bytes =
+            tensors_to_bytes(&[("mean", vec![c], &d.mean), ("std", vec![c], &d.std)], &d.spec.name).map_err(other)?;
+        let path = run.path.join("stats").join(format!("{}.safetensors", d.spec.name));
+        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
+            .map_err(|source| RunError::Io { path: path.clone(), source })?;
+    }
+    Ok(())
+}
+
+/// Trains (or, with `resume`, continues training) the retargeting model of `run`.
+///
+/// A new run needs an empty or new directory; `resume` reads the run's own `config.toml` (the
+/// `steps` of `config` may extend it) and continues from its newest checkpoint, giving the same
+/// losses as an uninterrupted run.
+pub fn train_retarget(
+    run_path: &Path,
+    config: &RetargetTrainConfig,
+    resume: bool,
+    progress: &dyn TrainProgress,
+) -> Result<TrainReport, RunError> {
+    let run = RunDir::new(run_path)?;
+    let config = if resume {
+        let saved: RetargetTrainConfig = RunDir::open(run_path)?.read_toml("config.toml")?;
+        RetargetTrainConfig { steps: config.steps.max(saved.steps), ..saved }
+    } else {
+        if !run.checkpoints()?.is_empty() {
+            return Err(other(format!(
+                "{} already holds a training run; pass --resume to continue it or choose another folder",
+                run_path.display()
+            )));
+        }
+        config.clone()
+    };
+    config.validate().map_err(other)?;
+    let corpus = Corpus::open(&config.corpus).map_err(other)?;
+    let data = load_windows(&corpus, config.window, config.stride, Split::Train).map_err(other)?;
+    if !resume {
+        describe_run(&run, &config, &data)?;
+    }
+    let device = ug_models::default_device().autodiff();
+    let specs: Vec<SkeletonSpec> = data.iter().map(|d| d.spec.clone()).collect();
+    let ctx: Vec<SkeletonCtx> = data
+        .iter()
+        .map(|d| SkeletonCtx::new(&d.spec, &d.mean, &d.std, &device))
+        .collect::<Result<_, _>>()
+        .map_err(other)?;
+    let mut state = init_state(&config, &specs, &run, resume, &device)?;
+    let started_at = state.step;
+    let mut log = LossLog::open(run.path.join("losses.csv"), &Losses::NAMES, started_at)?;
+    progress.start(started_at, config.steps);
+    let clock = std::time::Instant::now();
+    while state.step < config.steps {
+        let losses = train_step(&mut state, &config, &data, &ctx, &device);
+        log.push(state.step, losses.values());
+        state.step += 1;
+        progress.step(state.step, &losses);
+        if state.step % config.checkpoint_every == 0 || state.step == config.steps {
+            let path = save_checkpoint(&run, &state, config.keep_checkpoints)?;
+            log.save()?;
+            log.plot(&run.path.join("losses.png"), "retargeting losses")?;
+            progress.checkpoint(state.step, &path);
+        }
+    }
+    log.save()?;
+    Ok(TrainReport {
+        started_at,
+        steps_run: state.step - started_at,
+        seconds: clock.elapsed().as_secs_f64(),
+        losses: log.rows().to_vec(),
+    })
+}
+
+fn train_step(
+    state: &mut State,
+    config: &RetargetTrainConfig,
+    data: &[SkeletonData],
+    ctx: &[SkeletonCtx],
+    device: &Device,
+) -> Losses {
+    let mut rng = step_rng(config.seed, state.step);
+    let batch: Vec<Tensor<3>> =
+        data.iter().map(|d| d.batch(config.batch_size, config.reverse_probability, &mut rng, device)).collect();
+    let g = generator_step(&state.model, &state.discs, ctx, &batch, &config.weights);
+    let grads = GradientsParams::from_grads(g.total.backward(), &state.model);
+    state.model = state.optim_g.step(config.learning_rate, state.model.clone(), grads);
+    // Skeletons that received fakes (all of them when there are two or more).
+    let mut real = Vec::new();
+    let mut fakes = Vec::new();
+    for ((f, pool), r) in g.fakes.into_iter().zip(state.pools.iter_mut()).zip(g.real) {
+        if !f.is_empty() {
+            fakes.push(pool.query(Tensor::cat(f, 0), &mut rng));
+            real.push(r);
+        }
+    }
+    if fakes.is_empty() {
+        return Losses { disc: 0.0, ..g.losses };
+    }
+    let d_loss = discriminator_loss(&state.discs, &real, &fakes);
+    let disc = f64::from(d_loss.clone().into_scalar::<f32>());
+    let grads = GradientsParams::from_grads(d_loss.backward(), &state.discs);
+    state.discs = state.optim_d.step(config.learning_rate, state.discs.clone(), grads);
+    Losses { disc, ..g.losses }
+}

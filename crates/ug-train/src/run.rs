@@ -1,0 +1,244 @@
+//! Self-describing run directories: configuration, metadata, checkpoints written atomically,
+//! and the loss log.
+//!
+//! ```text
+//! RUN/config.toml              the stage's configuration (unknown keys rejected)
+//! RUN/meta.json                version, git revision, seed, creation time, stage
+//! RUN/checkpoints/step_000000500/   one folder per checkpoint, renamed into place when complete
+//! RUN/losses.csv               step, then one column per named loss
+//! RUN/losses.png               the curves
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use ug_motion::fsutil::write_atomic;
+
+/// Why a run directory operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}", path = path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A file's content is wrong.
+    #[error("{path}: {message}", path = path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Anything else.
+    #[error("{0}")]
+    Other(String),
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io { path: path.to_path_buf(), source }
+}
+
+/// Metadata written once when a run starts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunMeta {
+    /// The training stage (e.g. "retarget").
+    pub stage: String,
+    /// unigesture version.
+    pub version: String,
+    /// `git rev-parse --short HEAD` of the working directory, when available.
+    pub git_revision: Option<String>,
+    /// The seed.
+    pub seed: u64,
+    /// Seconds since the Unix epoch.
+    pub created_unix: u64,
+}
+
+impl RunMeta {
+    /// Metadata for a new run of `stage`.
+    pub fn now(stage: &str, seed: u64) -> RunMeta {
+        let git_revision = std::process::Command::new("git")
+            .args(["rev-parse", "--short", "HEAD"])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+        let created_unix =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        RunMeta { stage: stage.into(), version: env!("CARGO_PKG_VERSION").into(), git_revision, seed, created_unix }
+    }
+}
+
+/// A run directory.
+#[derive(Clone, Debug)]
+pub struct RunDir {
+    /// Its path.
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    /// Opens (creating if needed) the run directory at `path`.
+    pub fn new(path: impl AsRef<Path>) -> Result<RunDir, RunError> {
+        let path = path.as_ref().to_path_buf();
+        std::fs::create_dir_all(path.join("checkpoints")).map_err(io(&path))?;
+        Ok(RunDir { path })
+    }
+
+    /// An existing run directory.
+    pub fn open(path: impl AsRef<Path>) -> Result<RunDir, RunError> {
+        let path = path.as_ref().to_path_buf();
+        if !path.join("config.toml").is_file() {
+            return Err(RunError::Format { path, message: "not a run directory (no config.toml)".into() });
+        }
+        Ok(RunDir { path })
+    }
+
+    /// Writes a TOML file atomically.
+    pub fn write_toml<T: Serialize>(&self, name: &str, value: &T) -> Result<(), RunError> {
+        let path = self.path.join(name);
+        let text = toml::to_string_pretty(value)
+            .map_err(|e| RunError::Format { path: path.clone(), message: e.to_string() })?;
+        write_atomic(&path, |w| w.write_all(text.as_bytes())).map_err(io(&path))
+    }
+
+    /// Reads a TOML file.
+    pub fn read_toml<T: DeserializeOwned>(&self, name: &str) -> Result<T, RunError> {
+        let path = self.path.join(name);
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        toml::from_str(&text).map_err(|e| RunError::Format { path, message: e.to_string() })
+    }
+
+    /// Writes a JSON file atomically.
+    pub fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<(), RunError> {
+        let path = self.path.join(name);
+        let text = serde_json::to_string_pretty(value)
+            .map_err(|e| RunError::Format { path: path.clone(), message: e.to_string() })?;
+        write_atomic(&path, |w| w.write_all(text.as_bytes())).map_err(io(&path))
+    }
+
+    /// Reads a JSON file.
+    pub fn read_json<T: DeserializeOwned>(&self, name: &str) -> Result<T, RunError> {
+        let path = self.path.join(name);
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        serde_json::from_str(&text).map_err(|e| RunError::Format { path, message: e.to_string() })
+    }
+
+    /// Completed checkpoints as (step, folder), oldest first.
+    pub fn checkpoints(&self) -> Result<Vec<(usize, PathBuf)>, RunError> {
+        let dir = self.path.join("checkpoints");
+        let mut out: Vec<(usize, PathBuf)> = std::fs::read_dir(&dir)
+            .map_err(io(&dir))?
+            .filter_map(Result::ok)
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.strip_prefix("step_").and_then(|s| s.parse().ok()).map(|step| (step, e.path()))
+            })
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+
+    /// The newest completed checkpoint.
+    pub fn latest_checkpoint(&self) -> Result<Option<(usize, PathBuf)>, RunError> {
+        Ok(self.checkpoints()?.pop())
+    }
+
+    /// Writes a checkpoint: `write` fills a temporary folder, which is then renamed to
+    /// `checkpoints/step_NNNNNNNNN`, so a checkpoint is either complete or absent. Keeps the
+    /// newest `keep` checkpoints.
+    pub fn checkpoint(
+        &self,
+        step: usize,
+        keep: usize,
+        write: impl FnOnce(&Path) -> Result<(), RunError>,
+    ) -> Result<PathBuf, RunError> {
+        let dir = self.path.join("checkpoints");
+        let tmp = tempfile::Builder::new().prefix(".incomplete-").tempdir_in(&dir).map_err(io(&dir))?;
+        write(tmp.path())?;
+        let final_path = dir.join(format!("step_{step:09}"));
+        if final_path.exists() {
+            std::fs::remove_dir_all(&final_path).map_err(io(&final_path))?;
+        }
+        let tmp_path = tmp.keep();
+        std::fs::rename(&tmp_path, &final_path).map_err(io(&final_path))?;
+        let all = self.checkpoints()?;
+        for (_, old) in all.iter().take(all.len().saturating_sub(keep.max(1))) {
+            std::fs::remove_dir_all(old).map_err(io(old))?;
+        }
+        Ok(final_path)
+    }
+}
+
+/// `losses.csv`: a header `step,name1,name2,…` and one row per step.
+pub struct LossLog {
+    path: PathBuf,
+    names: Vec<String>,
+    rows: Vec<(usize, Vec<f64>)>,
+}
+
+impl LossLog {
+    /// Opens the log, keeping only rows with step < `keep_before` (an interrupted run may have
+    /// logged steps after its last checkpoint).
+    pub fn open(path: PathBuf, names: &[&str], keep_before: usize) -> Result<LossLog, RunError> {
+        let mut rows = Vec::new();
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            for line in text.lines().skip(1) {
+                let mut fields = line.split(',');
+                let Some(step) = fields.next().and_then(|s| s.parse::<usize>().ok()) else { continue };
+                if step < keep_before {
+                    rows.push((step, fields.filter_map(|v| v.parse().ok()).collect()));
+                }
+            }
+        }
+        Ok(LossLog { path, names: names.iter().map(|s| s.to_string()).collect(), rows })
+    }
+
+    /// Adds a row.
+    pub fn push(&mut self, step: usize, values: Vec<f64>) {
+        self.rows.push((step, values));
+    }
+
+    /// All rows.
+    pub fn rows(&self) -> &[(usize, Vec<f64>)] {
+        &self.rows
+    }
+
+    /// Writes the whole log atomically.
+    pub fn save(&self) -> Result<(), RunError> {
+        let mut text = format!("step,{}\n", self.names.join(","));
+        for (step, values) in &self.rows {
+            text.push_str(&step.to_string());
+            for v in values {
+                text.push(',');
+                text.push_str(&format!("{v:e}"));
+            }
+            text.push('\n');
+        }
+        write_atomic(&self.path, |w| w.write_all(text.as_bytes())).map_err(io(&self.path))
+    }
+
+    /// Draws the curves to a PNG (moving averages over 1% of the steps, for readability).
+    pub fn plot(&self, path: &Path, title: &str) -> Result<(), RunError> {
+        let window = (self.rows.len() / 100).max(1);
+        let series = self
+            .names
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let raw: Vec<(f64, f64)> =
+                    self.rows.iter().filter_map(|(s, v)| v.get(k).map(|&y| (*s as f64, y))).collect();
+                let points = raw
+                    .chunks(window)
+                    .map(|c| (c[c.len() / 2].0, c.iter().map(|p| p.1).sum::<f64>() / c.len() as f64))
+                    .collect();
+                crate::plot::Series { name: name.clone(), points }
+            })
+            .collect::<Vec<_>>();
+        crate::plot::plot_losses(path, title, "step", &series).map_err(RunError::Other)
+    }
+}

@@ -1,0 +1,110 @@
+//! Training the tiny retargeting model on a small synthetic corpus: the losses fall, the
+//! reconstruction error gets small, and an interrupted run resumed from its checkpoint gives
+//! exactly the losses of an uninterrupted one.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::Path;
+
+use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
+
+struct Quiet;
+
+impl TrainProgress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &Losses) {}
+    fn checkpoint(&self, _: usize, _: &Path) {}
+}
+
+fn config(corpus: &Path, steps: usize) -> RetargetTrainConfig {
+    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
+    c.steps = steps;
+    c.checkpoint_every = 10;
+    c.batch_size = 4;
+    c.window = 32;
+    c.stride = 16;
+    c.learning_rate = 1e-3;
+    c.seed = 5;
+    c
+}
+
+#[test]
+fn resume_reproduces_the_uninterrupted_loss_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = common::corpus(dir.path(), 0.3, 2);
+    let whole = train_retarget(&dir.path().join("whole"), &config(&corpus, 30), false, &Quiet).unwrap();
+    assert_eq!(whole.losses.len(), 30);
+    // "Killed" after step 25: the last checkpoint is at step 20, and steps 20–24 were logged.
+    let part = dir.path().join("part");
+    train_retarget(&part, &config(&corpus, 25), false, &Quiet).unwrap();
+    std::fs::remove_dir_all(part.join("checkpoints/step_000000025")).unwrap();
+    let resumed = train_retarget(&part, &config(&corpus, 30), true, &Quiet).unwrap();
+    assert_eq!(resumed.started_at, 20);
+    assert_eq!(resumed.losses.len(), 30);
+    for ((sa, a), (sb, b)) in whole.losses.iter().zip(&resumed.losses) {
+        assert_eq!(sa, sb);
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-3), "step {sa}: {a:?} vs {b:?}");
+        }
+    }
+    // A second "new" run into a used folder is refused.
+    let err = train_retarget(&part, &config(&corpus, 30), false, &Quiet).unwrap_err().to_string();
+    assert!(err.contains("--resume"), "{err}");
+    // The run describes itself and can be loaded for inference.
+    for file in ["config.toml", "meta.json", "skeletons.json", "stats/zeggs.safetensors", "losses.csv", "losses.png"] {
+        assert!(part.join(file).is_file(), "{file}");
+    }
+    let run = RetargetRun::open(&part).unwrap();
+    assert_eq!(run.step, 30);
+}
+
+fn mean(rows: &[(usize, Vec<f64>)], col: usize) -> f64 {
+    rows.iter().map(|(_, v)| v[col]).sum::<f64>() / rows.len() as f64
+}
+
+/// Reconstruction error (mean |P − P̂|² / h² over all takes) of the run's newest checkpoint.
+fn reconstruction_error(run: &Path, corpus: &Path) -> f64 {
+    let loaded = RetargetRun::open(run).unwrap();
+    let corpus = ug_data::Corpus::open(corpus).unwrap();
+    let rows = ug_train::retarget::eval::evaluate(&loaded, &corpus, None).unwrap();
+    let rec: Vec<f64> = rows.iter().filter(|r| r.kind == "reconstruction").map(|r| r.network).collect();
+    assert_eq!(rec.len(), 2);
+    rec.iter().sum::<f64>() / 2.0
+}
+
+/// 300 steps of the tiny preset: every loss term the optimisers minimise falls (the generator's
+/// adversarial term rises as the discriminator learns, as in any GAN's first phase), and the
+/// reconstruction error falls below 5e-4 (an RMS joint error under 2.2% of the height) and to a
+/// third of a one-step model's.
+#[test]
+fn tiny_model_learns() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = common::corpus(dir.path(), 0.5, 3);
+    let mut c = config(&corpus, 300);
+    c.checkpoint_every = 100;
+    // The default 64-frame windows: with 32 the discriminator overpowers the tiny generator.
+    (c.window, c.stride) = (64, 32);
+    let report = train_retarget(&dir.path().join("run"), &c, false, &Quiet).unwrap();
+    let (first, last) = (&report.losses[..30], &report.losses[report.losses.len() - 30..]);
+    for (col, name) in Losses::NAMES.iter().enumerate() {
+        println!("{name}: {:.4} → {:.4}", mean(first, col), mean(last, col));
+    }
+    for (col, name, factor) in
+        [(0, "total", 0.8), (1, "rec", 0.8), (2, "latent", 0.8), (3, "ee", 0.95), (5, "disc", 0.8)]
+    {
+        assert!(
+            mean(last, col) < factor * mean(first, col),
+            "{name} did not fall: {} → {}",
+            mean(first, col),
+            mean(last, col)
+        );
+    }
+    let trained = reconstruction_error(&dir.path().join("run"), &corpus);
+    let mut once = config(&corpus, 1);
+    (once.checkpoint_every, once.window, once.stride) = (1, 64, 32);
+    train_retarget(&dir.path().join("once"), &once, false, &Quiet).unwrap();
+    let untrained = reconstruction_error(&dir.path().join("once"), &corpus);
+    println!("reconstruction error: {untrained:.3e} after 1 step, {trained:.3e} after 300");
+    assert!(trained < 5e-4 && trained < untrained / 3.0, "{untrained:.3e} → {trained:.3e}");
+}
