@@ -151,27 +151,7 @@ fn convert_a_folder_reports_failures_and_converts_the_rest() {
 fn user_profile_file_adds_a_skeleton_standard() {
     let Some(bvh) = shared("bvh/bvhtools_test2.bvh") else { return };
     let dir = tempfile::tempdir().unwrap();
-    let toml = r#"
-name = "mixamo22"
-description = "22-joint Mixamo-style skeleton"
-joints = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToe", "RightUpLeg", "RightLeg", "RightFoot", "RightToe",
-          "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
-          "RightShoulder", "RightArm", "RightForeArm", "RightHand"]
-[end_effectors]
-left_foot = "LeftToe"
-right_foot = "RightToe"
-head = "Head"
-left_hand = "LeftHand"
-right_hand = "RightHand"
-[contact]
-right_toe = "RightToe"
-left_toe = "LeftToe"
-left_ankle = "LeftFoot"
-right_ankle = "RightFoot"
-[style]
-rule = "fixed"
-label = "Neutral"
-"#;
+    let toml = std::fs::read_to_string(root().join("assets/profiles/mixamo22.toml")).unwrap();
     std::fs::write(dir.path().join("mixamo22.toml"), toml).unwrap();
     let out = run(&["--profile-dir", s(dir.path()), "bvh", "info", s(&bvh)]);
     let (stdout, stderr) = text(&out);

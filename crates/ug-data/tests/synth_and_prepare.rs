@@ -154,22 +154,8 @@ fn prepare_gives_spec_shapes_and_aligned_audio() {
         let kept = ug_motion::ops::apply_profile(&bvh, profile).unwrap();
         let (unified, _) = ug_motion::ops::unify(&kept, profile).unwrap();
         let fk = unified.fk();
-        let rest = ug_motion::Skeleton::new(
-            profile
-                .joints
-                .iter()
-                .enumerate()
-                .map(|(i, n)| {
-                    let o = &data.offsets[3 * i..3 * i + 3];
-                    ug_motion::Joint::new(
-                        n.clone(),
-                        usize::try_from(s.parents[i]).ok(),
-                        ug_motion::Vec3::new(f64::from(o[0]), f64::from(o[1]), f64::from(o[2])),
-                    )
-                })
-                .collect(),
-        )
-        .unwrap();
+        let offsets: Vec<[f64; 3]> = data.offsets.chunks_exact(3).map(|o| [o[0], o[1], o[2]].map(f64::from)).collect();
+        let rest = ug_motion::Skeleton::from_parts(&profile.joints, &s.parents, &offsets).unwrap();
         for f in [0, take.frames / 2, take.frames - 1] {
             let p = positions_from_edges(&data.motion[f * s.channels..(f + 1) * s.channels], &rest);
             for (j, pj) in p.iter().enumerate() {

@@ -151,26 +151,10 @@ fn lists_match_the_reference_implementation() {
     }
 }
 
-const MIXAMO22: &str = r#"
-name = "mixamo22"
-joints = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToe", "RightUpLeg", "RightLeg", "RightFoot", "RightToe",
-          "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand",
-          "RightShoulder", "RightArm", "RightForeArm", "RightHand"]
-[end_effectors]
-left_foot = "LeftToe"
-right_foot = "RightToe"
-head = "Head"
-left_hand = "LeftHand"
-right_hand = "RightHand"
-[contact]
-right_toe = "RightToe"
-left_toe = "LeftToe"
-left_ankle = "LeftFoot"
-right_ankle = "RightFoot"
-[style]
-rule = "fixed"
-label = "Neutral"
-"#;
+/// The shipped example of a user profile, `assets/profiles/mixamo22.toml`.
+fn mixamo22() -> Profile {
+    Profile::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/profiles/mixamo22.toml")).unwrap()
+}
 
 /// bvhtools_test2.bvh's 22-joint skeleton with its own profile gives a 7-node primal skeleton;
 /// listing the arms before the spine does not, with an error that says why.
@@ -182,7 +166,7 @@ fn a_new_profile_gives_seven_nodes_or_a_clear_error() {
         return;
     }
     let m = ug_motion::read_bvh(&path, &Default::default()).unwrap().motion;
-    let profile = Profile::from_toml(MIXAMO22, "test").unwrap();
+    let profile = mixamo22();
     let kept = ug_motion::ops::apply_profile(&m, &profile).unwrap();
     let g = build_graph(kept.skeleton(), &profile, 2, GlobalRule::Paper).unwrap();
     assert_eq!(g.pool2.groups.len(), 7);

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::rotation::{Axis, RotationOrder, Vec3};
-use crate::skeleton::{Joint, Skeleton};
+use crate::rotation::{Axis, RotationOrder};
+use crate::skeleton::Skeleton;
 
 /// The profiles shipped inside the library.
 pub const BUILTIN_PROFILES: [(&str, &str); 2] = [
@@ -321,14 +321,7 @@ impl Profile {
     }
 
     fn build_rest(&self, rest: &RestSkeleton) -> Result<Skeleton, crate::skeleton::SkeletonError> {
-        let joints = self
-            .joints
-            .iter()
-            .zip(&rest.parents)
-            .zip(&rest.offsets)
-            .map(|((name, &p), o)| Joint::new(name.clone(), usize::try_from(p).ok(), Vec3::from(*o)))
-            .collect();
-        Skeleton::new(joints)
+        Skeleton::from_parts(&self.joints, &rest.parents, &rest.offsets)
     }
 
     /// The profile's rest skeleton, if it has one.

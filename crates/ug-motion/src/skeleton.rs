@@ -67,6 +67,16 @@ pub enum SkeletonError {
         /// Index of the joint.
         index: usize,
     },
+    /// Parallel lists of different lengths.
+    #[error("{names} names, {parents} parents and {offsets} offsets do not describe one skeleton")]
+    Lengths {
+        /// Names given.
+        names: usize,
+        /// Parents given.
+        parents: usize,
+        /// Offsets given.
+        offsets: usize,
+    },
     /// A NaN or infinite offset.
     #[error("joint '{name}' has a non-finite offset {offset:?}")]
     NonFiniteOffset {
@@ -123,6 +133,20 @@ impl Skeleton {
             }
         }
         Ok(Skeleton { joints })
+    }
+
+    /// A skeleton from parallel lists: names, parent indices (negative for the root) and offsets.
+    pub fn from_parts(names: &[String], parents: &[i64], offsets: &[[f64; 3]]) -> Result<Skeleton, SkeletonError> {
+        if names.len() != parents.len() || names.len() != offsets.len() {
+            return Err(SkeletonError::Lengths { names: names.len(), parents: parents.len(), offsets: offsets.len() });
+        }
+        let joints = names
+            .iter()
+            .zip(parents)
+            .zip(offsets)
+            .map(|((name, &p), o)| Joint::new(name.clone(), usize::try_from(p).ok(), Vec3::from(*o)))
+            .collect();
+        Skeleton::new(joints)
     }
 
     /// Number of joints (End Sites not counted).

@@ -11,7 +11,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use ug_motion::{Joint, Profile, Skeleton, Vec3};
+use ug_motion::{Profile, Skeleton};
 
 pub use graph::{GlobalRule, GraphError, SkeletonGraph, build_graph};
 pub use nets::{Decoder, Discriminator, Encoder, SkeletonNets, StaticEncoder, Statics};
@@ -111,15 +111,8 @@ pub struct SkeletonSpec {
 impl SkeletonSpec {
     /// The skeleton (joints named as the profile names them).
     pub fn skeleton(&self) -> Result<Skeleton, String> {
-        let joints = self
-            .profile
-            .joints
-            .iter()
-            .zip(&self.parents)
-            .zip(&self.offsets)
-            .map(|((name, &p), o)| Joint::new(name.clone(), usize::try_from(p).ok(), Vec3::from(*o)))
-            .collect();
-        Skeleton::new(joints).map_err(|e| format!("skeleton '{}': {e}", self.name))
+        Skeleton::from_parts(&self.profile.joints, &self.parents, &self.offsets)
+            .map_err(|e| format!("skeleton '{}': {e}", self.name))
     }
 
     /// Channels of the per-edge representation.
