@@ -1,6 +1,8 @@
 //! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
-//! the skeleton-aware retargeting network and tensor forward kinematics.
+//! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
+//! diffusion denoiser with its schedule and samplers.
 
+pub mod diffusion;
 pub mod fk;
 pub mod retarget;
 

@@ -1,0 +1,212 @@
+//! Speech-driven diffusion on the primal latent (SPEC §5): the denoiser, the cosine schedule and
+//! its samplers (DDPM, DDIM), classifier-free combination and clip splicing.
+
+pub mod denoiser;
+pub mod layers;
+pub mod sampler;
+pub mod schedule;
+
+use serde::{Deserialize, Serialize};
+
+pub use denoiser::{Condition, Denoiser};
+pub use sampler::{Guidance, Sampler, sample};
+pub use schedule::CosineSchedule;
+
+/// Sizes of the denoiser.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DenoiserConfig {
+    /// Name of the preset this came from.
+    pub preset: String,
+    /// Width of the target x0 per frame: 3 × latent + 27 (363 for the paper's latent of 112).
+    pub x_dim: usize,
+    /// Audio feature width (96 for FBANK96, 1024 for WavLM-Large).
+    pub audio_dim: usize,
+    /// Token width D.
+    pub d_model: usize,
+    /// Transformer layers.
+    pub layers: usize,
+    /// Self-attention heads (paper 8 × 32).
+    pub heads: usize,
+    /// Cross-local attention heads (8 × 32 in both profiles).
+    pub local_heads: usize,
+    /// Feed-forward width.
+    pub ffn: usize,
+    /// Audio embedding width.
+    pub audio_emb: usize,
+    /// Style embedding width.
+    pub style_emb: usize,
+    /// Seed embedding width (style + seed = D).
+    pub seed_emb: usize,
+    /// Seed frames N_seed.
+    pub seed_frames: usize,
+    /// Window length in latent frames (seed included).
+    pub window: usize,
+    /// Cross-local attention window.
+    pub local_window: usize,
+    /// Dropout in attention and FFN.
+    pub dropout: f64,
+}
+
+impl DenoiserConfig {
+    /// The paper's network (SPEC §11): D 256, 8 layers of 8 heads, FFN 1024, embeddings 64/64/192.
+    pub fn paper(x_dim: usize, audio_dim: usize) -> DenoiserConfig {
+        DenoiserConfig {
+            preset: "paper".into(),
+            x_dim,
+            audio_dim,
+            d_model: 256,
+            layers: 8,
+            heads: 8,
+            local_heads: 8,
+            ffn: 1024,
+            audio_emb: 64,
+            style_emb: 64,
+            seed_emb: 192,
+            seed_frames: 6,
+            window: 36,
+            local_window: 6,
+            dropout: 0.1,
+        }
+    }
+
+    /// A smaller network for CPU-trained demos: D 128, 4 layers.
+    pub fn small(x_dim: usize, audio_dim: usize) -> DenoiserConfig {
+        DenoiserConfig {
+            preset: "small".into(),
+            d_model: 128,
+            layers: 4,
+            heads: 4,
+            local_heads: 4,
+            ffn: 512,
+            audio_emb: 32,
+            style_emb: 32,
+            seed_emb: 96,
+            ..DenoiserConfig::paper(x_dim, audio_dim)
+        }
+    }
+
+    /// A tiny network for tests: D 32, 2 layers.
+    pub fn tiny(x_dim: usize, audio_dim: usize) -> DenoiserConfig {
+        DenoiserConfig {
+            preset: "tiny".into(),
+            d_model: 32,
+            layers: 2,
+            heads: 2,
+            local_heads: 2,
+            ffn: 64,
+            audio_emb: 16,
+            style_emb: 8,
+            seed_emb: 24,
+            ..DenoiserConfig::paper(x_dim, audio_dim)
+        }
+    }
+
+    /// A preset by name.
+    pub fn preset(name: &str, x_dim: usize, audio_dim: usize) -> Option<DenoiserConfig> {
+        match name {
+            "paper" => Some(DenoiserConfig::paper(x_dim, audio_dim)),
+            "small" => Some(DenoiserConfig::small(x_dim, audio_dim)),
+            "tiny" => Some(DenoiserConfig::tiny(x_dim, audio_dim)),
+            _ => None,
+        }
+    }
+
+    /// New frames per window (window − seed).
+    pub fn new_frames(&self) -> usize {
+        self.window - self.seed_frames
+    }
+
+    /// Checks the sizes fit together.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.style_emb + self.seed_emb != self.d_model {
+            return Err(format!(
+                "style_emb + seed_emb must equal d_model ({} + {} ≠ {})",
+                self.style_emb, self.seed_emb, self.d_model
+            ));
+        }
+        if !self.d_model.is_multiple_of(self.heads)
+            || !self.d_model.is_multiple_of(self.local_heads)
+            || !(self.d_model / self.heads).is_multiple_of(2)
+        {
+            return Err("d_model must split into heads of even width".into());
+        }
+        if !self.window.is_multiple_of(self.local_window) || self.seed_frames >= self.window {
+            return Err("the window must be a multiple of the local window and longer than the seed".into());
+        }
+        Ok(())
+    }
+}
+
+/// The 363-d target per latent frame (SPEC §5.1, paper signs): [L, L(t) − L(t−1), second
+/// difference, aux], with the differences zero where undefined. `latent` is `frames × channels`,
+/// `aux` `frames × 27`; returns `frames × (3·channels + 27)`.
+pub fn x0_target(latent: &[f32], channels: usize, aux: &[f32]) -> Vec<f32> {
+    let frames = latent.len() / channels;
+    let at = |t: usize, c: usize| latent[t * channels + c];
+    let mut out = Vec::with_capacity(frames * (3 * channels + 27));
+    for t in 0..frames {
+        out.extend_from_slice(&latent[t * channels..(t + 1) * channels]);
+        out.extend((0..channels).map(|c| if t >= 1 { at(t, c) - at(t - 1, c) } else { 0.0 }));
+        out.extend((0..channels).map(|c| if t >= 2 { at(t, c) - 2.0 * at(t - 1, c) + at(t - 2, c) } else { 0.0 }));
+        out.extend_from_slice(&aux[t * 27..(t + 1) * 27]);
+    }
+    out
+}
+
+/// Splices windows (each `window × dims`, frame-major) as SPEC §5.7 "paper" does: W_0[seed, new),
+/// then for each later window a crossfade of its seed frames with the previous window's last
+/// frames (weights (seed−j)/(seed+1) and (j+1)/(seed+1)), then its frames [seed, new), and the
+/// last window's tail [new, window); trimmed to `frames`.
+pub fn splice(windows: &[Vec<f32>], dims: usize, seed: usize, window: usize, frames: usize) -> Vec<f32> {
+    let new = window - seed;
+    let mut out: Vec<f32> = Vec::with_capacity(frames * dims);
+    for (i, w) in windows.iter().enumerate() {
+        if i > 0 {
+            let prev = &windows[i - 1];
+            for j in 0..seed {
+                let (a, b) = ((seed - j) as f32 / (seed + 1) as f32, (j + 1) as f32 / (seed + 1) as f32);
+                out.extend((0..dims).map(|d| prev[(new + j) * dims + d] * a + w[j * dims + d] * b));
+            }
+        }
+        let end = if i + 1 == windows.len() { window } else { new };
+        out.extend_from_slice(&w[seed * dims..end * dims]);
+    }
+    out.truncate(frames * dims);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// SPEC §12 T11 (paper): W_0 ≡ 0, W_1 ≡ 1 → 24 zeros, 1/7 … 6/7, 30 ones.
+    #[test]
+    fn t11_splicing() {
+        let out = splice(&[vec![0.0; 36], vec![1.0; 36]], 1, 6, 36, 60);
+        assert_eq!(out.len(), 60);
+        assert!(out[..24].iter().all(|v| *v == 0.0));
+        for j in 0..6 {
+            assert!((out[24 + j] - (j + 1) as f32 / 7.0).abs() < 1e-6);
+        }
+        assert!(out[30..].iter().all(|v| *v == 1.0));
+    }
+
+    /// SPEC §12 T15 (paper signs).
+    #[test]
+    fn t15_latent_derivatives() {
+        let x = x0_target(&[0.0, 1.0, 3.0, 6.0], 1, &[0.0; 4 * 27]);
+        let w = 3 + 27;
+        let vel: Vec<f32> = (0..4).map(|t| x[t * w + 1]).collect();
+        let acc: Vec<f32> = (0..4).map(|t| x[t * w + 2]).collect();
+        assert_eq!(vel, [0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(acc, [0.0, 0.0, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn presets_validate() {
+        for p in ["paper", "small", "tiny"] {
+            DenoiserConfig::preset(p, 363, 96).unwrap().validate().unwrap();
+        }
+    }
+}

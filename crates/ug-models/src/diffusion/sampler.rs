@@ -1,0 +1,106 @@
+//! The sampling loops: DDPM ancestral sampling and DDIM, each with optional classifier-free
+//! combination x̂0 = γ·Net(c1) + (1 − γ)·Net(c2) (paper Eq. 11). Noise comes from a seeded
+//! ChaCha stream, so the same seed gives the same motion on every machine.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use super::denoiser::{Condition, Denoiser};
+use super::schedule::{CosineSchedule, STEPS};
+
+/// Which sampler.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Sampler {
+    /// DDPM ancestral sampling over all 1000 steps (the paper's).
+    Ddpm,
+    /// DDIM over `steps` steps (dividing 1000) with noise scale `eta`.
+    Ddim {
+        /// Steps.
+        steps: usize,
+        /// η (0: deterministic).
+        eta: f64,
+    },
+}
+
+/// Classifier-free combination with a second condition.
+#[derive(Clone, Debug)]
+pub struct Guidance {
+    /// The second condition c2 (unconditional, or another style).
+    pub other: Condition,
+    /// γ: 1 gives c1 alone, 0 gives c2 alone.
+    pub gamma: f64,
+}
+
+/// Standard normal samples from the stream (Box–Muller).
+pub fn normal(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(n + 1);
+    while out.len() < n {
+        let u1: f64 = rng.random::<f64>().max(1e-300);
+        let u2: f64 = rng.random();
+        let r = (-2.0 * u1.ln()).sqrt();
+        out.push((r * (std::f64::consts::TAU * u2).cos()) as f32);
+        out.push((r * (std::f64::consts::TAU * u2).sin()) as f32);
+    }
+    out.truncate(n);
+    out
+}
+
+fn noise(rng: &mut ChaCha8Rng, shape: [usize; 3], device: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(normal(rng, shape.iter().product()), shape), device)
+}
+
+fn predict(model: &Denoiser, x: &Tensor<3>, step: usize, cond: &Condition, guidance: Option<&Guidance>) -> Tensor<3> {
+    match guidance {
+        None => model.forward(x.clone(), &[step], cond),
+        Some(g) => {
+            // Both branches as one batch of two.
+            let both = model.forward(
+                Tensor::cat(vec![x.clone(), x.clone()], 0),
+                &[step, step],
+                &Condition::cat(vec![cond.clone(), g.other.clone()]),
+            );
+            let (a, b) = (both.clone().narrow(0, 0, 1), both.narrow(0, 1, 1));
+            a * g.gamma + b * (1.0 - g.gamma)
+        }
+    }
+}
+
+/// Samples one window `(1, x_dim, frames)` for the condition `cond` (batch 1).
+pub fn sample(
+    model: &Denoiser,
+    schedule: &CosineSchedule,
+    sampler: Sampler,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    shape: [usize; 2],
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+) -> Tensor<3> {
+    let shape = [1, shape[0], shape[1]];
+    let mut x = noise(rng, shape, device);
+    match sampler {
+        Sampler::Ddpm => {
+            for i in (0..STEPS).rev() {
+                let x0 = predict(model, &x, i, cond, guidance);
+                let st = schedule.ddpm(i);
+                x = x0 * st.c1 + x * st.c2;
+                if st.sigma > 0.0 {
+                    x = x + noise(rng, shape, device) * st.sigma;
+                }
+            }
+        }
+        Sampler::Ddim { steps, eta } => {
+            let taus = CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect());
+            for k in (0..taus.len()).rev() {
+                let x0 = predict(model, &x, taus[k], cond, guidance);
+                let st = schedule.ddim(taus[k], k.checked_sub(1).map(|p| taus[p]), eta);
+                x = x0 * st.a + x * st.b;
+                if st.sigma > 0.0 {
+                    x = x + noise(rng, shape, device) * st.sigma;
+                }
+            }
+        }
+    }
+    x
+}
