@@ -9,7 +9,7 @@ pub mod resample;
 pub mod wav;
 
 pub use fbank::{Fbank96, Features};
-pub use interp::interpolate_frames;
+pub use interp::{interpolate_frames, pool_frames};
 pub use resample::{SAMPLE_RATE, resample, to_16k};
 pub use wav::{Audio, AudioError, decode_wav, read_wav, wav_pcm16_bytes};
 

@@ -42,6 +42,8 @@ pub enum Command {
     /// Train a model stage.
     #[command(subcommand)]
     Train(TrainCommand),
+    /// Generate gesture motion for speech: WAV in, BVH of the chosen skeleton out.
+    Generate(GenerateArgs),
     /// Retarget a BVH file from one trained skeleton to another with a retargeting run.
     Retarget(RetargetNetArgs),
     /// Encode a corpus to primal latents with a retargeting run (the input of later stages).
@@ -282,6 +284,105 @@ pub enum SpeechArg {
 pub enum TrainCommand {
     /// Train the skeleton-aware retargeting networks of every skeleton in a corpus.
     Retarget(TrainRetargetArgs),
+    /// Train the speech-driven denoiser on latents made by `unigesture encode`.
+    Diffusion(TrainDiffusionArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainDiffusionArgs {
+    /// The latents folder written by `unigesture encode` (it names its corpus and retargeting run).
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Network sizes and defaults: `paper` (D 256, 8 layers, AdamW 3e-5, batch 256), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Total steps (default: the preset's; with --resume, extends the run).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Windows per step.
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Steps between checkpoints and validation.
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Standardise the target per block (latent, velocity, acceleration, foot features) before
+    /// diffusion (default: on for `small`, off for `paper` and `tiny`, which train on the raw
+    /// target as the paper does).
+    #[arg(long, value_name = "BOOL")]
+    pub standardise_target: Option<bool>,
+    /// Average the audio features over each latent frame's span instead of interpolating them
+    /// (default: on for `small`, off for `paper` and `tiny`).
+    #[arg(long, value_name = "BOOL")]
+    pub pool_audio: Option<bool>,
+    /// Continue the run from its newest checkpoint with its saved configuration.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// See [`GenerateArgs::sampler`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SamplerArg {
+    /// DDIM with --steps steps (fast; deterministic with --eta 0).
+    Ddim,
+    /// DDPM ancestral sampling over all 1000 steps (the paper's sampler).
+    Ddpm,
+}
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Speech to gesture to (WAV, any encoding and rate); repeat for several files.
+    #[arg(long, required = true, value_name = "WAV")]
+    pub audio: Vec<PathBuf>,
+    /// Output BVH file, or a folder when several --audio are given.
+    #[arg(long, value_name = "BVH|DIR")]
+    pub out: PathBuf,
+    /// A diffusion run made by `unigesture train diffusion` (default: the embedded demo model).
+    #[arg(long, value_name = "RUN")]
+    pub run: Option<PathBuf>,
+    /// Target skeleton (a profile the runs were trained on; default: the first).
+    #[arg(long, value_name = "PROFILE")]
+    pub skeleton: Option<String>,
+    /// Style: Happy, Sad, Neutral, Old, Angry, Relaxed or Still.
+    #[arg(long, default_value = "Neutral")]
+    pub style: String,
+    /// A second style to blend with: with --gamma G the motion is G·style + (1−G)·style-to
+    /// (G in (0, 1) interpolates, G > 1 extrapolates beyond --style).
+    #[arg(long, value_name = "STYLE")]
+    pub style_to: Option<String>,
+    /// The γ of --style-to (default 0.5).
+    #[arg(long, value_name = "G")]
+    pub gamma: Option<f64>,
+    /// Classifier-free guidance scale against the unconditional model (1 = off).
+    #[arg(long, value_name = "G")]
+    pub guidance: Option<f64>,
+    /// Seed of the sampling noise: the same seed gives the same file.
+    #[arg(long, default_value_t = 123456)]
+    pub seed: u64,
+    /// Sampler.
+    #[arg(long, value_enum, default_value_t = SamplerArg::Ddim)]
+    pub sampler: SamplerArg,
+    /// DDIM steps (a divisor of 1000).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// DDIM noise scale η (0 deterministic, 1 like DDPM).
+    #[arg(long, default_value_t = 0.0)]
+    pub eta: f64,
+    /// A BVH on one of the run's skeletons whose last 0.8 s seed the first window (default: the
+    /// average gesture).
+    #[arg(long, value_name = "BVH")]
+    pub seed_gesture: Option<PathBuf>,
+    /// Output layout (see `unigesture retarget --help`).
+    #[arg(long, value_enum, default_value_t = OutputLayout::Virtual)]
+    pub layout: OutputLayout,
 }
 
 #[derive(Debug, Args)]
@@ -409,6 +510,15 @@ pub enum BenchCommand {
         /// Windows per skeleton per step for the paper preset (its default is 256).
         #[arg(long, default_value_t = 32)]
         batch: usize,
+    },
+    /// Denoiser step time (paper preset) and the time to generate 60 s of speech per sampler.
+    Diffusion {
+        /// Seconds of speech to generate.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Skip DDPM-1000 (slow on a CPU).
+        #[arg(long)]
+        skip_ddpm: bool,
     },
     /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
     Prepare {

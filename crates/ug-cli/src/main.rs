@@ -2,6 +2,7 @@
 
 mod cli;
 mod commands;
+mod demo;
 
 use std::process::ExitCode;
 
@@ -10,17 +11,33 @@ use clap::Parser;
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     if let Err(e) = init_threads(cli.threads) {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", one_line(&e));
         return ExitCode::FAILURE;
     }
     init_logging(cli.verbose, cli.quiet);
     match commands::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", one_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, leaving out causes whose text the message already holds
+/// (error types that print their source would otherwise repeat it).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line.push_str(": ");
+            }
+            line.push_str(&text);
+        }
+    }
+    line.replace('\n', " ")
 }
 
 fn init_logging(verbose: u8, quiet: bool) {

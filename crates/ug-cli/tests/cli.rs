@@ -344,4 +344,104 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(rows.as_array().unwrap().len(), 4, "{rows}");
     assert!(rows[0]["network"].as_f64().unwrap().is_finite());
+
+    // Train a tiny denoiser on the latents and generate from a WAV.
+    let diffusion = dir.path().join("diffusion");
+    let latents = run_dir.join("latents");
+    let train = ["train", "diffusion", "--latents", s(&latents), "--run", s(&diffusion), "--preset", "tiny"];
+    let out = run(&[&train[..], &["--steps", "6", "--batch", "2", "--checkpoint-every", "3"]].concat());
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("6 steps from step 0") && stdout.contains("untrained"), "{stdout}");
+    let resumed = run(&["train", "diffusion", "--run", s(&diffusion), "--resume", "--steps", "8"]);
+    assert!(text(&resumed).0.contains("2 steps from step 6"), "{}", text(&resumed).1);
+    let wav = dir.path().join("speech.wav");
+    write_wav(&wav, 2.5, 16_000);
+    let generate = |out: &Path, extra: &[&str]| {
+        let args = ["generate", "--audio", s(&wav), "--run", s(&diffusion), "--out", s(out), "--steps", "5"];
+        run(&[&args[..], extra].concat())
+    };
+    let a = dir.path().join("a.bvh");
+    let out = generate(&a, &["--skeleton", "trinity", "--seed", "7"]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&a)]).stdout).unwrap();
+    assert_eq!(v[0]["frames"].as_u64(), Some(75), "2.5 s at 30 fps: {v}");
+    let b = dir.path().join("b.bvh");
+    assert!(generate(&b, &["--skeleton", "trinity", "--seed", "7"]).status.success());
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "the same seed gives the same file");
+    let c = dir.path().join("c.bvh");
+    assert!(generate(&c, &["--skeleton", "trinity", "--seed", "8"]).status.success());
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&c).unwrap(), "another seed gives another file");
+    // A seed gesture from a ZEGGS take, generating for Trinity.
+    let seeded = dir.path().join("seeded.bvh");
+    let out = generate(&seeded, &["--skeleton", "trinity", "--seed", "7", "--seed-gesture", s(&take)]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&seeded).unwrap(), "the seed gesture changes the motion");
+    // Several WAVs into a folder, with a style blend and the DDPM sampler's options checked.
+    let many = dir.path().join("many");
+    let wav2 = dir.path().join("second.wav");
+    write_wav(&wav2, 1.2, 44_100);
+    let out = run(&[
+        "generate",
+        "--audio",
+        s(&wav),
+        "--audio",
+        s(&wav2),
+        "--run",
+        s(&diffusion),
+        "--out",
+        s(&many),
+        "--steps",
+        "4",
+        "--style",
+        "Happy",
+        "--style-to",
+        "Sad",
+        "--gamma",
+        "1.5",
+    ]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    assert!(many.join("speech.bvh").is_file() && many.join("second.bvh").is_file());
+
+    // Bad input: one clear line, a non-zero exit, and no output file.
+    let not_wav = dir.path().join("notes.wav");
+    std::fs::write(&not_wav, "these are notes, not audio").unwrap();
+    let missing = dir.path().join("missing.wav");
+    let cases: [(Vec<&str>, &str); 6] = [
+        (vec!["generate", "--audio", s(&missing), "--run", s(&diffusion)], "missing.wav"),
+        (vec!["generate", "--audio", s(&not_wav), "--run", s(&diffusion)], "notes.wav"),
+        (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--skeleton", "beat"], "unknown skeleton 'beat'"),
+        (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--style", "Bored"], "unknown style 'Bored'"),
+        (vec!["generate", "--audio", s(&wav), "--run", s(&run_dir)], "not a diffusion run"),
+        (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--steps", "7"], "must divide 1000"),
+    ];
+    for (args, expect) in cases {
+        let bad = dir.path().join("bad.bvh");
+        let out = run(&[&args[..], &["--out", s(&bad)]].concat());
+        let stderr = text(&out).1;
+        assert!(!out.status.success(), "{args:?}");
+        assert!(stderr.contains(expect), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(!bad.exists(), "{args:?} left an output file");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+/// A mono 16-bit WAV of procedural speech.
+fn write_wav(path: &Path, seconds: f64, rate: u32) {
+    let voice = ug_data::synth::speech::Voice::new(170.0, ug_data::Style::Neutral);
+    let speech = ug_data::synth::speech::procedural_speech(seconds, voice, 5);
+    let samples: Vec<f32> = if rate == 16_000 { speech } else { ug_audio::resample(&speech, 16_000, rate).unwrap() };
+    let spec =
+        hound::WavSpec { channels: 1, sample_rate: rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    for x in samples {
+        w.write_sample((x.clamp(-1.0, 1.0) * 32767.0) as i16).unwrap();
+    }
+    w.finalize().unwrap();
 }

@@ -54,10 +54,9 @@ fn run(
     g: Option<&Guidance>,
     sampler: Sampler,
     seed: u64,
-    dev: &Device,
 ) -> Vec<f32> {
     let s = CosineSchedule::new();
-    sample(model, &s, sampler, c, g, [12, 36], &mut ChaCha8Rng::seed_from_u64(seed), dev)
+    sample(model, &s, sampler, c, g, [12, 36], &mut ChaCha8Rng::seed_from_u64(seed))
         .into_data()
         .try_to_vec::<f32>()
         .unwrap()
@@ -65,22 +64,22 @@ fn run(
 
 #[test]
 fn same_seed_same_sample_and_guidance_endpoints() {
-    let (model, c1, c2, dev) = setup();
+    let (model, c1, c2, _) = setup();
     let ddim = Sampler::Ddim { steps: 20, eta: 0.0 };
-    let a = run(&model, &c1, None, ddim, 7, &dev);
-    assert_eq!(a, run(&model, &c1, None, ddim, 7, &dev));
-    assert_ne!(a, run(&model, &c1, None, ddim, 8, &dev));
+    let a = run(&model, &c1, None, ddim, 7);
+    assert_eq!(a, run(&model, &c1, None, ddim, 7));
+    assert_ne!(a, run(&model, &c1, None, ddim, 8));
     assert!(a.iter().all(|v| v.is_finite()));
     // The guided path (both conditions as a batch of two) at γ = 1 reproduces c1 alone and at
     // γ = 0 c2 alone; between them the result differs from both.
-    let b = run(&model, &c2, None, ddim, 7, &dev);
+    let b = run(&model, &c2, None, ddim, 7);
     let g = |gamma| Guidance { other: c2.clone(), gamma };
     let near = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-4);
-    assert!(near(&run(&model, &c1, Some(&g(1.0)), ddim, 7, &dev), &a));
-    assert!(near(&run(&model, &c1, Some(&g(0.0)), ddim, 7, &dev), &b));
-    let mid = run(&model, &c1, Some(&g(0.5)), ddim, 7, &dev);
+    assert!(near(&run(&model, &c1, Some(&g(1.0)), ddim, 7), &a));
+    assert!(near(&run(&model, &c1, Some(&g(0.0)), ddim, 7), &b));
+    let mid = run(&model, &c1, Some(&g(0.5)), ddim, 7);
     assert!(mid != a && mid != b);
     // DDPM runs too.
-    let p = run(&model, &c1, None, Sampler::Ddpm, 7, &dev);
+    let p = run(&model, &c1, None, Sampler::Ddpm, 7);
     assert!(p.iter().all(|v| v.is_finite()));
 }

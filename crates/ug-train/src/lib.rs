@@ -1,8 +1,11 @@
 //! Training stages of unigesture: self-describing run directories with atomic checkpoints and
-//! exact resume, loss logs and plots, and the retargeting stage.
+//! exact resume, loss logs and plots, the retargeting stage and the diffusion stage with
+//! generation.
 
+pub mod diffusion;
 pub mod plot;
 pub mod retarget;
 pub mod run;
+pub mod weights;
 
 pub use run::{LossLog, RunDir, RunError, RunMeta};

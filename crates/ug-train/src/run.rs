@@ -131,6 +131,10 @@ impl RunDir {
     /// Completed checkpoints as (step, folder), oldest first.
     pub fn checkpoints(&self) -> Result<Vec<(usize, PathBuf)>, RunError> {
         let dir = self.path.join("checkpoints");
+        if !dir.exists() {
+            // A run shipped with its exported weights alone.
+            return Ok(Vec::new());
+        }
         let mut out: Vec<(usize, PathBuf)> = std::fs::read_dir(&dir)
             .map_err(io(&dir))?
             .filter_map(Result::ok)
@@ -159,6 +163,11 @@ impl RunDir {
     ) -> Result<PathBuf, RunError> {
         let dir = self.path.join("checkpoints");
         let tmp = tempfile::Builder::new().prefix(".incomplete-").tempdir_in(&dir).map_err(io(&dir))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755)).map_err(io(tmp.path()))?;
+        }
         write(tmp.path())?;
         let final_path = dir.join(format!("step_{step:09}"));
         if final_path.exists() {

@@ -18,6 +18,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
+        BenchCommand::Diffusion { seconds, skip_ddpm } => diffusion(seconds, skip_ddpm),
     }
 }
 
@@ -218,6 +219,87 @@ fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<
         let k = loaded.skeleton_index("zeggs").unwrap_or(0);
         let t = seconds_of(|| drop(std::hint::black_box(loaded.encode(k, motion))));
         println!("encode   {preset:<5} {frames} frames in {:7.2} ms: {:9.0} frames/s", t * 1e3, frames as f64 / t);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Denoiser step time at batch 1 and 8, and the time to generate `seconds` of speech per sampler,
+/// with the `paper` preset (random weights: the arithmetic is the same as a trained model's).
+fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
+    use burn::tensor::{Tensor, TensorData};
+    use rand::SeedableRng;
+    use ug_models::burn;
+    use ug_models::diffusion::{CosineSchedule, Denoiser, DenoiserConfig, Sampler, sample};
+    use ug_train::diffusion::data::{SAMPLES_PER_FRAME, window_features};
+
+    let device = ug_models::default_device();
+    let c = DenoiserConfig::paper(363, 96);
+    let model = Denoiser::new(&c, &device).map_err(anyhow::Error::msg)?;
+    println!(
+        "machine  {} logical cores, {} rayon threads; denoiser preset paper ({} parameters, window {} latent frames)",
+        cores(),
+        rayon::current_num_threads(),
+        burn::module::Module::num_params(&model),
+        c.window
+    );
+    let condition = |b: usize| {
+        let audio = Tensor::<3>::zeros([b, c.window, c.audio_dim], &device);
+        let style = Tensor::<2>::zeros([b, 7], &device);
+        let seed = Tensor::<3>::zeros([b, c.x_dim, c.seed_frames], &device);
+        model.condition(audio, style, seed, Tensor::ones([b], &device), Tensor::ones([b], &device))
+    };
+    for b in [1usize, 8] {
+        let cond = condition(b);
+        let x = Tensor::<3>::ones([b, c.x_dim, c.window], &device);
+        let steps = vec![500; b];
+        let step = median(21, || {
+            let y = model.forward(x.clone(), &steps, &cond);
+            std::hint::black_box(y.into_data());
+            Ok(())
+        })?;
+        println!(
+            "step     batch {b}: {:8.2} ms per denoiser call ({:.2} ms per window)",
+            step.as_secs_f64() * 1e3,
+            step.as_secs_f64() * 1e3 / b as f64
+        );
+    }
+    let voice = ug_data::synth::speech::Voice::new(180.0, ug_data::Style::Neutral);
+    let audio = ug_data::synth::speech::procedural_speech(seconds, voice, 11);
+    let fb = ug_audio::Fbank96::new();
+    let new = c.new_frames();
+    let windows = ((seconds * 7.5).ceil() as usize).div_ceil(new);
+    let schedule = CosineSchedule::new();
+    let mut samplers = vec![];
+    if !skip_ddpm {
+        samplers.push(("DDPM-1000", Sampler::Ddpm));
+    }
+    samplers.push(("DDIM-50", Sampler::Ddim { steps: 50, eta: 0.0 }));
+    samplers.push(("DDIM-25", Sampler::Ddim { steps: 25, eta: 0.0 }));
+    println!("generate {seconds:.0} s of speech = {windows} windows of {} new latent frames", new);
+    for (name, sampler) in samplers {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let t = Instant::now();
+        for i in 0..windows {
+            let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
+                - (c.seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
+            let features = window_features(&fb, &audio, start, c.window, false);
+            let a = Tensor::<3>::from_data(TensorData::new(features, [1, c.window, c.audio_dim]), &device);
+            let cond = model.condition(
+                a,
+                Tensor::zeros([1, 7], &device),
+                Tensor::zeros([1, c.x_dim, c.seed_frames], &device),
+                Tensor::ones([1], &device),
+                Tensor::ones([1], &device),
+            );
+            let x = sample(&model, &schedule, sampler, &cond, None, [c.x_dim, c.window], &mut rng);
+            std::hint::black_box(x.into_data());
+        }
+        let s = t.elapsed().as_secs_f64();
+        println!(
+            "sample   {name:<9}: {s:8.2} s for {seconds:.0} s of speech, real-time factor {:7.3} ({:.1}× real time)",
+            s / seconds,
+            seconds / s
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

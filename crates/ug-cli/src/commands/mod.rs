@@ -4,6 +4,7 @@
 mod bench;
 mod bvh;
 mod data;
+mod diffusion;
 mod profile;
 mod retarget;
 
@@ -36,6 +37,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Prepare(args) => data::prepare(&args, &ctx),
         Command::Synth(args) => data::synth(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
+        Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
         Command::Encode(args) => retarget::encode(&args, &ctx),
         Command::EvalRetarget(args) => retarget::eval(&args),

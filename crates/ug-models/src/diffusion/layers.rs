@@ -1,5 +1,12 @@
 //! Building blocks of the denoiser: the sinusoidal timestep encoding, rotary position embedding,
 //! cross-local attention, and a post-LN transformer layer with RoPE on queries and keys.
+//!
+//! Positional encoding follows the paper (SPEC §5.4, Q24): a true rotary embedding on q and k
+//! inside every attention, v left unrotated. The reference implementation instead rotates the
+//! token features themselves once, before the stack (so values are rotated too and later layers
+//! see no fresh position information); that is a departure from the method described in the
+//! paper rather than a design choice, so we do not copy it. Loading the reference's released
+//! checkpoints will need that variant as a separate compatibility mode.
 
 use burn::module::Module;
 use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};

@@ -66,7 +66,7 @@ fn predict(model: &Denoiser, x: &Tensor<3>, step: usize, cond: &Condition, guida
     }
 }
 
-/// Samples one window `(1, x_dim, frames)` for the condition `cond` (batch 1).
+/// Samples one window `(1, x_dim, frames)` for the condition `cond` (batch 1), on its device.
 pub fn sample(
     model: &Denoiser,
     schedule: &CosineSchedule,
@@ -75,8 +75,8 @@ pub fn sample(
     guidance: Option<&Guidance>,
     shape: [usize; 2],
     rng: &mut ChaCha8Rng,
-    device: &Device,
 ) -> Tensor<3> {
+    let device = &cond.audio.device();
     let shape = [1, shape[0], shape[1]];
     let mut x = noise(rng, shape, device);
     match sampler {

@@ -44,14 +44,18 @@ impl RetargetRun {
         let run = RunDir::open(path)?;
         let config: RetargetTrainConfig = run.read_toml("config.toml")?;
         let specs: Vec<SkeletonSpec> = run.read_json("skeletons.json")?;
-        let (step, dir) = run
-            .latest_checkpoint()?
-            .ok_or_else(|| other(format!("{} has no checkpoint yet; train it first", path.display())))?;
         let device = ug_models::default_device();
-        let model = RetargetModel::new(&config.model, &specs, config.seed, &device)
-            .map_err(other)?
-            .try_load_file(dir.join("generator.bpk"))
-            .map_err(other)?;
+        let fresh = RetargetModel::new(&config.model, &specs, config.seed, &device).map_err(other)?;
+        // The exported weights of a finished run, or a newer checkpoint of a resumed one.
+        let latest = run.latest_checkpoint()?;
+        let exported = crate::weights::import(fresh.clone(), &run.path)?;
+        let (model, step) = match (exported, latest) {
+            (Some((m, step)), latest) if latest.as_ref().is_none_or(|(s, _)| *s <= step) => (m, step),
+            (_, Some((step, dir))) => (fresh.try_load_file(dir.join("generator.bpk")).map_err(other)?, step),
+            (_, None) => {
+                return Err(other(format!("{} has no weights or checkpoint yet; train it first", path.display())));
+            }
+        };
         let mut skeletons = Vec::new();
         for spec in specs {
             let stats_path = run.path.join("stats").join(format!("{}.safetensors", spec.name));

@@ -210,6 +210,7 @@ pub fn train_retarget(
         }
     }
     log.save()?;
+    crate::weights::export(&state.model, &run.path, state.step)?;
     Ok(TrainReport {
         started_at,
         steps_run: state.step - started_at,

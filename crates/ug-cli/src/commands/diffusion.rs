@@ -1,0 +1,231 @@
+//! `unigesture train diffusion` and `unigesture generate`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use ug_data::Style;
+use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
+use ug_models::diffusion::Sampler;
+use ug_motion::ops::{apply_profile, contact_features, resample, unify};
+use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
+use ug_train::diffusion::{
+    DiffusionLosses, DiffusionProgress, DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion,
+};
+use ug_train::retarget::encode::LatentIndex;
+
+use super::Context;
+use crate::cli::{GenerateArgs, OutputLayout, SamplerArg, TrainDiffusionArgs};
+
+struct Bar(ProgressBar);
+
+impl DiffusionProgress for Bar {
+    fn start(&self, step: usize, total: usize) {
+        self.0.set_length(total as u64);
+        self.0.set_position(step as u64);
+        self.0.reset_eta();
+    }
+    fn step(&self, step: usize, l: &DiffusionLosses) {
+        self.0.set_position(step as u64);
+        self.0.set_message(format!("loss {:.4}", l.loss));
+    }
+    fn checkpoint(&self, step: usize, path: &Path, val: f64) {
+        self.0.println(format!("step {step}: validation loss {val:.4}, checkpoint {}", path.display()));
+    }
+}
+
+fn bar(ctx: &Context, template: &str) -> ProgressBar {
+    if ctx.quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(0);
+    b.set_style(
+        ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "),
+    );
+    b
+}
+
+pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let mut config = match &args.latents {
+        Some(latents) => {
+            let path = latents.join("latents.json");
+            let index: LatentIndex =
+                serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| path.display().to_string())?)
+                    .with_context(|| {
+                        format!("{}: not a latents index (make one with `unigesture encode`)", path.display())
+                    })?;
+            let mut c = DiffusionTrainConfig::preset(&args.preset, 3 * index.channels + 27, ug_audio::fbank::DIMS)
+                .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?;
+            c.latents = latents.display().to_string();
+            c.corpus = index.corpus;
+            c.retarget_run = index.run;
+            c
+        }
+        None => DiffusionTrainConfig::preset("tiny", 0, 0).context("preset")?,
+    };
+    if let Some(v) = args.steps {
+        config.steps = v;
+    }
+    if let Some(v) = args.batch {
+        config.batch_size = v;
+    }
+    if let Some(v) = args.lr {
+        config.learning_rate = v;
+    }
+    if let Some(v) = args.checkpoint_every {
+        config.checkpoint_every = v;
+    }
+    if let Some(v) = args.seed {
+        config.seed = v;
+    }
+    if let Some(v) = args.standardise_target {
+        config.standardise_target = v;
+    }
+    if let Some(v) = args.pool_audio {
+        config.pool_audio = v;
+    }
+    let progress = Bar(bar(ctx, "[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}"));
+    let report = train_diffusion(&args.run, &config, args.resume, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        let last_val = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
+        println!(
+            "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); validation loss {}{}",
+            args.run.display(),
+            report.steps_run,
+            report.started_at,
+            report.seconds,
+            report.steps_run as f64 / report.seconds.max(1e-9),
+            last_val.map_or("-".into(), |v| format!("{v:.4}")),
+            report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.4})")),
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn style(name: &str) -> anyhow::Result<Style> {
+    Style::from_label(name)
+        .with_context(|| format!("unknown style '{name}' (use {})", Style::ALL.map(|s| s.name()).join(", ")))
+}
+
+/// The runs to generate with: `--run`, or the embedded demo model.
+fn open_run(run: Option<&Path>) -> anyhow::Result<(DiffusionRun, Option<tempfile::TempDir>)> {
+    match run {
+        Some(p) => Ok((DiffusionRun::open(p)?, None)),
+        None => {
+            let (dir, path) = crate::demo::unpack().context("unpacking the embedded demo model")?;
+            Ok((DiffusionRun::open(&path)?, Some(dir)))
+        }
+    }
+}
+
+/// The x0 frames of a seed-gesture BVH on one of the run's skeletons.
+fn seed_gesture(run: &DiffusionRun, path: &Path) -> anyhow::Result<Vec<f32>> {
+    let file = read_bvh(path, &ReadOptions::default())?;
+    let names = || run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
+    let k = run
+        .retarget
+        .skeletons
+        .iter()
+        .position(|s| s.spec.profile.missing_joints(file.motion.skeleton()).is_empty())
+        .with_context(|| format!("{}: its skeleton is none of the run's ({})", path.display(), names()))?;
+    let profile = &run.retarget.skeletons[k].spec.profile;
+    let (unified, _) = unify(&apply_profile(&file.motion, profile)?, profile)?;
+    let mut m = resample(&unified, 30.0)?;
+    let frames = m.frames() / 4 * 4;
+    anyhow::ensure!(frames >= 24, "{}: a seed gesture needs at least 0.8 s of motion", path.display());
+    m.truncate(frames);
+    let contact: Vec<f32> = contact_features(&m, profile)?.iter().flat_map(|r| r.map(|x| x as f32)).collect();
+    Ok(run.targets_of(k, &edge_frames(&m), &contact))
+}
+
+pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    // Check every input before generating anything.
+    let style_main = style(&args.style)?;
+    let style_to = match &args.style_to {
+        Some(s) => Some((style(s)?, args.gamma.unwrap_or(0.5))),
+        None => {
+            anyhow::ensure!(args.gamma.is_none(), "--gamma needs --style-to");
+            None
+        }
+    };
+    let sampler = match args.sampler {
+        SamplerArg::Ddpm => Sampler::Ddpm,
+        SamplerArg::Ddim => {
+            anyhow::ensure!(
+                args.steps > 0 && 1000 % args.steps == 0,
+                "--steps {} must divide 1000 (e.g. 25, 50, 100)",
+                args.steps
+            );
+            Sampler::Ddim { steps: args.steps, eta: args.eta }
+        }
+    };
+    let mut audio = Vec::new();
+    for path in &args.audio {
+        audio.push(ug_audio::load_16k(path)?);
+    }
+    let several = args.audio.len() > 1;
+    let (run, _demo) = open_run(args.run.as_deref())?;
+    let names = || run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
+    let skeleton = match &args.skeleton {
+        Some(n) => run
+            .retarget
+            .skeleton_index(n)
+            .with_context(|| format!("unknown skeleton '{n}': the model knows {}", names()))?,
+        None => 0,
+    };
+    let seed = match &args.seed_gesture {
+        Some(p) => Some(seed_gesture(&run, p)?),
+        None => None,
+    };
+    let options = GenerateOptions {
+        skeleton,
+        style: style_main,
+        style_to,
+        guidance: args.guidance,
+        seed: args.seed,
+        sampler,
+        seed_gesture: seed,
+    };
+    let target = run.retarget.skeletons[skeleton].spec.skeleton().map_err(anyhow::Error::msg)?;
+    if several {
+        std::fs::create_dir_all(&args.out).with_context(|| args.out.display().to_string())?;
+    }
+    let progress = bar(ctx, "{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
+    for (path, samples) in args.audio.iter().zip(&audio) {
+        let out: PathBuf = if several {
+            args.out.join(path.file_stem().unwrap_or_default()).with_extension("bvh")
+        } else {
+            args.out.clone()
+        };
+        progress.set_message(path.display().to_string());
+        let clock = std::time::Instant::now();
+        let generated = run.generate(samples, &options, &|i, n| {
+            progress.set_length(n as u64);
+            progress.set_position(i as u64);
+        })?;
+        let motion = match args.layout {
+            OutputLayout::Virtual => virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?,
+            OutputLayout::Skeleton => motion_from_edges(&generated.motion, &target, 1.0 / 30.0)?,
+        };
+        write_bvh(&out, &motion, &WriteOptions::default())?;
+        let seconds = samples.len() as f64 / 16_000.0;
+        let line = format!(
+            "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2})",
+            path.display(),
+            out.display(),
+            seconds,
+            generated.frames,
+            run.retarget.skeletons[skeleton].spec.name,
+            clock.elapsed().as_secs_f64(),
+            clock.elapsed().as_secs_f64() / seconds.max(1e-9)
+        );
+        if !ctx.quiet {
+            progress.suspend(|| println!("{line}"));
+        }
+    }
+    progress.finish_and_clear();
+    Ok(ExitCode::SUCCESS)
+}

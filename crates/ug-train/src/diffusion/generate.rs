@@ -1,0 +1,220 @@
+//! Generation: speech → primal latent (windows of 4.8 s sampled in turn, each seeded with the
+//! previous window's last frames, spliced with a cross-fade) → motion of the chosen skeleton
+//! through the retargeting decoder.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use ug_audio::Fbank96;
+use ug_data::Style;
+use ug_data::corpus::tensors_from_bytes;
+use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample, splice};
+
+use super::DiffusionTrainConfig;
+use super::data::{SAMPLES_PER_FRAME, standardise, window_features};
+use crate::retarget::RetargetRun;
+use crate::run::{RunDir, RunError, RunMeta};
+
+/// A trained diffusion run with its retargeting run, ready to generate.
+pub struct DiffusionRun {
+    /// Its configuration.
+    pub config: DiffusionTrainConfig,
+    /// The retargeting run whose decoders produce the motion.
+    pub retarget: RetargetRun,
+    /// The step of the loaded weights.
+    pub step: usize,
+    model: Denoiser,
+    audio_mean: Vec<f32>,
+    audio_std: Vec<f32>,
+    x0_mean: Vec<f32>,
+    /// The per-dimension scale of a standardised target (`None`: the model works on raw targets).
+    x0_scale: Option<Vec<f32>>,
+    device: Device,
+}
+
+/// How to generate.
+#[derive(Clone, Debug)]
+pub struct GenerateOptions {
+    /// Index of the target skeleton in the retargeting run.
+    pub skeleton: usize,
+    /// The style.
+    pub style: Style,
+    /// Blend towards (γ < 1) or beyond (γ > 1) another style: x̂0 = γ·Net(style) + (1−γ)·Net(other).
+    pub style_to: Option<(Style, f64)>,
+    /// Classifier-free guidance against the unconditional model (style and seed dropped) with this γ.
+    pub guidance: Option<f64>,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Sampler.
+    pub sampler: Sampler,
+    /// Optional seed gesture: `frames × x_dim` targets whose last frames seed the first window.
+    pub seed_gesture: Option<Vec<f32>>,
+}
+
+/// A generated motion.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// `latent_frames × latent` primal latent (7.5 fps).
+    pub latent: Vec<f32>,
+    /// `frames × channels` per-edge representation of the target skeleton (30 fps), trimmed to
+    /// the audio's duration.
+    pub motion: Vec<f32>,
+    /// Motion frames.
+    pub frames: usize,
+}
+
+fn other(e: impl std::fmt::Display) -> RunError {
+    RunError::Other(e.to_string())
+}
+
+fn read_vec(path: &Path, name: &str) -> Result<Vec<f32>, RunError> {
+    let bytes = std::fs::read(path).map_err(|source| RunError::Io { path: path.into(), source })?;
+    let mut t = tensors_from_bytes(&bytes).map_err(other)?;
+    t.remove(name)
+        .map(|v| v.1)
+        .ok_or_else(|| RunError::Format { path: path.into(), message: format!("no tensor '{name}'") })
+}
+
+impl DiffusionRun {
+    /// Loads a diffusion run (its exported weights, or its newest checkpoint) and the
+    /// retargeting run it names (a relative path is taken from the diffusion run's folder when it exists there).
+    pub fn open(path: &Path) -> Result<DiffusionRun, RunError> {
+        let run = RunDir::open(path)?;
+        if let Ok(meta) = run.read_json::<RunMeta>("meta.json")
+            && meta.stage != "diffusion"
+        {
+            return Err(other(format!(
+                "{} is a '{}' run, not a diffusion run; pass the run made by `train diffusion`",
+                path.display(),
+                meta.stage
+            )));
+        }
+        let config: DiffusionTrainConfig = run.read_toml("config.toml")?;
+        let retarget_path = {
+            let p = PathBuf::from(&config.retarget_run);
+            // A relative path is taken from the run's folder first (a shipped or moved run pair).
+            if p.is_relative() && path.join(&p).is_dir() { path.join(p) } else { p }
+        };
+        let retarget = RetargetRun::open(&retarget_path)?;
+        let device = ug_models::default_device();
+        let fresh = Denoiser::new(&config.model, &device).map_err(other)?;
+        let latest = run.latest_checkpoint()?;
+        let (model, step) = match (crate::weights::import(fresh.clone(), &run.path)?, latest) {
+            (Some((m, step)), latest) if latest.as_ref().is_none_or(|(s, _)| *s <= step) => (m, step),
+            (_, Some((step, dir))) => (fresh.try_load_file(dir.join("denoiser.bpk")).map_err(other)?, step),
+            (_, None) => {
+                return Err(other(format!("{} has no weights or checkpoint yet; train it first", path.display())));
+            }
+        };
+        let stats = run.path.join("audio_stats.safetensors");
+        let x0_stats = run.path.join("x0_mean.safetensors");
+        let x0_scale = if config.standardise_target { Some(read_vec(&x0_stats, "scale")?) } else { None };
+        Ok(DiffusionRun {
+            retarget,
+            step,
+            model,
+            audio_mean: read_vec(&stats, "mean")?,
+            audio_std: read_vec(&stats, "std")?,
+            x0_mean: read_vec(&x0_stats, "mean")?,
+            x0_scale,
+            config,
+            device,
+        })
+    }
+
+    fn style_tensor(&self, s: Style) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(s.one_hot().to_vec(), [1, 7]), &self.device)
+    }
+
+    fn keep(&self, v: f32) -> Tensor<1> {
+        Tensor::from_data(TensorData::new(vec![v], [1]), &self.device)
+    }
+
+    /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
+    pub fn generate(
+        &self,
+        audio: &[f32],
+        options: &GenerateOptions,
+        on_window: &dyn Fn(usize, usize),
+    ) -> Result<Generated, RunError> {
+        let c = &self.config.model;
+        let (x_dim, window, seed_frames, new) = (c.x_dim, c.window, c.seed_frames, c.new_frames());
+        let seconds = audio.len() as f64 / 16_000.0;
+        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
+        let k = n_lat.div_ceil(new);
+        let fb = Fbank96::new();
+        let schedule = CosineSchedule::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+        let mut seed: Vec<f32> = match &options.seed_gesture {
+            Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
+            Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
+            None => (0..seed_frames).flat_map(|_| self.x0_mean.iter().copied()).collect(),
+        };
+        // The network works on standardised targets when the run was trained on them.
+        if let Some(scale) = &self.x0_scale {
+            for (i, v) in seed.iter_mut().enumerate() {
+                *v = (*v - self.x0_mean[i % x_dim]) / scale[i % x_dim];
+            }
+        }
+        let mut windows: Vec<Vec<f32>> = Vec::with_capacity(k);
+        for i in 0..k {
+            on_window(i, k);
+            // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
+            let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
+                - (seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
+            let mut features = window_features(&fb, audio, start, window, self.config.pool_audio);
+            standardise(&mut features, &self.audio_mean, &self.audio_std);
+            let a = Tensor::<3>::from_data(TensorData::new(features, [1, window, self.audio_mean.len()]), &self.device);
+            // seed is frames × x_dim; the network takes (1, x_dim, frames).
+            let s = Tensor::<2>::from_data(TensorData::new(seed.clone(), [seed_frames, x_dim]), &self.device)
+                .transpose()
+                .unsqueeze_dim::<3>(0);
+            let cond = |style: Style, keep: f32| {
+                self.model.condition(a.clone(), self.style_tensor(style), s.clone(), self.keep(keep), self.keep(keep))
+            };
+            let main: Condition = cond(options.style, 1.0);
+            let guidance = match (options.style_to, options.guidance) {
+                (Some((other_style, gamma)), _) => Some(Guidance { other: cond(other_style, 1.0), gamma }),
+                (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
+                (None, None) => None,
+            };
+            let x =
+                sample(&self.model, &schedule, options.sampler, &main, guidance.as_ref(), [x_dim, window], &mut rng);
+            let frames = x.reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+            seed = frames[new * x_dim..].to_vec();
+            windows.push(frames);
+        }
+        on_window(k, k);
+        let mut x0 = splice(&windows, x_dim, seed_frames, window, n_lat);
+        if let Some(scale) = &self.x0_scale {
+            for (i, v) in x0.iter_mut().enumerate() {
+                *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
+            }
+        }
+        let l = self.retarget.latent_channels();
+        let latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
+        let mut motion = self.retarget.decode(options.skeleton, &latent, None);
+        let channels = self.retarget.skeletons[options.skeleton].spec.channels();
+        let frames = ((seconds * 30.0).round() as usize).clamp(1, motion.len() / channels);
+        motion.truncate(frames * channels);
+        Ok(Generated { latent, motion, frames })
+    }
+
+    /// The x0 targets (`frames × x_dim`) of a motion of skeleton `k` (`frames × channels`,
+    /// frames a multiple of 4): encoded latents with their derivatives and the foot features.
+    pub fn targets_of(&self, k: usize, motion: &[f32], contact: &[f32]) -> Vec<f32> {
+        let latent = self.retarget.encode(k, motion);
+        let l = self.retarget.latent_channels();
+        let frames = latent.len() / l;
+        let aux: Vec<f32> = (0..frames).flat_map(|i| contact[i * 4 * 27..i * 4 * 27 + 27].to_vec()).collect();
+        ug_models::diffusion::x0_target(&latent, l, &aux)
+    }
+
+    /// The device-independent size of the denoiser.
+    pub fn parameters(&self) -> usize {
+        self.model.num_params()
+    }
+}

@@ -1,0 +1,258 @@
+//! The diffusion training loop: Huber loss on x̂0 at uniformly drawn steps, condition dropout on
+//! style and seed, AdamW, a validation loss on held-out windows at every checkpoint, exact resume.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::nn::loss::{HuberLossConfig, Reduction};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use ug_data::corpus::tensors_to_bytes;
+use ug_models::diffusion::sampler::normal;
+use ug_models::diffusion::{CosineSchedule, Denoiser};
+
+use super::DiffusionTrainConfig;
+use super::data::{DiffusionData, Windows, load, standardise};
+use crate::run::{LossLog, RunDir, RunError, RunMeta};
+
+/// The losses of one step (validation only at checkpoints).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiffusionLosses {
+    /// Training Huber loss.
+    pub loss: f64,
+    /// Validation Huber loss, when computed this step.
+    pub val: Option<f64>,
+}
+
+/// Progress callbacks.
+pub trait DiffusionProgress {
+    /// Training starts at `step` of `total`.
+    fn start(&self, step: usize, total: usize);
+    /// A step finished.
+    fn step(&self, step: usize, losses: &DiffusionLosses);
+    /// A checkpoint was written.
+    fn checkpoint(&self, step: usize, path: &Path, val: f64);
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct DiffusionReport {
+    /// First step of this session.
+    pub started_at: usize,
+    /// Steps run now.
+    pub steps_run: usize,
+    /// Their wall time.
+    pub seconds: f64,
+    /// (step, [loss, val]) of every logged step; val is NaN where not computed.
+    pub losses: Vec<(usize, Vec<f64>)>,
+    /// Validation loss of the untrained model (fixed noise and steps).
+    pub untrained_val: Option<f64>,
+}
+
+fn other(e: impl std::fmt::Display) -> RunError {
+    RunError::Other(e.to_string())
+}
+
+fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD1FF);
+    rng.set_stream(step as u64 + 1);
+    rng
+}
+
+/// A batch of windows as tensors.
+struct Batch {
+    x0: Tensor<3>,
+    audio: Tensor<3>,
+    style: Tensor<2>,
+    seed: Tensor<3>,
+}
+
+fn batch(windows: &Windows, picks: &[usize], data: &DiffusionData, seed_frames: usize, device: &Device) -> Batch {
+    let b = picks.len();
+    let window = windows.x0[0].len() / data.x_dim;
+    let x0: Vec<f32> = picks.iter().flat_map(|&i| windows.x0[i].iter().copied()).collect();
+    let mut audio: Vec<f32> = picks.iter().flat_map(|&i| windows.audio[i].iter().copied()).collect();
+    standardise(&mut audio, &data.audio_mean, &data.audio_std);
+    let style: Vec<f32> =
+        picks.iter().flat_map(|&i| (0..7).map(move |k| if k == windows.style[i] { 1.0 } else { 0.0 })).collect();
+    let x0 = Tensor::<3>::from_data(TensorData::new(x0, [b, data.x_dim, window]), device);
+    Batch {
+        seed: x0.clone().narrow(2, 0, seed_frames),
+        x0,
+        audio: Tensor::from_data(TensorData::new(audio, [b, window, data.audio_mean.len()]), device),
+        style: Tensor::from_data(TensorData::new(style, [b, 7]), device),
+    }
+}
+
+/// Huber loss of the prediction at the given steps and noise.
+fn loss(
+    model: &Denoiser,
+    batch: &Batch,
+    steps: &[usize],
+    noise: Vec<f32>,
+    keep: (Vec<f32>, Vec<f32>),
+    schedule: &CosineSchedule,
+    device: &Device,
+) -> Tensor<1> {
+    let [b, x, t] = batch.x0.dims();
+    let coef = |f: &dyn Fn(usize) -> f64| {
+        Tensor::<1>::from_data(TensorData::new(steps.iter().map(|&i| f(i) as f32).collect::<Vec<_>>(), [b]), device)
+            .reshape([b, 1, 1])
+    };
+    let (a, s) = (coef(&|i| schedule.forward_coefficients(i).0), coef(&|i| schedule.forward_coefficients(i).1));
+    let eps = Tensor::<3>::from_data(TensorData::new(noise, [b, x, t]), device);
+    let x_t = batch.x0.clone() * a + eps * s;
+    let ones = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [b]), device);
+    let cond =
+        model.condition(batch.audio.clone(), batch.style.clone(), batch.seed.clone(), ones(keep.0), ones(keep.1));
+    let pred = model.forward(x_t, steps, &cond);
+    HuberLossConfig::new(1.0).init().forward(pred, batch.x0.clone(), Reduction::Mean)
+}
+
+/// Validation loss: every validation window (at most 64) with steps and noise from a fixed seed,
+/// full conditions, dropout off.
+fn validation(model: &Denoiser, data: &DiffusionData, config: &DiffusionTrainConfig, schedule: &CosineSchedule) -> f64 {
+    let windows = if data.val.is_empty() { &data.train } else { &data.val };
+    let n = windows.len().min(64);
+    let device = ug_models::default_device();
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x7A1);
+    let mut total = 0.0;
+    for chunk in (0..n).collect::<Vec<_>>().chunks(16) {
+        let b = batch(windows, chunk, data, config.model.seed_frames, &device);
+        let steps: Vec<usize> = chunk.iter().map(|_| rng.random_range(0..1000)).collect();
+        let noise = normal(&mut rng, chunk.len() * data.x_dim * config.model.window);
+        let l = loss(model, &b, &steps, noise, (vec![1.0; chunk.len()], vec![1.0; chunk.len()]), schedule, &device);
+        total += f64::from(l.into_scalar::<f32>()) * chunk.len() as f64;
+    }
+    total / n.max(1) as f64
+}
+
+fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
+    let d = data.audio_mean.len();
+    let write = |name: &str, bytes: Vec<u8>| {
+        let path = run.path.join(name);
+        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
+            .map_err(|source| RunError::Io { path: path.clone(), source })
+    };
+    write(
+        "audio_stats.safetensors",
+        tensors_to_bytes(&[("mean", vec![d], &data.audio_mean), ("std", vec![d], &data.audio_std)], "fbank96")
+            .map_err(other)?,
+    )?;
+    write(
+        "x0_mean.safetensors",
+        tensors_to_bytes(
+            &[("mean", vec![data.x_dim], &data.x0_mean), ("scale", vec![data.x_dim], &data.x0_scale)],
+            "average gesture and target scale",
+        )
+        .map_err(other)?,
+    )
+}
+
+/// Trains (or with `resume` continues) the denoiser of `run`.
+pub fn train_diffusion(
+    run_path: &Path,
+    config: &DiffusionTrainConfig,
+    resume: bool,
+    progress: &dyn DiffusionProgress,
+) -> Result<DiffusionReport, RunError> {
+    let run = RunDir::new(run_path)?;
+    let config = if resume {
+        let saved: DiffusionTrainConfig = RunDir::open(run_path)?.read_toml("config.toml")?;
+        DiffusionTrainConfig { steps: config.steps.max(saved.steps), ..saved }
+    } else {
+        if !run.checkpoints()?.is_empty() {
+            return Err(other(format!(
+                "{} already holds a training run; pass --resume to continue it or choose another folder",
+                run_path.display()
+            )));
+        }
+        config.clone()
+    };
+    config.validate().map_err(other)?;
+    let data = load(
+        Path::new(&config.latents),
+        config.model.window,
+        config.stride,
+        config.standardise_target,
+        config.pool_audio,
+    )
+    .map_err(other)?;
+    if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {
+        return Err(other(format!(
+            "the latents give x0 width {} and audio width {}, the model expects {} and {}",
+            data.x_dim,
+            data.audio_mean.len(),
+            config.model.x_dim,
+            config.model.audio_dim
+        )));
+    }
+    if !resume {
+        run.write_toml("config.toml", &config)?;
+        run.write_json("meta.json", &RunMeta::now("diffusion", config.seed))?;
+        save_stats(&run, &data)?;
+    }
+    let device = ug_models::default_device().autodiff();
+    device.seed(config.seed);
+    let schedule = CosineSchedule::new();
+    let mut model = Denoiser::new(&config.model, &device).map_err(other)?;
+    let mut optim: ModuleOptimizer =
+        AdamWConfig::new().with_weight_decay(config.weight_decay as f32).with_beta_1(0.9).with_beta_2(0.999).init();
+    let mut step = 0;
+    let untrained_val = if resume { None } else { Some(validation(&model.valid(), &data, &config, &schedule)) };
+    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
+        model = model.try_load_file(dir.join("denoiser.bpk")).map_err(other)?;
+        optim = optim.load(dir.join("optim.bpk")).map_err(other)?;
+        step = s;
+    }
+    let started_at = step;
+    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], started_at)?;
+    progress.start(step, config.steps);
+    let clock = std::time::Instant::now();
+    while step < config.steps {
+        let mut rng = step_rng(config.seed, step);
+        // Dropout draws from the device's generator: reseed it per step so resuming is exact.
+        device.seed(rng.random::<u64>());
+        let picks: Vec<usize> = (0..config.batch_size).map(|_| rng.random_range(0..data.train.len())).collect();
+        let b = batch(&data.train, &picks, &data, config.model.seed_frames, &device);
+        let steps: Vec<usize> = picks.iter().map(|_| rng.random_range(0..1000)).collect();
+        let keep = |rng: &mut ChaCha8Rng| {
+            picks
+                .iter()
+                .map(|_| if rng.random_bool(config.condition_dropout) { 0.0 } else { 1.0 })
+                .collect::<Vec<f32>>()
+        };
+        let keep_style = keep(&mut rng);
+        let keep_seed = keep(&mut rng);
+        let noise = normal(&mut rng, picks.len() * data.x_dim * config.model.window);
+        let l = loss(&model, &b, &steps, noise, (keep_style, keep_seed), &schedule, &device);
+        let value = f64::from(l.clone().into_scalar::<f32>());
+        let grads = GradientsParams::from_grads(l.backward(), &model);
+        model = optim.step(config.learning_rate, model, grads);
+        step += 1;
+        let checkpoint = step % config.checkpoint_every == 0 || step == config.steps;
+        let val = checkpoint.then(|| validation(&model.valid(), &data, &config, &schedule));
+        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
+        progress.step(step, &DiffusionLosses { loss: value, val });
+        if let Some(val) = val {
+            let path = run.checkpoint(step, config.keep_checkpoints, |dir| {
+                model.clone().save_file(dir.join("denoiser.bpk")).map_err(other)?;
+                optim.save(dir.join("optim.bpk")).map_err(other)
+            })?;
+            log.save()?;
+            log.plot(&run.path.join("losses.png"), "diffusion losses")?;
+            progress.checkpoint(step, &path, val);
+        }
+    }
+    log.save()?;
+    crate::weights::export(&model.valid(), &run.path, step)?;
+    Ok(DiffusionReport {
+        started_at,
+        steps_run: step - started_at,
+        seconds: clock.elapsed().as_secs_f64(),
+        losses: log.rows().to_vec(),
+        untrained_val,
+    })
+}

@@ -1,0 +1,170 @@
+//! The diffusion stage end to end on a small synthetic corpus: a tiny retargeting run encodes
+//! it, a tiny denoiser trains on the latents (its validation loss falls well below the untrained
+//! one), an interrupted run resumes exactly, and generation gives motion of the audio's length
+//! that depends on the noise seed and the style and not on anything else.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use ug_data::Style;
+use ug_models::diffusion::Sampler;
+use ug_train::diffusion::{
+    DiffusionLosses, DiffusionProgress, DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion,
+};
+use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
+
+struct Quiet;
+
+impl TrainProgress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &Losses) {}
+    fn checkpoint(&self, _: usize, _: &Path) {}
+}
+
+impl DiffusionProgress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &DiffusionLosses) {}
+    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
+}
+
+/// Corpus → tiny retargeting run (a few steps: the test needs an encoder, not a good one) →
+/// latents. Returns the latents folder.
+fn latents(root: &Path) -> PathBuf {
+    let corpus = common::corpus(root, 1.0, 8);
+    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
+    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (40, 40, 4, 1e-3);
+    let run_path = root.join("retarget");
+    train_retarget(&run_path, &c, false, &Quiet).unwrap();
+    let run = RetargetRun::open(&run_path).unwrap();
+    let out = root.join("latents");
+    let corpus = ug_data::Corpus::open(&corpus).unwrap();
+    encode::encode_corpus(&run, &run_path, &corpus, &out, &|_| {}).unwrap();
+    out
+}
+
+fn config(latents: &Path, steps: usize) -> DiffusionTrainConfig {
+    let index: encode::LatentIndex =
+        serde_json::from_str(&std::fs::read_to_string(latents.join("latents.json")).unwrap()).unwrap();
+    let mut c = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
+    (c.steps, c.checkpoint_every, c.batch_size, c.seed) = (steps, 100, 8, 3);
+    c.latents = latents.display().to_string();
+    c.corpus = index.corpus;
+    c.retarget_run = index.run;
+    c
+}
+
+fn speech(seconds: f64, seed: u64) -> Vec<f32> {
+    ug_data::synth::speech::procedural_speech(seconds, ug_data::synth::speech::Voice::new(190.0, Style::Neutral), seed)
+}
+
+fn options(seed: u64, style: Style) -> GenerateOptions {
+    GenerateOptions {
+        skeleton: 0,
+        style,
+        style_to: None,
+        guidance: None,
+        seed,
+        sampler: Sampler::Ddim { steps: 10, eta: 0.0 },
+        seed_gesture: None,
+    }
+}
+
+fn distance(a: &[f32], b: &[f32]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum::<f64>().sqrt()
+}
+
+#[test]
+fn tiny_denoiser_trains_resumes_and_generates() {
+    let dir = tempfile::tempdir().unwrap();
+    let latents = latents(dir.path());
+
+    // Training: the held-out validation loss (fixed noise and steps) falls well below the
+    // untrained model's.
+    let run = dir.path().join("diffusion");
+    let report = train_diffusion(&run, &config(&latents, 300), false, &Quiet).unwrap();
+    let untrained = report.untrained_val.unwrap();
+    let vals: Vec<f64> = report.losses.iter().map(|(_, v)| v[1]).filter(|v| v.is_finite()).collect();
+    let trained = *vals.last().unwrap();
+    println!("validation loss: untrained {untrained:.4}, at checkpoints {vals:?}");
+    assert_eq!(vals.len(), 3);
+    assert!(trained < 0.5 * untrained, "validation loss {untrained:.4} → {trained:.4}");
+    for file in
+        ["config.toml", "meta.json", "losses.csv", "losses.png", "weights.safetensors", "audio_stats.safetensors"]
+    {
+        assert!(run.join(file).is_file(), "{file}");
+    }
+
+    // Resume: killed after step 150 (last checkpoint 100), resumed to 300, the same losses.
+    let part = dir.path().join("part");
+    train_diffusion(&part, &config(&latents, 150), false, &Quiet).unwrap();
+    std::fs::remove_dir_all(part.join("checkpoints/step_000000150")).unwrap();
+    let resumed = train_diffusion(&part, &config(&latents, 300), true, &Quiet).unwrap();
+    assert_eq!(resumed.started_at, 100);
+    for ((sa, a), (sb, b)) in report.losses.iter().zip(&resumed.losses) {
+        assert_eq!(sa, sb);
+        for (x, y) in a.iter().zip(b).filter(|(x, _)| x.is_finite()) {
+            assert!((x - y).abs() <= 1e-5 * x.abs().max(1e-3), "step {sa}: {a:?} vs {b:?}");
+        }
+    }
+
+    // Generation: 10.3 s of speech needs three windows spliced together.
+    let model = DiffusionRun::open(&run).unwrap();
+    let audio = speech(10.3, 4);
+    let a = model.generate(&audio, &options(1, Style::Neutral), &|_, _| {}).unwrap();
+    let channels = model.retarget.skeletons[0].spec.channels();
+    assert_eq!(a.frames, 309, "10.3 s at 30 fps");
+    assert_eq!(a.motion.len(), a.frames * channels);
+    assert!(a.motion.iter().chain(&a.latent).all(|x| x.is_finite()));
+    assert_eq!(a.latent.len() / model.retarget.latent_channels(), 78, "ceil(10.3 · 7.5) latent frames");
+
+    let again = model.generate(&audio, &options(1, Style::Neutral), &|_, _| {}).unwrap();
+    assert_eq!(a.motion, again.motion, "the same seed gives the same motion");
+    let reseeded = model.generate(&audio, &options(2, Style::Neutral), &|_, _| {}).unwrap();
+    let restyled = model.generate(&audio, &options(1, Style::Angry), &|_, _| {}).unwrap();
+    let scale = a.motion.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+    for (what, other) in [("seed", &reseeded), ("style", &restyled)] {
+        let d = distance(&a.latent, &other.latent);
+        println!("another {what}: latent distance {d:.4}");
+        assert!(d > 1e-3, "another {what} gives the same latent");
+        assert!(distance(&a.motion, &other.motion) > 1e-6 * scale, "another {what} gives the same motion");
+    }
+
+    // Any skeleton of the run, any length: a short clip on the second skeleton.
+    let short = model
+        .generate(&audio[..16_000 * 2], &GenerateOptions { skeleton: 1, ..options(1, Style::Neutral) }, &|_, _| {})
+        .unwrap();
+    assert_eq!(short.frames, 60);
+    assert_eq!(short.motion.len(), 60 * model.retarget.skeletons[1].spec.channels());
+
+    // The `small` preset's options: per-block standardised targets and pooled audio features.
+    // The model learns in standardised units and generation returns raw latents: near the
+    // average gesture, at the scale of the training latents (a missing de-standardisation would
+    // leave values of unit scale around zero).
+    let std_run = dir.path().join("standardised");
+    let mut c = config(&latents, 300);
+    (c.standardise_target, c.pool_audio) = (true, true);
+    let report = train_diffusion(&std_run, &c, false, &Quiet).unwrap();
+    let (untrained, trained) = (report.untrained_val.unwrap(), report.losses.last().unwrap().1[1]);
+    println!("standardised validation loss: untrained {untrained:.4}, trained {trained:.4}");
+    assert!(trained < 0.6 * untrained, "standardised validation loss {untrained:.4} → {trained:.4}");
+    let stats =
+        ug_data::corpus::tensors_from_bytes(&std::fs::read(std_run.join("x0_mean.safetensors")).unwrap()).unwrap();
+    let (mean, scale) = (&stats["mean"].1, &stats["scale"].1);
+    let l = model.retarget.latent_channels();
+    assert!(scale[..l].iter().all(|s| *s > 0.0 && *s < 1.0), "latent block scale {}", scale[0]);
+    let g = DiffusionRun::open(&std_run).unwrap().generate(&audio, &options(1, Style::Neutral), &|_, _| {}).unwrap();
+    let deviation =
+        g.latent.chunks_exact(l).flat_map(|f| f.iter().zip(&mean[..l]).map(|(x, m)| f64::from(x - m).abs()));
+    let mean_deviation = deviation.sum::<f64>() / g.latent.len() as f64;
+    println!("standardised run: mean |latent − average| {mean_deviation:.4}, latent block scale {:.4}", scale[0]);
+    assert!(mean_deviation < 3.0 * f64::from(scale[0]), "{mean_deviation} vs scale {}", scale[0]);
+    assert_eq!(g.frames, 309);
+    assert!(g.motion.iter().all(|x| x.is_finite()));
+
+    // A retargeting run is not a diffusion run.
+    let err = DiffusionRun::open(&dir.path().join("retarget")).err().unwrap().to_string();
+    assert!(err.contains("not a diffusion run"), "{err}");
+}
