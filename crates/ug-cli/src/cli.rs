@@ -299,21 +299,6 @@ pub struct TrainDiffusionArgs {
     /// Network sizes and defaults: `paper` (D 256, 8 layers, AdamW 3e-5, batch 256), `small`, `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
-    /// Total steps (default: the preset's; with --resume, extends the run).
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Windows per step.
-    #[arg(long)]
-    pub batch: Option<usize>,
-    /// Learning rate.
-    #[arg(long)]
-    pub lr: Option<f64>,
-    /// Steps between checkpoints and validation.
-    #[arg(long)]
-    pub checkpoint_every: Option<usize>,
-    /// Seed.
-    #[arg(long)]
-    pub seed: Option<u64>,
     /// Standardise the target per block (latent, velocity, acceleration, foot features) before
     /// diffusion (default: on for `small`, off for `paper` and `tiny`, which train on the raw
     /// target as the paper does).
@@ -323,9 +308,8 @@ pub struct TrainDiffusionArgs {
     /// (default: on for `small`, off for `paper` and `tiny`).
     #[arg(long, value_name = "BOOL")]
     pub pool_audio: Option<bool>,
-    /// Continue the run from its newest checkpoint with its saved configuration.
-    #[arg(long)]
-    pub resume: bool,
+    #[command(flatten)]
+    pub training: TrainingArgs,
 }
 
 /// See [`GenerateArgs::sampler`].
@@ -396,19 +380,26 @@ pub struct TrainRetargetArgs {
     /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+/// The options every training stage shares.
+#[derive(Debug, Args)]
+pub struct TrainingArgs {
     /// Total steps (default: the preset's; with --resume, extends the run).
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Windows per skeleton per step.
+    /// Windows per step (for the retargeting stage: per skeleton).
     #[arg(long)]
     pub batch: Option<usize>,
     /// Learning rate.
     #[arg(long)]
     pub lr: Option<f64>,
-    /// Steps between checkpoints.
+    /// Steps between checkpoints (for the diffusion stage also the validation interval).
     #[arg(long)]
     pub checkpoint_every: Option<usize>,
-    /// Seed.
+    /// Seed of initialisation, batches and noise.
     #[arg(long)]
     pub seed: Option<u64>,
     /// Continue the run from its newest checkpoint with its saved configuration.

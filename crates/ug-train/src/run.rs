@@ -98,6 +98,31 @@ impl RunDir {
         Ok(RunDir { path })
     }
 
+    /// The configuration of a training session in this run directory: `config` for a new run
+    /// (refused when the directory already holds one), or with `resume` the run's saved
+    /// `config.toml` with its step count (`steps`) raised to `config`'s.
+    pub fn session_config<C: Clone + DeserializeOwned>(
+        &self,
+        config: &C,
+        resume: bool,
+        steps: fn(&mut C) -> &mut usize,
+    ) -> Result<C, RunError> {
+        if resume {
+            let mut saved: C = RunDir::open(&self.path)?.read_toml("config.toml")?;
+            let wanted = *steps(&mut config.clone());
+            let s = steps(&mut saved);
+            *s = (*s).max(wanted);
+            return Ok(saved);
+        }
+        if !self.checkpoints()?.is_empty() {
+            return Err(RunError::Other(format!(
+                "{} already holds a training run; pass --resume to continue it or choose another folder",
+                self.path.display()
+            )));
+        }
+        Ok(config.clone())
+    }
+
     /// Writes a TOML file atomically.
     pub fn write_toml<T: Serialize>(&self, name: &str, value: &T) -> Result<(), RunError> {
         let path = self.path.join(name);

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ug_data::Style;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
 use ug_models::diffusion::Sampler;
@@ -22,9 +22,7 @@ struct Bar(ProgressBar);
 
 impl DiffusionProgress for Bar {
     fn start(&self, step: usize, total: usize) {
-        self.0.set_length(total as u64);
-        self.0.set_position(step as u64);
-        self.0.reset_eta();
+        super::start_steps(&self.0, step, total);
     }
     fn step(&self, step: usize, l: &DiffusionLosses) {
         self.0.set_position(step as u64);
@@ -33,17 +31,6 @@ impl DiffusionProgress for Bar {
     fn checkpoint(&self, step: usize, path: &Path, val: f64) {
         self.0.println(format!("step {step}: validation loss {val:.4}, checkpoint {}", path.display()));
     }
-}
-
-fn bar(ctx: &Context, template: &str) -> ProgressBar {
-    if ctx.quiet {
-        return ProgressBar::hidden();
-    }
-    let b = ProgressBar::new(0);
-    b.set_style(
-        ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "),
-    );
-    b
 }
 
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
@@ -64,29 +51,18 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
         }
         None => DiffusionTrainConfig::preset("tiny", 0, 0).context("preset")?,
     };
-    if let Some(v) = args.steps {
-        config.steps = v;
-    }
-    if let Some(v) = args.batch {
-        config.batch_size = v;
-    }
-    if let Some(v) = args.lr {
-        config.learning_rate = v;
-    }
-    if let Some(v) = args.checkpoint_every {
-        config.checkpoint_every = v;
-    }
-    if let Some(v) = args.seed {
-        config.seed = v;
-    }
-    if let Some(v) = args.standardise_target {
-        config.standardise_target = v;
-    }
-    if let Some(v) = args.pool_audio {
-        config.pool_audio = v;
-    }
-    let progress = Bar(bar(ctx, "[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}"));
-    let report = train_diffusion(&args.run, &config, args.resume, &progress);
+    let t = &args.training;
+    t.apply(
+        &mut config.steps,
+        &mut config.batch_size,
+        &mut config.learning_rate,
+        &mut config.checkpoint_every,
+        &mut config.seed,
+    );
+    super::set(&mut config.standardise_target, args.standardise_target);
+    super::set(&mut config.pool_audio, args.pool_audio);
+    let progress = Bar(ctx.training_bar());
+    let report = train_diffusion(&args.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {
@@ -193,7 +169,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     if several {
         std::fs::create_dir_all(&args.out).with_context(|| args.out.display().to_string())?;
     }
-    let progress = bar(ctx, "{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
+    let progress = ctx.bar("{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
     for (path, samples) in args.audio.iter().zip(&audio) {
         let out: PathBuf = if several {
             args.out.join(path.file_stem().unwrap_or_default()).with_extension("bvh")

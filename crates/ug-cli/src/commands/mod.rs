@@ -87,16 +87,54 @@ impl Context {
     }
 
     pub fn progress(&self, len: usize, what: &str) -> ProgressBar {
+        let bar = self.bar("{msg} [{bar:30}] {pos}/{len} files, {per_sec}, ETA {eta}");
+        bar.set_length(len as u64);
+        bar.set_message(what.to_string());
+        bar
+    }
+
+    /// A progress bar with an indicatif `template` (hidden with --quiet).
+    pub fn bar(&self, template: &str) -> ProgressBar {
         if self.quiet {
             return ProgressBar::hidden();
         }
-        let bar = ProgressBar::new(len as u64);
-        let style = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} files, {per_sec}, ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> ");
-        bar.set_style(style);
-        bar.set_message(what.to_string());
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template(template)
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
         bar
+    }
+
+    /// The progress bar of a training run, positioned by [`start_steps`].
+    pub fn training_bar(&self) -> ProgressBar {
+        self.bar("[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}")
+    }
+}
+
+/// Training starts (or resumes) at `step` of `total`.
+fn start_steps(bar: &ProgressBar, step: usize, total: usize) {
+    bar.set_length(total as u64);
+    bar.set_position(step as u64);
+    bar.reset_eta();
+}
+
+/// Overrides a configuration value with a command-line option that was given.
+fn set<T: Copy>(value: &mut T, option: Option<T>) {
+    if let Some(v) = option {
+        *value = v;
+    }
+}
+
+impl crate::cli::TrainingArgs {
+    /// Overrides a stage configuration's shared values with the options given.
+    fn apply(&self, steps: &mut usize, batch: &mut usize, lr: &mut f64, checkpoint_every: &mut usize, seed: &mut u64) {
+        set(steps, self.steps);
+        set(batch, self.batch);
+        set(lr, self.lr);
+        set(checkpoint_every, self.checkpoint_every);
+        set(seed, self.seed);
     }
 }
 

@@ -4,7 +4,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
 use ug_data::{Corpus, Split};
 use ug_motion::ops::{apply_profile, resample, unify};
@@ -20,9 +20,7 @@ struct Bar(ProgressBar);
 
 impl TrainProgress for Bar {
     fn start(&self, step: usize, total: usize) {
-        self.0.set_length(total as u64);
-        self.0.set_position(step as u64);
-        self.0.reset_eta();
+        super::start_steps(&self.0, step, total);
     }
     fn step(&self, step: usize, l: &Losses) {
         self.0.set_position(step as u64);
@@ -36,39 +34,20 @@ impl TrainProgress for Bar {
     }
 }
 
-fn bar(ctx: &Context) -> ProgressBar {
-    if ctx.quiet {
-        return ProgressBar::hidden();
-    }
-    let b = ProgressBar::new(0);
-    let style = ProgressStyle::with_template("[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}")
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ");
-    b.set_style(style);
-    b
-}
-
 pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let corpus = args.corpus.as_ref().map(|c| c.display().to_string()).unwrap_or_default();
     let mut config = RetargetTrainConfig::preset(&args.preset, &corpus)
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
-    if let Some(v) = args.steps {
-        config.steps = v;
-    }
-    if let Some(v) = args.batch {
-        config.batch_size = v;
-    }
-    if let Some(v) = args.lr {
-        config.learning_rate = v;
-    }
-    if let Some(v) = args.checkpoint_every {
-        config.checkpoint_every = v;
-    }
-    if let Some(v) = args.seed {
-        config.seed = v;
-    }
-    let progress = Bar(bar(ctx));
-    let report = train_retarget(&args.run, &config, args.resume, &progress);
+    let t = &args.training;
+    t.apply(
+        &mut config.steps,
+        &mut config.batch_size,
+        &mut config.learning_rate,
+        &mut config.checkpoint_every,
+        &mut config.seed,
+    );
+    let progress = Bar(ctx.training_bar());
+    let report = train_retarget(&args.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {

@@ -159,18 +159,7 @@ pub fn train_diffusion(
     progress: &dyn DiffusionProgress,
 ) -> Result<DiffusionReport, RunError> {
     let run = RunDir::new(run_path)?;
-    let config = if resume {
-        let saved: DiffusionTrainConfig = RunDir::open(run_path)?.read_toml("config.toml")?;
-        DiffusionTrainConfig { steps: config.steps.max(saved.steps), ..saved }
-    } else {
-        if !run.checkpoints()?.is_empty() {
-            return Err(other(format!(
-                "{} already holds a training run; pass --resume to continue it or choose another folder",
-                run_path.display()
-            )));
-        }
-        config.clone()
-    };
+    let config = run.session_config(config, resume, |c: &mut DiffusionTrainConfig| &mut c.steps)?;
     config.validate().map_err(other)?;
     let data = load(
         Path::new(&config.latents),

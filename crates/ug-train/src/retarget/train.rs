@@ -167,18 +167,7 @@ pub fn train_retarget(
     progress: &dyn TrainProgress,
 ) -> Result<TrainReport, RunError> {
     let run = RunDir::new(run_path)?;
-    let config = if resume {
-        let saved: RetargetTrainConfig = RunDir::open(run_path)?.read_toml("config.toml")?;
-        RetargetTrainConfig { steps: config.steps.max(saved.steps), ..saved }
-    } else {
-        if !run.checkpoints()?.is_empty() {
-            return Err(other(format!(
-                "{} already holds a training run; pass --resume to continue it or choose another folder",
-                run_path.display()
-            )));
-        }
-        config.clone()
-    };
+    let config = run.session_config(config, resume, |c: &mut RetargetTrainConfig| &mut c.steps)?;
     config.validate().map_err(other)?;
     let corpus = Corpus::open(&config.corpus).map_err(other)?;
     let data = load_windows(&corpus, config.window, config.stride, Split::Train).map_err(other)?;
