@@ -58,8 +58,8 @@ mod tests {
     /// Pooling against a direct sum over each span, and against interpolation where they agree.
     #[test]
     fn pooling_averages_every_source_frame_of_a_span() {
-        // 479 frames (4.8 s of FBANK96 at 100 fps) → 36: spans of about 13 frames.
-        let (frames, dims, target) = (479, 2, 36);
+        // 239 frames (4.8 s of FBANK96 at 50 fps) → 36: spans of about 6.6 frames.
+        let (frames, dims, target) = (239, 2, 36);
         let data: Vec<f32> = (0..frames).flat_map(|i| [i as f32, ((i * 7919) % 13) as f32]).collect();
         let pooled = pool_frames(&data, frames, dims, target);
         assert_eq!(pooled.len(), target * dims);
@@ -77,7 +77,7 @@ mod tests {
         }
         // A single-frame click between two output positions survives pooling, not interpolation.
         let mut click = vec![0.0f32; frames];
-        click[20] = 1.0;
+        click[3] = 1.0; // between the positions 0 and 6.83 that interpolation reads
         assert!(interpolate_frames(&click, frames, 1, target).iter().all(|v| *v == 0.0));
         assert!(pool_frames(&click, frames, 1, target).iter().any(|v| *v > 0.0));
         // Upsampling falls back to interpolation.

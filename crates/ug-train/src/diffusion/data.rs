@@ -131,6 +131,15 @@ pub fn load(
         .map_err(|e| format!("{}: {e}", latents_dir.join("latents.json").display()))?;
     let index: LatentIndex = serde_json::from_str(&text).map_err(|e| format!("latents.json: {e}"))?;
     let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
+    // Generation computes the features from speech, so training uses the same built-in
+    // featuriser on each window's own samples; a corpus must name it.
+    let info = &corpus.index.audio_features;
+    if info.name != "fbank96" || info.dims != fbank::DIMS {
+        return Err(format!(
+            "the corpus's audio features are '{}' ({} dims); the diffusion stage computes fbank96 (96 dims) and cannot use them",
+            info.name, info.dims
+        ));
+    }
     let l = index.channels;
     let x_dim = 3 * l + 27;
     let fb = Fbank96::new();

@@ -44,8 +44,9 @@ pub struct DiffusionTrainConfig {
     pub standardise_target: bool,
     /// Bring the audio features to the window's frames by averaging each frame's span
     /// ([`ug_audio::pool_frames`]) instead of SPEC §3.2's linear interpolation, which reads only
-    /// the two feature frames next to each latent frame — about one 10 ms FBANK96 frame in 13 —
-    /// and misses the syllable onsets in between. Off in `paper`, on in `small`.
+    /// the two feature frames next to each latent frame's position — FBANK96 has 6.8 frames
+    /// (20 ms hop) per latent frame (7.5 fps) — and misses the syllable onsets in between. Off in
+    /// `paper`, on in `small`.
     #[serde(default)]
     pub pool_audio: bool,
     /// The corpus (audio).
