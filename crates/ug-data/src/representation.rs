@@ -71,20 +71,30 @@ pub fn motion_from_edges(
     skeleton: &ug_motion::Skeleton,
     frame_time: f64,
 ) -> Result<Motion, ug_motion::MotionError> {
-    let n = skeleton.len();
-    let c = channels(n);
-    let children = skeleton.children();
-    let mut rotations = Vec::with_capacity(rows.len() / c * n);
+    let edge_of: Vec<Option<usize>> = skeleton.children().iter().map(|kids| kids.first().map(|&k| k - 1)).collect();
+    motion_of_edges(rows, channels(skeleton.len()), skeleton.clone(), &edge_of, frame_time)
+}
+
+/// A motion on `written` whose joint j takes the rotation of edge `edge_of[j]` of each
+/// `channels`-wide representation row (the identity for `None`) and whose root takes the root
+/// position.
+fn motion_of_edges(
+    rows: &[f32],
+    channels: usize,
+    written: ug_motion::Skeleton,
+    edge_of: &[Option<usize>],
+    frame_time: f64,
+) -> Result<Motion, ug_motion::MotionError> {
+    let m = written.len();
+    let mut rotations = Vec::with_capacity(rows.len() / channels * m);
     let mut root = Vec::new();
-    for frame in rows.chunks_exact(c) {
-        for kids in &children {
-            rotations.push(kids.first().map_or_else(Quat::identity, |&child| quat_of(frame, child - 1)));
-        }
+    for frame in rows.chunks_exact(channels) {
+        rotations.extend(edge_of.iter().map(|e| e.map_or_else(Quat::identity, |e| quat_of(frame, e))));
         root.push(root_of(frame));
     }
-    let mut translations = vec![None; n];
+    let mut translations = vec![None; m];
     translations[0] = Some(root);
-    Motion::new(skeleton.clone(), vec![ug_motion::RotationOrder::Xyz; n], frame_time, rotations, translations)
+    Motion::new(written, vec![ug_motion::RotationOrder::Xyz; m], frame_time, rotations, translations)
 }
 
 /// The "virtual-joint" layout of SPEC §2.9 for writing decoder output exactly: the root has a
@@ -129,16 +139,7 @@ pub fn virtual_joint_motion(
         .iter()
         .map(|wj| joints.iter().find(|(n, ..)| *n == wj.name).and_then(|(_, _, _, e)| *e))
         .collect();
-    let m = written.len();
-    let mut rotations = Vec::with_capacity(rows.len() / c * m);
-    let mut root = Vec::new();
-    for frame in rows.chunks_exact(c) {
-        rotations.extend(edge_of.iter().map(|e| e.map_or_else(Quat::identity, |e| quat_of(frame, e))));
-        root.push(root_of(frame));
-    }
-    let mut translations = vec![None; m];
-    translations[0] = Some(root);
-    Motion::new(written, vec![ug_motion::RotationOrder::Xyz; m], frame_time, rotations, translations)
+    motion_of_edges(rows, c, written, &edge_of, frame_time)
 }
 
 /// Reorders joints depth-first (children in the order given), fixing parent indices, so that
