@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+use ug_data::corpus::{tensors_from_bytes, tensors_to_bytes};
 use ug_motion::fsutil::write_atomic;
 
 /// Why a run directory operation failed.
@@ -151,6 +152,35 @@ impl RunDir {
         let path = self.path.join(name);
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
         serde_json::from_str(&text).map_err(|e| RunError::Format { path, message: e.to_string() })
+    }
+
+    /// Writes named f32 tensors (name, shape, values) to the safetensors file `name` atomically.
+    pub fn write_tensors(
+        &self,
+        name: &str,
+        tensors: &[(&str, Vec<usize>, &[f32])],
+        description: &str,
+    ) -> Result<(), RunError> {
+        let path = self.path.join(name);
+        let bytes = tensors_to_bytes(tensors, description)
+            .map_err(|message| RunError::Format { path: path.clone(), message })?;
+        write_atomic(&path, |w| w.write_all(&bytes)).map_err(io(&path))
+    }
+
+    /// Reads the f32 tensors `keys` of the safetensors file `name`.
+    pub fn read_tensors<const N: usize>(&self, name: &str, keys: [&str; N]) -> Result<[Vec<f32>; N], RunError> {
+        let path = self.path.join(name);
+        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        let mut tensors =
+            tensors_from_bytes(&bytes).map_err(|message| RunError::Format { path: path.clone(), message })?;
+        let mut out = Vec::with_capacity(N);
+        for key in keys {
+            let values = tensors
+                .remove(key)
+                .ok_or_else(|| RunError::Format { path: path.clone(), message: format!("no tensor '{key}'") })?;
+            out.push(values.1);
+        }
+        Ok(out.try_into().unwrap_or_else(|_| unreachable!("one tensor per key")))
     }
 
     /// Completed checkpoints as (step, folder), oldest first.

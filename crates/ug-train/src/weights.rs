@@ -2,12 +2,11 @@
 //! at the end of training: what `generate`, `retarget` and the embedded demo model load. Loading
 //! checks the key set strictly.
 
-use std::path::Path;
-
+use burn::module::Module;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
 
-use crate::run::RunError;
+use crate::run::{RunDir, RunError};
 
 /// File name of the exported weights.
 pub const WEIGHTS: &str = "weights.safetensors";
@@ -26,22 +25,21 @@ fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
 }
 
-/// Writes a module's parameters to `dir/weights.safetensors` (atomically) and its step.
-pub fn export<M: ModuleSnapshot>(model: &M, dir: &Path, step: usize) -> Result<(), RunError> {
+/// Writes a module's parameters to `RUN/weights.safetensors` (atomically) and its step.
+pub fn export<M: ModuleSnapshot>(model: &M, run: &RunDir, step: usize) -> Result<(), RunError> {
+    let dir = &run.path;
     let tmp = ug_motion::fsutil::temp_file_in(dir, ".weights-")
         .map_err(|source| RunError::Io { path: dir.into(), source })?;
     let mut store = SafetensorsStore::from_file(tmp.path()).overwrite(true);
     model.save_into(&mut store).map_err(other)?;
     tmp.persist(dir.join(WEIGHTS)).map_err(|e| RunError::Io { path: dir.join(WEIGHTS), source: e.error })?;
-    let info = toml::to_string(&WeightsInfo { step }).map_err(other)?;
-    ug_motion::fsutil::write_atomic(&dir.join(WEIGHTS_INFO), |w| w.write_all(info.as_bytes()))
-        .map_err(|source| RunError::Io { path: dir.join(WEIGHTS_INFO), source })
+    run.write_toml(WEIGHTS_INFO, &WeightsInfo { step })
 }
 
-/// Loads `dir/weights.safetensors` into `model`, failing on any missing or unused tensor.
-/// Returns the model and the step, or `None` when the folder has no exported weights.
-pub fn import<M: ModuleSnapshot>(mut model: M, dir: &Path) -> Result<Option<(M, usize)>, RunError> {
-    let path = dir.join(WEIGHTS);
+/// Loads `RUN/weights.safetensors` into `model`, failing on any missing or unused tensor.
+/// Returns the model and the step, or `None` when the run has no exported weights.
+pub fn import<M: ModuleSnapshot>(mut model: M, run: &RunDir) -> Result<Option<(M, usize)>, RunError> {
+    let path = run.path.join(WEIGHTS);
     if !path.is_file() {
         return Ok(None);
     }
@@ -58,9 +56,20 @@ pub fn import<M: ModuleSnapshot>(mut model: M, dir: &Path) -> Result<Option<(M, 
         );
         return Err(RunError::Format { path, message });
     }
-    let text = std::fs::read_to_string(dir.join(WEIGHTS_INFO))
-        .map_err(|source| RunError::Io { path: dir.join(WEIGHTS_INFO), source })?;
-    let info: WeightsInfo =
-        toml::from_str(&text).map_err(|e| RunError::Format { path: dir.join(WEIGHTS_INFO), message: e.to_string() })?;
+    let info: WeightsInfo = run.read_toml(WEIGHTS_INFO)?;
     Ok(Some((model, info.step)))
+}
+
+/// The model of a run for inference: its exported weights, or its newest checkpoint's
+/// `checkpoint_file` where that is newer (a resumed run) or nothing was exported yet.
+pub fn load_latest<M: ModuleSnapshot + Module + Clone>(
+    fresh: M,
+    run: &RunDir,
+    checkpoint_file: &str,
+) -> Result<(M, usize), RunError> {
+    match (import(fresh.clone(), run)?, run.latest_checkpoint()?) {
+        (Some((m, step)), latest) if latest.as_ref().is_none_or(|(s, _)| *s <= step) => Ok((m, step)),
+        (_, Some((step, dir))) => Ok((fresh.try_load_file(dir.join(checkpoint_file)).map_err(other)?, step)),
+        (_, None) => Err(other(format!("{} has no weights or checkpoint yet; train it first", run.path.display()))),
+    }
 }

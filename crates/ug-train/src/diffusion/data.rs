@@ -1,6 +1,6 @@
 //! Training windows of the diffusion stage (SPEC §5.2): 36 latent frames (6 seed + 30) at
 //! stride 3, their 363-d targets, the FBANK96 features of the same 4.8 s of audio (computed on
-//! the window's own samples, as at inference, interpolated to 36 frames and standardised), and
+//! the window's own samples, as at inference, interpolated (or pooled) to 36 frames and standardised), and
 //! the take's style.
 
 use std::path::Path;
@@ -22,7 +22,7 @@ pub const SAMPLES_PER_FRAME: f64 = 16_000.0 / 7.5;
 pub struct Windows {
     /// Targets, each `x_dim × window` channel-major.
     pub x0: Vec<Vec<f32>>,
-    /// Raw (unstandardised) audio features, each `window × audio_dim`.
+    /// Audio features, each `window × audio_dim`, standardised with the training statistics.
     pub audio: Vec<Vec<f32>>,
     /// One-hot style index.
     pub style: Vec<usize>,
@@ -117,14 +117,14 @@ pub fn window_features(fb: &Fbank96, audio: &[f32], start_sample: i64, frames: u
 }
 
 /// Loads the windows of every take in a latents folder.
-/// With `standardise`, the targets are standardised per block (see
+/// With `standardise_target`, the targets are standardised per block (see
 /// [`super::DiffusionTrainConfig::standardise_target`]).
 /// With `pool_audio`, features are pooled rather than interpolated ([`window_features`]).
 pub fn load(
     latents_dir: &Path,
     window: usize,
     stride: usize,
-    standardise: bool,
+    standardise_target: bool,
     pool_audio: bool,
 ) -> Result<DiffusionData, String> {
     let text = std::fs::read_to_string(latents_dir.join("latents.json"))
@@ -197,9 +197,12 @@ pub fn load(
         return Err(format!("no take has {window} latent frames ({:.1} s) or more to train on", window as f64 / 7.5));
     }
     let (audio_mean, audio_std) = column_stats(&train.audio, fbank::DIMS);
+    for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
+        standardise(features, &audio_mean, &audio_std);
+    }
     let (x0_mean, x0_std) =
         column_stats_raw(&train.x0.iter().map(|w| transpose(w, x_dim, window)).collect::<Vec<_>>(), x_dim);
-    let x0_scale = if standardise {
+    let x0_scale = if standardise_target {
         let scale = block_scale(&x0_std, l);
         for w in train.x0.iter_mut().chain(val.x0.iter_mut()) {
             standardise_window(w, &x0_mean, &scale);

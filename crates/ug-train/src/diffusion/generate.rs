@@ -10,7 +10,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use ug_audio::Fbank96;
 use ug_data::Style;
-use ug_data::corpus::tensors_from_bytes;
 use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample, splice};
 
 use super::DiffusionTrainConfig;
@@ -70,14 +69,6 @@ fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
 }
 
-fn read_vec(path: &Path, name: &str) -> Result<Vec<f32>, RunError> {
-    let bytes = std::fs::read(path).map_err(|source| RunError::Io { path: path.into(), source })?;
-    let mut t = tensors_from_bytes(&bytes).map_err(other)?;
-    t.remove(name)
-        .map(|v| v.1)
-        .ok_or_else(|| RunError::Format { path: path.into(), message: format!("no tensor '{name}'") })
-}
-
 impl DiffusionRun {
     /// Loads a diffusion run (its exported weights, or its newest checkpoint) and the
     /// retargeting run it names (a relative path is taken from the diffusion run's folder when it exists there).
@@ -101,28 +92,16 @@ impl DiffusionRun {
         let retarget = RetargetRun::open(&retarget_path)?;
         let device = ug_models::default_device();
         let fresh = Denoiser::new(&config.model, &device).map_err(other)?;
-        let latest = run.latest_checkpoint()?;
-        let (model, step) = match (crate::weights::import(fresh.clone(), &run.path)?, latest) {
-            (Some((m, step)), latest) if latest.as_ref().is_none_or(|(s, _)| *s <= step) => (m, step),
-            (_, Some((step, dir))) => (fresh.try_load_file(dir.join("denoiser.bpk")).map_err(other)?, step),
-            (_, None) => {
-                return Err(other(format!("{} has no weights or checkpoint yet; train it first", path.display())));
-            }
+        let (model, step) = crate::weights::load_latest(fresh, &run, "denoiser.bpk")?;
+        let [audio_mean, audio_std] = run.read_tensors("audio_stats.safetensors", ["mean", "std"])?;
+        let (x0_mean, x0_scale) = if config.standardise_target {
+            let [mean, scale] = run.read_tensors("x0_mean.safetensors", ["mean", "scale"])?;
+            (mean, Some(scale))
+        } else {
+            let [mean] = run.read_tensors("x0_mean.safetensors", ["mean"])?;
+            (mean, None)
         };
-        let stats = run.path.join("audio_stats.safetensors");
-        let x0_stats = run.path.join("x0_mean.safetensors");
-        let x0_scale = if config.standardise_target { Some(read_vec(&x0_stats, "scale")?) } else { None };
-        Ok(DiffusionRun {
-            retarget,
-            step,
-            model,
-            audio_mean: read_vec(&stats, "mean")?,
-            audio_std: read_vec(&stats, "std")?,
-            x0_mean: read_vec(&x0_stats, "mean")?,
-            x0_scale,
-            config,
-            device,
-        })
+        Ok(DiffusionRun { retarget, step, model, audio_mean, audio_std, x0_mean, x0_scale, config, device })
     }
 
     fn style_tensor(&self, s: Style) -> Tensor<2> {

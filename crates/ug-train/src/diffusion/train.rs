@@ -9,12 +9,11 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use ug_data::corpus::tensors_to_bytes;
 use ug_models::diffusion::sampler::normal;
 use ug_models::diffusion::{CosineSchedule, Denoiser};
 
 use super::DiffusionTrainConfig;
-use super::data::{DiffusionData, Windows, load, standardise};
+use super::data::{DiffusionData, Windows, load};
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
 
 /// The losses of one step (validation only at checkpoints).
@@ -73,8 +72,7 @@ fn batch(windows: &Windows, picks: &[usize], data: &DiffusionData, seed_frames: 
     let b = picks.len();
     let window = windows.x0[0].len() / data.x_dim;
     let x0: Vec<f32> = picks.iter().flat_map(|&i| windows.x0[i].iter().copied()).collect();
-    let mut audio: Vec<f32> = picks.iter().flat_map(|&i| windows.audio[i].iter().copied()).collect();
-    standardise(&mut audio, &data.audio_mean, &data.audio_std);
+    let audio: Vec<f32> = picks.iter().flat_map(|&i| windows.audio[i].iter().copied()).collect();
     let style: Vec<f32> =
         picks.iter().flat_map(|&i| (0..7).map(move |k| if k == windows.style[i] { 1.0 } else { 0.0 })).collect();
     let x0 = Tensor::<3>::from_data(TensorData::new(x0, [b, data.x_dim, window]), device);
@@ -130,25 +128,11 @@ fn validation(model: &Denoiser, data: &DiffusionData, config: &DiffusionTrainCon
 }
 
 fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
-    let d = data.audio_mean.len();
-    let write = |name: &str, bytes: Vec<u8>| {
-        let path = run.path.join(name);
-        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
-            .map_err(|source| RunError::Io { path: path.clone(), source })
-    };
-    write(
-        "audio_stats.safetensors",
-        tensors_to_bytes(&[("mean", vec![d], &data.audio_mean), ("std", vec![d], &data.audio_std)], "fbank96")
-            .map_err(other)?,
-    )?;
-    write(
-        "x0_mean.safetensors",
-        tensors_to_bytes(
-            &[("mean", vec![data.x_dim], &data.x0_mean), ("scale", vec![data.x_dim], &data.x0_scale)],
-            "average gesture and target scale",
-        )
-        .map_err(other)?,
-    )
+    let (d, x) = (data.audio_mean.len(), data.x_dim);
+    let audio = [("mean", vec![d], data.audio_mean.as_slice()), ("std", vec![d], data.audio_std.as_slice())];
+    run.write_tensors("audio_stats.safetensors", &audio, "fbank96")?;
+    let x0 = [("mean", vec![x], data.x0_mean.as_slice()), ("scale", vec![x], data.x0_scale.as_slice())];
+    run.write_tensors("x0_mean.safetensors", &x0, "average gesture and target scale")
 }
 
 /// Trains (or with `resume` continues) the denoiser of `run`.
@@ -236,7 +220,7 @@ pub fn train_diffusion(
         }
     }
     log.save()?;
-    crate::weights::export(&model.valid(), &run.path, step)?;
+    crate::weights::export(&model.valid(), &run, step)?;
     Ok(DiffusionReport {
         started_at,
         steps_run: step - started_at,

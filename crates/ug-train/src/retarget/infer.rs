@@ -3,9 +3,7 @@
 
 use std::path::Path;
 
-use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
-use ug_data::corpus::tensors_from_bytes;
 use ug_models::retarget::{RetargetModel, SkeletonSpec};
 
 use super::RetargetTrainConfig;
@@ -46,25 +44,11 @@ impl RetargetRun {
         let specs: Vec<SkeletonSpec> = run.read_json("skeletons.json")?;
         let device = ug_models::default_device();
         let fresh = RetargetModel::new(&config.model, &specs, config.seed, &device).map_err(other)?;
-        // The exported weights of a finished run, or a newer checkpoint of a resumed one.
-        let latest = run.latest_checkpoint()?;
-        let exported = crate::weights::import(fresh.clone(), &run.path)?;
-        let (model, step) = match (exported, latest) {
-            (Some((m, step)), latest) if latest.as_ref().is_none_or(|(s, _)| *s <= step) => (m, step),
-            (_, Some((step, dir))) => (fresh.try_load_file(dir.join("generator.bpk")).map_err(other)?, step),
-            (_, None) => {
-                return Err(other(format!("{} has no weights or checkpoint yet; train it first", path.display())));
-            }
-        };
+        let (model, step) = crate::weights::load_latest(fresh, &run, "generator.bpk")?;
         let mut skeletons = Vec::new();
         for spec in specs {
-            let stats_path = run.path.join("stats").join(format!("{}.safetensors", spec.name));
-            let bytes =
-                std::fs::read(&stats_path).map_err(|source| RunError::Io { path: stats_path.clone(), source })?;
-            let mut t = tensors_from_bytes(&bytes).map_err(other)?;
-            let mut get =
-                |k: &str| t.remove(k).map(|v| v.1).ok_or_else(|| other(format!("{}: no '{k}'", stats_path.display())));
-            skeletons.push(SkeletonModel { mean: get("mean")?, std: get("std")?, spec });
+            let [mean, std] = run.read_tensors(&format!("stats/{}.safetensors", spec.name), ["mean", "std"])?;
+            skeletons.push(SkeletonModel { mean, std, spec });
         }
         Ok(RetargetRun { config, skeletons, step, model, device })
     }

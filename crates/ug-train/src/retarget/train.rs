@@ -146,11 +146,8 @@ fn describe_run(run: &RunDir, config: &RetargetTrainConfig, data: &[SkeletonData
         .map_err(|source| RunError::Io { path: run.path.join("stats"), source })?;
     for d in data {
         let c = d.channels;
-        let bytes =
-            tensors_to_bytes(&[("mean", vec![c], &d.mean), ("std", vec![c], &d.std)], &d.spec.name).map_err(other)?;
-        let path = run.path.join("stats").join(format!("{}.safetensors", d.spec.name));
-        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
-            .map_err(|source| RunError::Io { path: path.clone(), source })?;
+        let tensors = [("mean", vec![c], d.mean.as_slice()), ("std", vec![c], d.std.as_slice())];
+        run.write_tensors(&format!("stats/{}.safetensors", d.spec.name), &tensors, &d.spec.name)?;
     }
     Ok(())
 }
@@ -199,7 +196,7 @@ pub fn train_retarget(
         }
     }
     log.save()?;
-    crate::weights::export(&state.model, &run.path, state.step)?;
+    crate::weights::export(&state.model, &run, state.step)?;
     Ok(TrainReport {
         started_at,
         steps_run: state.step - started_at,
