@@ -100,13 +100,14 @@ fn open_run(run: Option<&Path>) -> anyhow::Result<(DiffusionRun, Option<tempfile
 /// The x0 frames of a seed-gesture BVH on one of the run's skeletons.
 fn seed_gesture(run: &DiffusionRun, path: &Path) -> anyhow::Result<Vec<f32>> {
     let file = read_bvh(path, &ReadOptions::default())?;
-    let names = || run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
     let k = run
         .retarget
         .skeletons
         .iter()
         .position(|s| s.spec.profile.missing_joints(file.motion.skeleton()).is_empty())
-        .with_context(|| format!("{}: its skeleton is none of the run's ({})", path.display(), names()))?;
+        .with_context(|| {
+            format!("{}: its skeleton is none of the run's ({})", path.display(), run.retarget.skeleton_names())
+        })?;
     let profile = &run.retarget.skeletons[k].spec.profile;
     let (unified, _) = unify(&apply_profile(&file.motion, profile)?, profile)?;
     let mut m = resample(&unified, 30.0)?;
@@ -144,12 +145,11 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     }
     let several = args.audio.len() > 1;
     let (run, _demo) = open_run(args.run.as_deref())?;
-    let names = || run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
     let skeleton = match &args.skeleton {
         Some(n) => run
             .retarget
             .skeleton_index(n)
-            .with_context(|| format!("unknown skeleton '{n}': the model knows {}", names()))?,
+            .with_context(|| format!("unknown skeleton '{n}': the model knows {}", run.retarget.skeleton_names()))?,
         None => 0,
     };
     let seed = match &args.seed_gesture {

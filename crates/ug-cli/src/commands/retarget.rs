@@ -73,21 +73,24 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
 
 pub fn retarget(args: &RetargetNetArgs, _ctx: &Context) -> anyhow::Result<ExitCode> {
     let run = RetargetRun::open(&args.run)?;
-    let names = || run.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ");
     let dst = run
         .skeleton_index(&args.to)
-        .with_context(|| format!("the run knows the skeletons {}, not '{}'", names(), args.to))?;
+        .with_context(|| format!("the run knows the skeletons {}, not '{}'", run.skeleton_names(), args.to))?;
     let file = read_bvh(&args.input, &ReadOptions::default())?;
     let src = match &args.from {
-        Some(n) => {
-            run.skeleton_index(n).with_context(|| format!("the run knows the skeletons {}, not '{n}'", names()))?
-        }
+        Some(n) => run
+            .skeleton_index(n)
+            .with_context(|| format!("the run knows the skeletons {}, not '{n}'", run.skeleton_names()))?,
         None => run
             .skeletons
             .iter()
             .position(|s| s.spec.profile.missing_joints(file.motion.skeleton()).is_empty())
             .with_context(|| {
-                format!("{} matches none of the run's skeletons ({}); pass --from", args.input.display(), names())
+                format!(
+                    "{} matches none of the run's skeletons ({}); pass --from",
+                    args.input.display(),
+                    run.skeleton_names()
+                )
             })?,
     };
     let profile = &run.skeletons[src].spec.profile;

@@ -53,6 +53,11 @@ impl RetargetRun {
         Ok(RetargetRun { config, skeletons, step, model, device })
     }
 
+    /// The run's skeleton names, comma-separated (for messages).
+    pub fn skeleton_names(&self) -> String {
+        self.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ")
+    }
+
     /// The index of the skeleton named `name`.
     pub fn skeleton_index(&self, name: &str) -> Option<usize> {
         self.skeletons.iter().position(|s| s.spec.name.eq_ignore_ascii_case(name))
