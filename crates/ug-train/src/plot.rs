@@ -73,14 +73,22 @@ fn short(v: f64) -> String {
     if v.abs() >= 1e4 || (v != 0.0 && v.abs() < 1e-2) { format!("{v:.0e}") } else { format!("{v}") }
 }
 
-/// Draws the series into a PNG at `path` (written atomically).
+/// Draws the series into a PNG at `path` (written atomically) on a logarithmic y axis.
 pub fn plot_losses(path: &Path, title: &str, xlabel: &str, series: &[Series]) -> Result<(), String> {
+    plot_lines(path, title, xlabel, series, true)
+}
+
+/// Draws the series into a PNG at `path` (written atomically), on a logarithmic y axis with
+/// `log_y` (non-positive values skipped) or a linear one from 0.
+pub fn plot_lines(path: &Path, title: &str, xlabel: &str, series: &[Series], log_y: bool) -> Result<(), String> {
     let mut pixmap = Pixmap::new(W, H).ok_or("cannot allocate the image")?;
     pixmap.fill(Color::WHITE);
+    let shown = |y: f64| y.is_finite() && (!log_y || y > 0.0);
+    let ty = |y: f64| if log_y { y.log10() } else { y };
     let pts: Vec<(f64, f64)> =
-        series.iter().flat_map(|s| s.points.iter().copied()).filter(|(_, y)| *y > 0.0 && y.is_finite()).collect();
+        series.iter().flat_map(|s| s.points.iter().copied()).filter(|(_, y)| shown(*y)).collect();
     let (x0, x1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
-    let (y0, y1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), (_, y)| (a.min(y.log10()), b.max(y.log10())));
+    let (y0, y1) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), (_, y)| (a.min(ty(*y)), b.max(ty(*y))));
     let (x0, x1) = if pts.is_empty() {
         (0.0, 1.0)
     } else if x1 > x0 {
@@ -88,16 +96,24 @@ pub fn plot_losses(path: &Path, title: &str, xlabel: &str, series: &[Series]) ->
     } else {
         (x0, x0 + 1.0)
     };
-    let (y0, y1) = if pts.is_empty() { (0.0, 1.0) } else { (y0.floor(), y1.ceil().max(y0.floor() + 1.0)) };
+    let (y0, y1) = match (pts.is_empty(), log_y) {
+        (true, _) => (0.0, 1.0),
+        (false, true) => (y0.floor(), y1.ceil().max(y0.floor() + 1.0)),
+        (false, false) => (0.0, if y1 > 0.0 { y1 * 1.05 } else { 1.0 }),
+    };
     let (pw, ph) = (W as f32 - LEFT - RIGHT, H as f32 - TOP - BOTTOM);
     let sx = |x: f64| LEFT + ((x - x0) / (x1 - x0)) as f32 * pw;
     let sy = |ly: f64| TOP + ph - ((ly - y0) / (y1 - y0)) as f32 * ph;
-    // Grid and labels at powers of ten.
-    let mut decade = y0;
-    while decade <= y1 + 1e-9 {
-        line(&mut pixmap, &[(LEFT, sy(decade)), (LEFT + pw, sy(decade))], (225, 225, 225), 1.0);
-        text(&mut pixmap, &short(10f64.powf(decade)), 8.0, sy(decade) - 4.0, 1);
-        decade += 1.0;
+    // Grid and labels at powers of ten, or at fifths of a linear axis.
+    let ticks: Vec<f64> = if log_y {
+        (0..=((y1 - y0).round() as usize)).map(|k| y0 + k as f64).collect()
+    } else {
+        (0..=5).map(|k| y0 + (y1 - y0) * k as f64 / 5.0).collect()
+    };
+    for tick in ticks {
+        line(&mut pixmap, &[(LEFT, sy(tick)), (LEFT + pw, sy(tick))], (225, 225, 225), 1.0);
+        let label = if log_y { short(10f64.powf(tick)) } else { format!("{tick:.3}") };
+        text(&mut pixmap, &label, 8.0, sy(tick) - 4.0, 1);
     }
     for k in 0..=5 {
         let x = x0 + (x1 - x0) * k as f64 / 5.0;
@@ -110,7 +126,7 @@ pub fn plot_losses(path: &Path, title: &str, xlabel: &str, series: &[Series]) ->
     for (i, s) in series.iter().enumerate() {
         let rgb = COLORS[i % COLORS.len()];
         let curve: Vec<(f32, f32)> =
-            s.points.iter().filter(|(_, y)| *y > 0.0 && y.is_finite()).map(|&(x, y)| (sx(x), sy(y.log10()))).collect();
+            s.points.iter().filter(|(_, y)| shown(*y)).map(|&(x, y)| (sx(x), sy(ty(y)))).collect();
         line(&mut pixmap, &curve, rgb, 1.5);
         let ly = TOP + 10.0 + 18.0 * i as f32;
         line(&mut pixmap, &[(W as f32 - RIGHT + 15.0, ly + 4.0), (W as f32 - RIGHT + 40.0, ly + 4.0)], rgb, 3.0);

@@ -19,6 +19,8 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
         BenchCommand::Diffusion { seconds, skip_ddpm } => diffusion(seconds, skip_ddpm),
+        BenchCommand::Quality(args) => super::eval::quality(&args, ctx),
+        BenchCommand::Metrics { minutes, joints } => super::eval::bench_metrics(minutes, joints),
     }
 }
 

@@ -87,7 +87,7 @@ fn style(name: &str) -> anyhow::Result<Style> {
 }
 
 /// The runs to generate with: `--run`, or the embedded demo model.
-fn open_run(run: Option<&Path>) -> anyhow::Result<(DiffusionRun, Option<tempfile::TempDir>)> {
+pub(super) fn open_run(run: Option<&Path>) -> anyhow::Result<(DiffusionRun, Option<tempfile::TempDir>)> {
     match run {
         Some(p) => Ok((DiffusionRun::open(p)?, None)),
         None => {

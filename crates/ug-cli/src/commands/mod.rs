@@ -5,6 +5,7 @@ mod bench;
 mod bvh;
 mod data;
 mod diffusion;
+mod eval;
 mod profile;
 mod retarget;
 
@@ -38,6 +39,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => data::synth(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
+        Command::Eval(args) => eval::eval(&args, &ctx),
         Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
         Command::Encode(args) => retarget::encode(&args, &ctx),

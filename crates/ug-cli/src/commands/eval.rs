@@ -1,0 +1,590 @@
+//! `unigesture train fgd`, `unigesture eval`, `unigesture bench quality` and `bench metrics`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use indicatif::ProgressBar;
+use ug_data::representation::virtual_joint_motion;
+use ug_data::{Corpus, Split, Style};
+use ug_eval::fgd::{FgdConfig, FgdData, FgdProgress, FgdRun, train_fgd as train_network};
+use ug_eval::load::{
+    Layout, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion, read_positions,
+};
+use ug_eval::suite::{GroundTruth, Method, SuiteOptions, SuiteResult, evaluate};
+use ug_eval::{Positions, Protocol, report};
+use ug_models::diffusion::Sampler;
+use ug_motion::fsutil::write_atomic;
+use ug_motion::{WriteOptions, write_bvh};
+use ug_train::diffusion::GenerateOptions;
+
+use super::Context;
+use crate::cli::{EvalArgs, EvalLayoutArg, ProtocolArg, QualityArgs, TrainFgdArgs};
+
+struct Bar(ProgressBar);
+
+impl FgdProgress for Bar {
+    fn start(&self, step: usize, total: usize) {
+        super::start_steps(&self.0, step, total);
+    }
+    fn step(&self, step: usize, loss: f64) {
+        self.0.set_position(step as u64);
+        self.0.set_message(format!("loss {loss:.3}"));
+    }
+    fn checkpoint(&self, step: usize, path: &Path, val: f64) {
+        self.0.println(format!("step {step}: validation loss {val:.3}, checkpoint {}", path.display()));
+    }
+}
+
+fn protocol(p: ProtocolArg) -> Protocol {
+    match p {
+        ProtocolArg::Paper => Protocol::Paper,
+        ProtocolArg::Compat => Protocol::Compat,
+    }
+}
+
+/// Training and validation sequences of an FGD source (a corpus or a BVH folder).
+fn fgd_sequences(config: &FgdConfig, ctx: &Context) -> anyhow::Result<(Vec<Positions>, Vec<Positions>)> {
+    let source = Path::new(&config.source);
+    if source.join("corpus.json").is_file() {
+        let corpus = Corpus::open(source)?;
+        let get = |split| -> anyhow::Result<Vec<Positions>> {
+            Ok(corpus_positions(&corpus, &config.skeleton, Some(split), config.layout)
+                .map_err(anyhow::Error::msg)?
+                .into_iter()
+                .map(|(_, p)| p)
+                .collect())
+        };
+        return Ok((get(Split::Train)?, get(Split::Val)?));
+    }
+    let files = ug_eval::load::files_by_stem(source, "bvh").map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(!files.is_empty(), "{}: no corpus.json and no .bvh files", source.display());
+    let bar = ctx.progress(files.len(), "reading");
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for (i, path) in files.values().enumerate() {
+        let p = read_positions(path).map_err(anyhow::Error::msg)?;
+        bar.inc(1);
+        if i % 10 == 9 { val.push(p) } else { train.push(p) }
+    }
+    bar.finish_and_clear();
+    Ok((train, val))
+}
+
+pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let t = &args.training;
+    let mut config = match (&args.corpus, &args.bvh) {
+        (Some(c), _) => {
+            let corpus = Corpus::open(c)?;
+            let skeleton = match &args.skeleton {
+                Some(s) => s.clone(),
+                None => corpus.index.skeletons.first().context("the corpus has no skeletons")?.name.clone(),
+            };
+            let mut config = FgdConfig::paper(Vec::new());
+            config.source = c.display().to_string();
+            config.skeleton = skeleton;
+            config
+        }
+        (None, Some(dir)) => {
+            let mut config = FgdConfig::paper(Vec::new());
+            config.source = dir.display().to_string();
+            config
+        }
+        (None, None) => {
+            anyhow::ensure!(t.resume, "give the ground truth with --corpus CORPUS or --bvh DIR");
+            ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?
+        }
+    };
+    if !t.resume {
+        config.layout = match args.layout {
+            EvalLayoutArg::Virtual => Layout::Virtual,
+            EvalLayoutArg::Skeleton => Layout::Skeleton,
+        };
+        config.window = args.window;
+        config.slope = args.slope;
+    }
+    let (train, val) = fgd_sequences(&config, ctx)?;
+    let first = train.first().context("no ground-truth sequences to train on")?;
+    if !t.resume {
+        config.joint_names = first.names.clone();
+        config.joints = first.joints();
+    }
+    for p in train.iter().chain(&val) {
+        anyhow::ensure!(
+            p.names == config.joint_names,
+            "the ground truth mixes skeletons: a sequence has {} joints ({}…), others {}",
+            p.joints(),
+            p.names.first().cloned().unwrap_or_default(),
+            config.joints
+        );
+    }
+    let data = FgdData::from_sequences(&train, &val, &config);
+    let default_steps = ((args.epochs * data.train.len() as f64) / config.batch_size as f64).ceil().max(1.0) as usize;
+    if !t.resume {
+        config.steps = default_steps;
+    }
+    t.apply(
+        &mut config.steps,
+        &mut config.batch_size,
+        &mut config.learning_rate,
+        &mut config.checkpoint_every,
+        &mut config.seed,
+    );
+    if !ctx.quiet {
+        println!(
+            "FGD network: {} joints, {} training windows of {} frames ({} validation), {} steps of {}",
+            config.joints,
+            data.train.len(),
+            config.window,
+            data.val.len(),
+            config.steps,
+            config.batch_size
+        );
+    }
+    let progress = Bar(ctx.training_bar());
+    let report = train_network(&args.run, &config, t.resume, &data, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        let last = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
+        println!(
+            "{}: {} steps from step {} in {:.1} s; validation loss per window {}{}",
+            args.run.display(),
+            report.steps_run,
+            report.started_at,
+            report.seconds,
+            last.map_or("-".into(), |v| format!("{v:.3}")),
+            report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.3})")),
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// "NAME=VALUE" or "VALUE" (named by `default_name`).
+fn named(s: &str, default_name: impl Fn(&str) -> String) -> (String, String) {
+    match s.split_once('=') {
+        Some((n, v)) if !n.is_empty() => (n.to_string(), v.to_string()),
+        _ => (default_name(s), s.to_string()),
+    }
+}
+
+/// Onset frames of a WAV file for the Beat Align Score.
+fn onsets_of(path: &Path) -> anyhow::Result<Vec<usize>> {
+    let samples = ug_audio::load_16k(path)?;
+    Ok(ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&samples, 16_000.0)))
+}
+
+/// Writes the report files into `out` and prints the tables (or the JSON).
+fn write_reports(out: &Path, result: &SuiteResult, json: bool, quiet: bool) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
+    let text = report::json(result).map_err(anyhow::Error::msg)?;
+    for (name, body) in
+        [("eval.md", report::markdown(result)), ("eval.csv", report::csv(result)), ("eval.json", text.clone())]
+    {
+        let path = out.join(name);
+        write_atomic(&path, |w| w.write_all(body.as_bytes())).with_context(|| path.display().to_string())?;
+    }
+    ug_eval::plot::write_histograms(&out.join("speed_histogram.png"), result).map_err(anyhow::Error::msg)?;
+    if json {
+        println!("{text}");
+    } else if !quiet {
+        print!("{}", report::text(result));
+        println!("written: {}/{{eval.md, eval.csv, eval.json, speed_histogram.png}}", out.display());
+    }
+    Ok(())
+}
+
+pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let methods: Vec<(String, PathBuf)> = args
+        .pred
+        .iter()
+        .map(|s| {
+            let (n, d) = named(s, |d| {
+                Path::new(d).file_name().map_or_else(|| d.to_string(), |f| f.to_string_lossy().into_owned())
+            });
+            (n, PathBuf::from(d))
+        })
+        .collect();
+    // Stems every method has.
+    let mut stems: Option<Vec<String>> = None;
+    for (name, dir) in &methods {
+        let pairing = pair_by_stem(dir, &args.gt).map_err(anyhow::Error::msg)?;
+        if !pairing.only_pred.is_empty() {
+            tracing::warn!("{name}: {} files without ground truth left out", pairing.only_pred.len());
+        }
+        let these: Vec<String> = pairing.pairs.into_iter().map(|p| p.0).collect();
+        stems = Some(match stems {
+            None => these,
+            Some(s) => s.into_iter().filter(|x| these.contains(x)).collect(),
+        });
+    }
+    let stems = stems.unwrap_or_default();
+    anyhow::ensure!(
+        !stems.is_empty(),
+        "no BVH file of {} has a ground-truth file of the same name in {}",
+        methods.iter().map(|m| m.1.display().to_string()).collect::<Vec<_>>().join(", "),
+        args.gt.display()
+    );
+    let wavs = match &args.audio {
+        Some(dir) => Some(ug_eval::load::files_by_stem(dir, "wav").map_err(anyhow::Error::msg)?),
+        None => None,
+    };
+    let bar = ctx.progress(stems.len() * (1 + methods.len()), "reading");
+    let read = |path: &Path| -> anyhow::Result<Positions> {
+        let p = read_positions(path).map_err(anyhow::Error::msg);
+        bar.inc(1);
+        p
+    };
+    let gt_files = ug_eval::load::files_by_stem(&args.gt, "bvh").map_err(anyhow::Error::msg)?;
+    let mut gt = Vec::new();
+    for stem in &stems {
+        let path = &gt_files[stem];
+        let onsets = match &wavs {
+            Some(w) => {
+                let wav = w.get(stem).with_context(|| {
+                    format!(
+                        "no {stem}.wav in {} for the Beat Align Score",
+                        args.audio.as_deref().unwrap_or(Path::new("")).display()
+                    )
+                })?;
+                Some(onsets_of(wav)?)
+            }
+            None => None,
+        };
+        gt.push(GroundTruth { name: stem.clone(), positions: read(path)?, onsets });
+    }
+    let gt_names = gt[0].positions.names.clone();
+    for g in &gt {
+        anyhow::ensure!(g.positions.names == gt_names, "{}: the ground-truth files have different skeletons", g.name);
+    }
+    let mut preds: Vec<(String, Vec<Positions>)> = Vec::new();
+    for (name, dir) in &methods {
+        let files = ug_eval::load::files_by_stem(dir, "bvh").map_err(anyhow::Error::msg)?;
+        let seqs = stems.iter().map(|s| read(&files[s])).collect::<anyhow::Result<Vec<_>>>()?;
+        preds.push((name.clone(), seqs));
+    }
+    bar.finish_and_clear();
+    // The joints every method shares with the ground truth.
+    let mut keep: Vec<usize> = (0..gt_names.len()).collect();
+    for (name, seqs) in &preds {
+        let (_, gi) = common_joints(&seqs[0].names, &gt_names).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        keep.retain(|j| gi.contains(j));
+    }
+    let kept: Vec<String> = keep.iter().map(|&j| gt_names[j].clone()).collect();
+    if keep.len() < gt_names.len() {
+        tracing::warn!(
+            "comparing the {} of {} ground-truth joints that every prediction has",
+            keep.len(),
+            gt_names.len()
+        );
+    }
+    let gt: Vec<GroundTruth> = gt
+        .into_iter()
+        .map(|g| GroundTruth { positions: ug_eval::load::select_joints(&g.positions, &keep), ..g })
+        .collect();
+    let mut method_list = Vec::new();
+    for (name, seqs) in preds {
+        let mut out = Vec::new();
+        for (stem, p) in stems.iter().zip(seqs) {
+            let (pi, _) = common_joints(&p.names, &kept).map_err(|e| anyhow::anyhow!("{name}/{stem}: {e}"))?;
+            anyhow::ensure!(pi.len() == kept.len(), "{name}/{stem}: lacks some of the compared joints");
+            out.push(ug_eval::load::select_joints(&p, &pi));
+        }
+        method_list.push(Method { name, sequences: out });
+    }
+    let fgd = match &args.fgd {
+        Some(p) => Some(FgdRun::open(p)?),
+        None => None,
+    };
+    let options = SuiteOptions {
+        protocol: protocol(args.protocol),
+        fgd: fgd.as_ref(),
+        bootstrap: args.bootstrap,
+        seed: args.seed,
+    };
+    let clock = Instant::now();
+    let result = evaluate(&gt, &method_list, &options).map_err(anyhow::Error::msg)?;
+    tracing::info!("metrics computed in {:.2} s", clock.elapsed().as_secs_f64());
+    write_reports(&args.out, &result, args.json, ctx.quiet)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The FGD network of one skeleton for `bench quality`: given, already trained in the output
+/// folder, or trained now.
+fn quality_fgd(
+    corpus_path: &Path,
+    skeleton: &str,
+    given: &BTreeMap<String, PathBuf>,
+    out: &Path,
+    steps: Option<usize>,
+    ctx: &Context,
+) -> anyhow::Result<FgdRun> {
+    if let Some(p) = given.get(skeleton) {
+        return Ok(FgdRun::open(p)?);
+    }
+    let run = out.join(format!("fgd-{skeleton}"));
+    if run.join(ug_train::weights::WEIGHTS).is_file() {
+        return Ok(FgdRun::open(&run)?);
+    }
+    let resume = run.join("config.toml").is_file();
+    let mut config =
+        if resume { ug_train::RunDir::open(&run)?.read_toml("config.toml")? } else { FgdConfig::paper(Vec::new()) };
+    config.source = corpus_path.display().to_string();
+    config.skeleton = skeleton.to_string();
+    let (train, val) = fgd_sequences(&config, ctx)?;
+    let first =
+        train.first().with_context(|| format!("skeleton '{skeleton}' has no training takes for the FGD network"))?;
+    config.joint_names = first.names.clone();
+    config.joints = first.joints();
+    let data = FgdData::from_sequences(&train, &val, &config);
+    config.steps = steps.unwrap_or_else(|| (100 * data.train.len()).div_ceil(config.batch_size).max(1));
+    if !ctx.quiet {
+        println!("training the FGD network of '{skeleton}' ({} steps) into {}", config.steps, run.display());
+    }
+    let progress = Bar(ctx.training_bar());
+    let r = train_network(&run, &config, resume, &data, &progress);
+    progress.0.finish_and_clear();
+    r?;
+    Ok(FgdRun::open(&run)?)
+}
+
+fn slug(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c.to_ascii_lowercase() } else { '_' }).collect()
+}
+
+/// One table of `bench quality`: the skeleton every row is decoded to and its ground truth.
+struct Section {
+    skeleton: String,
+    gt: Vec<GroundTruth>,
+    /// 16 kHz speech and style of each take.
+    speech: Vec<(Vec<f32>, Style)>,
+    notes: Vec<String>,
+}
+
+/// The test takes scored on `target`: its own takes' mocap and, with `retarget`, the other
+/// skeletons' takes retargeted onto it by that retargeting network (E_A → D_B).
+fn section(
+    corpus: &Corpus,
+    target: &str,
+    retarget: Option<&ug_train::retarget::RetargetRun>,
+) -> anyhow::Result<Section> {
+    let own = ug_eval::load::corpus_skeleton(corpus, target).map_err(anyhow::Error::msg)?;
+    let mut out = Section { skeleton: target.to_string(), gt: Vec::new(), speech: Vec::new(), notes: Vec::new() };
+    for take in corpus.index.takes.iter().filter(|t| t.split == Split::Test) {
+        let data = corpus.load_take(take)?;
+        let positions = if take.skeleton == target {
+            edge_positions(&data.motion, &own, Layout::Virtual)
+        } else {
+            let Some(net) = retarget else { continue };
+            let (Some(src), Some(dst)) = (net.skeleton_index(&take.skeleton), net.skeleton_index(target)) else {
+                out.notes.push(format!(
+                    "take '{}' of '{}' left out: the network cannot retarget it",
+                    take.name, take.skeleton
+                ));
+                continue;
+            };
+            let sk = net.skeletons[dst].spec.skeleton().map_err(anyhow::Error::msg)?;
+            edge_positions(&net.retarget(src, dst, &data.motion), &sk, Layout::Virtual)
+        }
+        .map_err(|e| anyhow::anyhow!("take '{}': {e}", take.name))?;
+        let onsets = ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&data.audio, 16_000.0));
+        out.speech.push((data.audio, Style::ALL.get(take.style).copied().unwrap_or(Style::Neutral)));
+        out.gt.push(GroundTruth { name: format!("{}_{}", take.skeleton, take.name), positions, onsets: Some(onsets) });
+    }
+    Ok(out)
+}
+
+pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.steps > 0 && 1000 % args.steps == 0, "--steps {} must divide 1000", args.steps);
+    let corpus = Corpus::open(&args.corpus)?;
+    let mut runs = Vec::new();
+    let (main, _demo) = super::diffusion::open_run(args.run.as_deref())?;
+    let main_name = if args.run.is_some() { "this run" } else { "demo model" };
+    runs.push((format!("{main_name} (without RL and VQ-VAE)"), main));
+    for r in &args.rows {
+        let (name, path) = named(r, |s| s.to_string());
+        runs.push((name, ug_train::diffusion::DiffusionRun::open(Path::new(&path))?));
+    }
+    let given: BTreeMap<String, PathBuf> =
+        args.fgd.iter().map(|s| named(s, |_| String::new())).map(|(k, v)| (k, PathBuf::from(v))).collect();
+    let sections = match &args.target {
+        Some(t) => vec![section(&corpus, t, Some(&runs[0].1.retarget))?],
+        None => corpus
+            .index
+            .skeletons
+            .iter()
+            .map(|s| section(&corpus, &s.name, None))
+            .collect::<anyhow::Result<Vec<_>>>()?,
+    };
+    let protocol_text = match &args.target {
+        Some(t) => format!(
+            "every test take scored on '{t}': its own takes against their mocap, the other skeletons' takes against their mocap retargeted to '{t}' by the main run's retargeting network (the reference's protocol with --target zeggs)"
+        ),
+        None => "per-dataset protocol (each skeleton decoded to itself and compared with its own mocap)".into(),
+    };
+    let mut summary = String::from("# Quality tables\n\n");
+    summary.push_str(&format!(
+        "Corpus `{}`, test split, {protocol_text}; DDIM-{} with seed {}, metric protocol '{}'. The full model and the without-RL row need the VQ-VAE and reinforcement-learning stages, which are not built yet: the diffusion run is the 'without RL and VQ-VAE' row.\n\n",
+        args.corpus.display(),
+        args.steps,
+        args.seed,
+        protocol(args.protocol).name()
+    ));
+    for sec in sections {
+        if sec.gt.is_empty() {
+            summary.push_str(&format!("## {}\n\nNo test takes.\n\n", sec.skeleton));
+            continue;
+        }
+        let fgd = quality_fgd(&args.corpus, &sec.skeleton, &given, &args.out, args.fgd_steps, ctx)?;
+        let dir = args.out.join(&sec.skeleton);
+        let mut methods = Vec::new();
+        let mut notes = sec.notes.clone();
+        for (row, run) in &runs {
+            let Some(k) = run.retarget.skeleton_index(&sec.skeleton) else {
+                notes.push(format!("'{row}' was not trained on '{}'", sec.skeleton));
+                continue;
+            };
+            let target = run.retarget.skeletons[k].spec.skeleton().map_err(anyhow::Error::msg)?;
+            let folder = dir.join(slug(row));
+            std::fs::create_dir_all(&folder).with_context(|| folder.display().to_string())?;
+            let bar = ctx.progress(sec.gt.len(), &format!("{} / {row}", sec.skeleton));
+            let mut seqs = Vec::new();
+            for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
+                let options = GenerateOptions {
+                    skeleton: k,
+                    style: *style,
+                    style_to: None,
+                    guidance: None,
+                    seed: args.seed,
+                    sampler: Sampler::Ddim { steps: args.steps, eta: 0.0 },
+                    seed_gesture: None,
+                };
+                let generated = run.generate(samples, &options, &|_, _| {})?;
+                let motion = virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?;
+                write_bvh(folder.join(format!("{}.bvh", g.name)), &motion, &WriteOptions::default())?;
+                seqs.push(positions_of_motion(&motion));
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            methods.push(Method { name: row.clone(), sequences: seqs });
+        }
+        let options =
+            SuiteOptions { protocol: protocol(args.protocol), fgd: Some(&fgd), bootstrap: args.bootstrap, seed: 0 };
+        let mut result = evaluate(&sec.gt, &methods, &options).map_err(anyhow::Error::msg)?;
+        result.notes.extend(notes);
+        if !ctx.quiet {
+            println!("\n== {} ({} test takes) ==", sec.skeleton, sec.gt.len());
+        }
+        write_reports(&dir, &result, false, ctx.quiet)?;
+        let md = report::markdown(&result);
+        summary.push_str(&format!("## {}\n\n{}\n", sec.skeleton, md.trim_start_matches("# Evaluation\n\n")));
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| args.out.display().to_string())?;
+    let path = args.out.join("quality.md");
+    write_atomic(&path, |w| w.write_all(summary.as_bytes())).with_context(|| path.display().to_string())?;
+    if !ctx.quiet {
+        println!("written: {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A synthetic 30 fps motion of `joints` joints (wrists, feet and root named) for timings.
+fn synthetic(frames: usize, joints: usize, seed: f64) -> Positions {
+    let mut names: Vec<String> = (0..joints).map(|j| format!("Joint{j}")).collect();
+    for (i, n) in ["Hips", "LeftFoot", "RightFoot", "LeftHand", "RightHand"].iter().enumerate() {
+        if i < joints {
+            names[i] = n.to_string();
+        }
+    }
+    let mut data = Vec::with_capacity(frames * joints * 3);
+    for t in 0..frames {
+        let s = t as f64 / 30.0;
+        for j in 0..joints {
+            for a in 0..3 {
+                let f = 0.3 + 0.07 * ((j * 3 + a) % 11) as f64;
+                data.push(5.0 * (std::f64::consts::TAU * f * s + seed + j as f64).sin() + 10.0 * a as f64);
+            }
+        }
+    }
+    Positions::new(30.0, names, data)
+}
+
+pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
+    use ug_eval::{beat, cca, frechet, hellinger, kinetic, skating, smoothness};
+    anyhow::ensure!(joints >= 7, "--joints must be at least 7");
+    let per = 1800; // one-minute sequences
+    let n = ((minutes * 1800.0) as usize).div_ceil(per).max(2);
+    let gt: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64)).collect();
+    let pred: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64 + 0.5)).collect();
+    let pairs: Vec<(&Positions, &Positions)> = pred.iter().zip(&gt).collect();
+    println!(
+        "{n} sequences of 1 min ({} frames, {:.1} min at 30 fps), {joints} joints; {} threads available",
+        n * per,
+        (n * per) as f64 / 1800.0,
+        rayon::current_num_threads()
+    );
+    let time = |name: &str, f: &mut dyn FnMut()| {
+        let t = Instant::now();
+        f();
+        let s = t.elapsed().as_secs_f64();
+        println!("{name:<32} {:9.1} ms", s * 1e3);
+    };
+    time("global CCA", &mut || {
+        std::hint::black_box(cca::global_cca(&pairs));
+    });
+    time("CCA per sequence", &mut || {
+        std::hint::black_box(cca::per_sequence_cca(&pairs));
+    });
+    time("kinetic features + diversity", &mut || {
+        let f: Vec<Vec<f64>> = pred.iter().map(|p| kinetic::kinetic_features(p, Protocol::Paper)).collect();
+        let (m, s) = kinetic::normaliser(&f);
+        std::hint::black_box(kinetic::diversity(&f, (&m, &s)));
+    });
+    time("average jerk + acceleration", &mut || {
+        for p in &pred {
+            std::hint::black_box((smoothness::average_jerk(p, 30.0), smoothness::average_acceleration(p, 30.0)));
+        }
+    });
+    time("speed histograms + Hellinger", &mut || {
+        let c: Vec<Vec<f64>> = pred.iter().map(|p| hellinger::joint_histograms(p, 30.0)[3].clone()).collect();
+        std::hint::black_box(hellinger::hellinger(&c[0], &c[1]));
+    });
+    time("motion beats + Beat Align", &mut || {
+        for p in &pred {
+            let b = beat::motion_beats(p);
+            std::hint::black_box(beat::beat_align(&[15.0, 300.0, 900.0], &b));
+        }
+    });
+    time("foot skating", &mut || {
+        for p in &pred {
+            std::hint::black_box(skating::foot_skating(p, &skating::foot_joints(p), 30.0));
+        }
+    });
+    let net = FgdRun::untrained(FgdConfig::paper(gt[0].names.clone()), 1);
+    let mut feats = (Vec::new(), Vec::new());
+    time("FGD features (paper network)", &mut || {
+        feats = (
+            pred.iter().flat_map(|p| net.features(p).unwrap_or_default()).collect::<Vec<_>>(),
+            gt.iter().flat_map(|p| net.features(p).unwrap_or_default()).collect::<Vec<_>>(),
+        );
+    });
+    time("Fréchet distance (32-d)", &mut || {
+        std::hint::black_box(frechet::frechet_of_features(&feats.0, &feats.1));
+    });
+    let g: Vec<GroundTruth> = gt
+        .iter()
+        .enumerate()
+        .map(|(i, p)| GroundTruth { name: i.to_string(), positions: p.clone(), onsets: Some(vec![10, 100, 500]) })
+        .collect();
+    let methods = [Method { name: "pred".into(), sequences: pred.clone() }];
+    for bootstrap in [0, 100] {
+        let options = SuiteOptions { protocol: Protocol::Paper, fgd: Some(&net), bootstrap, seed: 0 };
+        let mut r = Ok(());
+        time(&format!("whole suite, bootstrap {bootstrap}"), &mut || {
+            r = evaluate(&g, &methods, &options).map(drop);
+        });
+        r.map_err(anyhow::Error::msg)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

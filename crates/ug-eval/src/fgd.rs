@@ -1,0 +1,464 @@
+//! The FGD feature network (SPEC §9.3): a convolutional autoencoder over windows of joint
+//! positions whose 32-d bottleneck is the feature space of the Fréchet gesture distance.
+//!
+//! Input `(B, window, 3·J)`, raw centimetres. Encoder: three Conv1d + BatchNorm + LeakyReLU(0.2)
+//! (kernels 3, 3, 4 with stride 2), a fourth Conv1d, then Linear 256 and 128 with BatchNorm and
+//! an activation, and Linear → 32. Decoder: Linear 64 (BatchNorm, activation), Linear to
+//! `(4, window)`, two ConvTranspose1d + BatchNorm + LeakyReLU(0.2), two Conv1d. For the default
+//! 120 frames time runs 120 → 118 → 116 → 57 → 55 and the flattened size is 1760.
+//!
+//! The fully connected activation is LeakyReLU(0.2) (the paper); the reference passed a boolean
+//! as the slope, i.e. 1.0, the identity (Q50): `slope = 1.0` reproduces it.
+//!
+//! Training (`unigesture train fgd`): ground-truth windows with stride 10, Adam (lr 4e-4,
+//! betas 0.5 and 0.999), batch 64, per sample the mean L1 reconstruction error plus the mean L1
+//! error of its frame differences, summed over the batch; 100 epochs by default. Batches are
+//! drawn at random from a generator seeded by the step, so `--resume` is exact. A validation loss
+//! on held-out windows is logged at every checkpoint.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::leaky_relu;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use ug_train::run::{LossLog, RunDir, RunError, RunMeta};
+
+use crate::Positions;
+use crate::load::Layout;
+
+/// Feature size.
+pub const FEATURES: usize = 32;
+
+/// Configuration of an FGD feature network and its training (`config.toml` of its run).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FgdConfig {
+    /// Joints of the positions (the input is 3·joints wide).
+    pub joints: usize,
+    /// Their names, in order: evaluated motions must have the same joints.
+    pub joint_names: Vec<String>,
+    /// Frames per window (120 = 4 s at 30 fps).
+    pub window: usize,
+    /// Window stride of the training data.
+    pub train_stride: usize,
+    /// Window stride when computing features for the metric.
+    pub eval_stride: usize,
+    /// Slope of the fully connected layers' leaky ReLU (0.2 paper, 1.0 the reference's identity).
+    pub slope: f64,
+    /// Windows per step.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Total steps.
+    pub steps: usize,
+    /// Steps between checkpoints and validation losses.
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep_checkpoints: usize,
+    /// Seed of initialisation and batches.
+    pub seed: u64,
+    /// Where the ground truth comes from: a corpus folder or a folder of BVH files.
+    pub source: String,
+    /// The corpus skeleton (empty for a BVH folder).
+    pub skeleton: String,
+    /// The joints of corpus takes.
+    pub layout: Layout,
+}
+
+impl FgdConfig {
+    /// The reference's settings for `joints` joints (steps are set from the data: 100 epochs).
+    pub fn paper(joint_names: Vec<String>) -> FgdConfig {
+        FgdConfig {
+            joints: joint_names.len(),
+            joint_names,
+            window: 120,
+            train_stride: 10,
+            eval_stride: 60,
+            slope: 0.2,
+            batch_size: 64,
+            learning_rate: 4e-4,
+            steps: 0,
+            checkpoint_every: 500,
+            keep_checkpoints: 2,
+            seed: 0,
+            source: String::new(),
+            skeleton: String::new(),
+            layout: Layout::Virtual,
+        }
+    }
+
+    /// Checks sizes.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.window < 16 {
+            return Err(format!("window {} is too short (at least 16 frames)", self.window));
+        }
+        if self.joints == 0 || self.joint_names.len() != self.joints {
+            return Err("the joint list is empty or does not match the joint count".into());
+        }
+        if self.batch_size < 2 {
+            return Err("batch normalisation needs batches of at least 2 windows".into());
+        }
+        if self.train_stride == 0 || self.eval_stride == 0 || self.checkpoint_every == 0 {
+            return Err("strides and the checkpoint interval must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// Time length after the encoder's convolutions.
+    pub fn encoded_frames(&self) -> usize {
+        (self.window - 4 - 4) / 2 + 1 - 2
+    }
+}
+
+/// Window starts 0, stride, … below `frames − window`: the reference's enumeration, which leaves
+/// out the final exact-fit window (Q57).
+pub fn window_starts(frames: usize, window: usize, stride: usize) -> Vec<usize> {
+    (0..frames.saturating_sub(window)).step_by(stride.max(1)).collect()
+}
+
+/// The autoencoder.
+#[derive(Module, Debug)]
+pub struct FgdNet {
+    enc_conv: Vec<Conv1d>,
+    enc_conv_bn: Vec<BatchNorm>,
+    enc_fc: Vec<Linear>,
+    enc_fc_bn: Vec<BatchNorm>,
+    dec_fc: Vec<Linear>,
+    dec_fc_bn: BatchNorm,
+    dec_up: Vec<ConvTranspose1d>,
+    dec_up_bn: Vec<BatchNorm>,
+    dec_conv: Vec<Conv1d>,
+    slope: f64,
+    window: usize,
+}
+
+/// Serialises seeded initialisation: the device's generator is shared by every thread, so two
+/// networks initialised at once would interleave their draws.
+static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Touches every parameter, so that burn's lazy initialisation draws now.
+struct Materialise;
+
+impl burn::module::ModuleVisitor for Materialise {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// A network initialised from the device generator seeded with `seed` (the same seed gives the
+/// same weights whatever else runs at the time).
+pub fn seeded_net(config: &FgdConfig, device: &Device, seed: u64) -> FgdNet {
+    let _guard = INIT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    device.seed(seed);
+    let net = FgdNet::new(config, device);
+    net.visit(&mut Materialise);
+    net
+}
+
+fn bn1(x: &BatchNorm, v: Tensor<2>) -> Tensor<2> {
+    let [b, f] = v.dims();
+    x.forward(v.reshape([b, f, 1])).reshape([b, f])
+}
+
+impl FgdNet {
+    /// A randomly initialised network (from the device's generator; see [`seeded_net`]).
+    pub fn new(config: &FgdConfig, device: &Device) -> FgdNet {
+        let c = 3 * config.joints;
+        let conv = |i, o, k| Conv1dConfig::new(i, o, k).init(device);
+        let bn = |n| BatchNormConfig::new(n).init(device);
+        let fc = |i, o| LinearConfig::new(i, o).init(device);
+        let flat = 32 * config.encoded_frames();
+        FgdNet {
+            enc_conv: vec![
+                conv(c, 32, 3),
+                conv(32, 64, 3),
+                Conv1dConfig::new(64, 64, 4).with_stride(2).init(device),
+                conv(64, 32, 3),
+            ],
+            enc_conv_bn: vec![bn(32), bn(64), bn(64)],
+            enc_fc: vec![fc(flat, 256), fc(256, 128), fc(128, FEATURES)],
+            enc_fc_bn: vec![bn(256), bn(128)],
+            dec_fc: vec![fc(FEATURES, 64), fc(64, 4 * config.window)],
+            dec_fc_bn: bn(64),
+            dec_up: vec![
+                ConvTranspose1dConfig::new([4, 32], 3).init(device),
+                ConvTranspose1dConfig::new([32, 32], 3).init(device),
+            ],
+            dec_up_bn: vec![bn(32), bn(32)],
+            dec_conv: vec![conv(32, 32, 3), conv(32, c, 3)],
+            slope: config.slope,
+            window: config.window,
+        }
+    }
+
+    /// Features `(B, 32)` of windows `(B, window, 3·J)`.
+    pub fn encode(&self, x: Tensor<3>) -> Tensor<2> {
+        let mut h = x.swap_dims(1, 2);
+        for (conv, bn) in self.enc_conv.iter().zip(&self.enc_conv_bn) {
+            h = leaky_relu(bn.forward(conv.forward(h)), 0.2);
+        }
+        let h = self.enc_conv[3].forward(h);
+        let [b, ch, t] = h.dims();
+        let mut f = h.reshape([b, ch * t]);
+        for (fc, bn) in self.enc_fc.iter().zip(&self.enc_fc_bn) {
+            f = leaky_relu(bn1(bn, fc.forward(f)), self.slope);
+        }
+        self.enc_fc[2].forward(f)
+    }
+
+    /// Reconstruction `(B, window, 3·J)` of features `(B, 32)`.
+    pub fn decode(&self, z: Tensor<2>) -> Tensor<3> {
+        let b = z.dims()[0];
+        let h = leaky_relu(bn1(&self.dec_fc_bn, self.dec_fc[0].forward(z)), self.slope);
+        let mut h = self.dec_fc[1].forward(h).reshape([b, 4, self.window]);
+        for (up, bn) in self.dec_up.iter().zip(&self.dec_up_bn) {
+            h = leaky_relu(bn.forward(up.forward(h)), 0.2);
+        }
+        let h = self.dec_conv[0].forward(h);
+        self.dec_conv[1].forward(h).swap_dims(1, 2)
+    }
+
+    /// Encode then decode.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        self.decode(self.encode(x))
+    }
+}
+
+/// The training loss of a batch: Σ_b [mean |x̂ − x| + mean |Δx̂ − Δx|].
+pub fn reconstruction_loss(pred: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
+    let [b, t, _] = pred.dims();
+    let diff = |x: Tensor<3>| x.clone().narrow(1, 1, t - 1) - x.narrow(1, 0, t - 1);
+    let l1 = (pred.clone() - target.clone()).abs().mean();
+    let dl1 = (diff(pred) - diff(target)).abs().mean();
+    (l1 + dl1) * b as f32
+}
+
+/// Training windows (each `window × 3·J` values, row-major) of the training and validation sets.
+#[derive(Clone, Debug, Default)]
+pub struct FgdData {
+    /// Training windows.
+    pub train: Vec<Vec<f32>>,
+    /// Validation windows.
+    pub val: Vec<Vec<f32>>,
+}
+
+impl FgdData {
+    /// Windows of sequences for training (`train_stride`) and validation.
+    pub fn from_sequences(train: &[Positions], val: &[Positions], config: &FgdConfig) -> FgdData {
+        let windows = |seqs: &[Positions]| -> Vec<Vec<f32>> {
+            seqs.iter()
+                .flat_map(|p| {
+                    window_starts(p.frames(), config.window, config.train_stride).into_iter().map(move |s| {
+                        let w = 3 * p.joints();
+                        p.data[s * w..(s + config.window) * w].iter().map(|&v| v as f32).collect()
+                    })
+                })
+                .collect()
+        };
+        FgdData { train: windows(train), val: windows(val) }
+    }
+}
+
+fn batch(windows: &[Vec<f32>], picks: &[usize], config: &FgdConfig, device: &Device) -> Tensor<3> {
+    let values: Vec<f32> = picks.iter().flat_map(|&i| windows[i].iter().copied()).collect();
+    Tensor::from_data(TensorData::new(values, [picks.len(), config.window, 3 * config.joints]), device)
+}
+
+fn other(e: impl std::fmt::Display) -> RunError {
+    RunError::Other(e.to_string())
+}
+
+/// Mean per-window validation loss (at most 256 windows, batches of 64).
+fn validation(model: &FgdNet, data: &FgdData, config: &FgdConfig) -> f64 {
+    let windows = if data.val.is_empty() { &data.train } else { &data.val };
+    let n = windows.len().min(256);
+    let device = ug_models::default_device();
+    let mut total = 0.0;
+    for chunk in (0..n).collect::<Vec<_>>().chunks(64) {
+        let x = batch(windows, chunk, config, &device);
+        total += f64::from(reconstruction_loss(model.forward(x.clone()), x).into_scalar::<f32>());
+    }
+    total / n.max(1) as f64
+}
+
+/// Progress callbacks of FGD training.
+pub trait FgdProgress {
+    /// Training starts at `step` of `total`.
+    fn start(&self, step: usize, total: usize);
+    /// A step finished with this loss (per window).
+    fn step(&self, step: usize, loss: f64);
+    /// A checkpoint was written.
+    fn checkpoint(&self, step: usize, path: &Path, val: f64);
+}
+
+/// What a training session did.
+#[derive(Clone, Debug)]
+pub struct FgdReport {
+    /// First step of this session.
+    pub started_at: usize,
+    /// Steps run now.
+    pub steps_run: usize,
+    /// Wall time.
+    pub seconds: f64,
+    /// (step, [loss, val]) rows of the log (val NaN where not computed); losses per window.
+    pub losses: Vec<(usize, Vec<f64>)>,
+    /// Validation loss of the untrained network.
+    pub untrained_val: Option<f64>,
+}
+
+/// Trains (or with `resume` continues) the FGD network of `run` on `data`.
+pub fn train_fgd(
+    run_path: &Path,
+    config: &FgdConfig,
+    resume: bool,
+    data: &FgdData,
+    progress: &dyn FgdProgress,
+) -> Result<FgdReport, RunError> {
+    let run = RunDir::new(run_path)?;
+    let config = run.session_config(config, resume, |c: &mut FgdConfig| &mut c.steps)?;
+    config.validate().map_err(other)?;
+    if data.train.len() < 2 {
+        return Err(other(format!(
+            "{} training windows of {} frames; the ground truth is too short for this window",
+            data.train.len(),
+            config.window
+        )));
+    }
+    if !resume {
+        run.write_toml("config.toml", &config)?;
+        run.write_json("meta.json", &RunMeta::now("fgd", config.seed))?;
+    }
+    let device = ug_models::default_device().autodiff();
+    let mut model = seeded_net(&config, &device, config.seed);
+    let mut optim: ModuleOptimizer = AdamConfig::new().with_beta_1(0.5).with_beta_2(0.999).init();
+    let untrained_val = if resume { None } else { Some(validation(&model.valid(), data, &config)) };
+    let mut step = 0;
+    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
+        model = model.try_load_file(dir.join("fgd.bpk")).map_err(other)?;
+        optim = optim.load(dir.join("optim.bpk")).map_err(other)?;
+        step = s;
+    }
+    let started_at = step;
+    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], started_at)?;
+    progress.start(step, config.steps);
+    let clock = std::time::Instant::now();
+    let b = config.batch_size.min(data.train.len());
+    while step < config.steps {
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0xF6D);
+        rng.set_stream(step as u64 + 1);
+        let picks: Vec<usize> = (0..b).map(|_| rng.random_range(0..data.train.len())).collect();
+        let x = batch(&data.train, &picks, &config, &device);
+        let loss = reconstruction_loss(model.forward(x.clone()), x);
+        let value = f64::from(loss.clone().into_scalar::<f32>()) / b as f64;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(config.learning_rate, model, grads);
+        step += 1;
+        let checkpoint = step % config.checkpoint_every == 0 || step == config.steps;
+        let val = checkpoint.then(|| validation(&model.valid(), data, &config));
+        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
+        progress.step(step, value);
+        if let Some(val) = val {
+            let path = run.checkpoint(step, config.keep_checkpoints, |dir| {
+                model.clone().save_file(dir.join("fgd.bpk")).map_err(other)?;
+                optim.save(dir.join("optim.bpk")).map_err(other)
+            })?;
+            log.save()?;
+            log.plot(&run.path.join("losses.png"), "FGD autoencoder losses")?;
+            progress.checkpoint(step, &path, val);
+        }
+    }
+    log.save()?;
+    ug_train::weights::export(&model.valid(), &run, step)?;
+    Ok(FgdReport {
+        started_at,
+        steps_run: step - started_at,
+        seconds: clock.elapsed().as_secs_f64(),
+        losses: log.rows().to_vec(),
+        untrained_val,
+    })
+}
+
+/// A trained FGD network, ready to compute features.
+pub struct FgdRun {
+    /// Its configuration.
+    pub config: FgdConfig,
+    /// Its folder.
+    pub path: PathBuf,
+    /// Step of the loaded weights.
+    pub step: usize,
+    model: FgdNet,
+    device: Device,
+}
+
+impl FgdRun {
+    /// Loads the run made by `unigesture train fgd` (its exported weights or newest checkpoint).
+    pub fn open(path: &Path) -> Result<FgdRun, RunError> {
+        let run = RunDir::open(path)?;
+        if let Ok(meta) = run.read_json::<RunMeta>("meta.json")
+            && meta.stage != "fgd"
+        {
+            return Err(other(format!(
+                "{} is a '{}' run, not an FGD network; pass the run made by `train fgd`",
+                path.display(),
+                meta.stage
+            )));
+        }
+        let config: FgdConfig = run.read_toml("config.toml")?;
+        config.validate().map_err(other)?;
+        let device = ug_models::default_device();
+        let (model, step) = ug_train::weights::load_latest(seeded_net(&config, &device, 0), &run, "fgd.bpk")?;
+        Ok(FgdRun { config, path: path.to_path_buf(), step, model, device })
+    }
+
+    /// A network with random weights (seeded), for benchmarks and tests.
+    pub fn untrained(config: FgdConfig, seed: u64) -> FgdRun {
+        let device = ug_models::default_device();
+        let model = seeded_net(&config, &device, seed);
+        FgdRun { config, path: PathBuf::new(), step: 0, model, device }
+    }
+
+    /// Checks that a sequence has this network's joints.
+    pub fn check(&self, p: &Positions) -> Result<(), String> {
+        if p.joints() != self.config.joints {
+            return Err(format!(
+                "the FGD network {} was trained on {} joints ({}, layout {:?}), this motion has {}",
+                self.path.display(),
+                self.config.joints,
+                if self.config.skeleton.is_empty() { "BVH folder" } else { &self.config.skeleton },
+                self.config.layout,
+                p.joints()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The 32-d features of a sequence's windows (stride `eval_stride`; none for a sequence no
+    /// longer than the window, Q57).
+    pub fn features(&self, p: &Positions) -> Result<Vec<Vec<f64>>, String> {
+        self.check(p)?;
+        let c = &self.config;
+        let w = 3 * p.joints();
+        let windows: Vec<Vec<f32>> = window_starts(p.frames(), c.window, c.eval_stride)
+            .into_iter()
+            .map(|s| p.data[s * w..(s + c.window) * w].iter().map(|&v| v as f32).collect())
+            .collect();
+        let mut out = Vec::with_capacity(windows.len());
+        for chunk in (0..windows.len()).collect::<Vec<_>>().chunks(64) {
+            let x = batch(&windows, chunk, c, &self.device);
+            let f = self.model.encode(x).into_data().try_to_vec::<f32>().map_err(|e| format!("{e:?}"))?;
+            out.extend(f.chunks_exact(FEATURES).map(|r| r.iter().map(|&v| f64::from(v)).collect()));
+        }
+        Ok(out)
+    }
+
+    /// Parameters of the network.
+    pub fn parameters(&self) -> usize {
+        self.model.num_params()
+    }
+}

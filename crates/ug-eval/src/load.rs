@@ -1,0 +1,169 @@
+//! Getting joint positions to evaluate: from BVH files (forward kinematics at 30 fps), from a
+//! prepared corpus's takes, and pairing prediction and ground-truth folders by file stem.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use ug_data::representation::{motion_from_edges, virtual_joint_motion};
+use ug_data::{Corpus, Split};
+use ug_motion::{Motion, ReadOptions, read_bvh};
+
+use crate::Positions;
+
+/// The rate every metric assumes.
+pub const FPS: f64 = 30.0;
+
+/// World joint positions of every frame of a motion.
+pub fn positions_of_motion(m: &Motion) -> Positions {
+    let fk = m.fk();
+    let names = m.skeleton().joints().iter().map(|j| j.name.clone()).collect();
+    let mut data = Vec::with_capacity(fk.frames() * fk.joints() * 3);
+    for t in 0..fk.frames() {
+        for p in fk.frame_positions(t) {
+            data.extend([p.x, p.y, p.z]);
+        }
+    }
+    Positions::new(m.fps(), names, data)
+}
+
+/// Reads a BVH file and returns its joint positions at 30 fps (resampled if needed).
+pub fn read_positions(path: &Path) -> Result<Positions, String> {
+    let file = read_bvh(path, &ReadOptions::default()).map_err(|e| e.to_string())?;
+    let mut m = file.motion;
+    if (m.fps() - FPS).abs() > 1e-6 {
+        m = ug_motion::ops::resample(&m, FPS).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    if m.frames() < 4 {
+        return Err(format!("{}: {} frames; the metrics need at least 4", path.display(), m.frames()));
+    }
+    Ok(positions_of_motion(&m))
+}
+
+/// Which joints a corpus take's positions are given for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// The output layout of `generate` and `retarget` (SPEC §2.9): the profile's joints plus a
+    /// zero-offset `<child>_virtual` joint before each child of a branching joint (33 joints for
+    /// ZEGGS, the reference's metric layout).
+    #[default]
+    Virtual,
+    /// The profile's joints.
+    Skeleton,
+}
+
+/// The skeleton of a corpus's skeleton entry.
+pub fn corpus_skeleton(corpus: &Corpus, skeleton: &str) -> Result<ug_motion::Skeleton, String> {
+    let entry = corpus.skeleton(skeleton).ok_or_else(|| {
+        let names: Vec<&str> = corpus.index.skeletons.iter().map(|s| s.name.as_str()).collect();
+        format!("the corpus has no skeleton '{skeleton}' (it has {})", names.join(", "))
+    })?;
+    ug_motion::Skeleton::from_parts(&entry.profile.joints, &entry.parents, &entry.offsets)
+        .map_err(|e| format!("skeleton '{skeleton}': {e}"))
+}
+
+/// The positions of `frames × channels` per-edge representation rows on `skeleton` at 30 fps.
+pub fn edge_positions(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<Positions, String> {
+    let motion = match layout {
+        Layout::Virtual => virtual_joint_motion(rows, skeleton, 1.0 / FPS),
+        Layout::Skeleton => motion_from_edges(rows, skeleton, 1.0 / FPS),
+    }
+    .map_err(|e| e.to_string())?;
+    Ok(positions_of_motion(&motion))
+}
+
+/// The positions of a corpus's takes of one skeleton (optionally one split), with their names.
+pub fn corpus_positions(
+    corpus: &Corpus,
+    skeleton: &str,
+    split: Option<Split>,
+    layout: Layout,
+) -> Result<Vec<(String, Positions)>, String> {
+    let sk = corpus_skeleton(corpus, skeleton)?;
+    let mut out = Vec::new();
+    for take in corpus.index.takes.iter().filter(|t| t.skeleton == skeleton && split.is_none_or(|s| t.split == s)) {
+        let data = corpus.load_take(take).map_err(|e| e.to_string())?;
+        let p = edge_positions(&data.motion, &sk, layout).map_err(|e| format!("take '{}': {e}", take.name))?;
+        out.push((take.name.clone(), p));
+    }
+    Ok(out)
+}
+
+/// Files of a folder with one of the extensions, by stem.
+pub fn files_by_stem(dir: &Path, extension: &str) -> Result<BTreeMap<String, PathBuf>, String> {
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut out = BTreeMap::new();
+    for e in entries.filter_map(Result::ok) {
+        let p = e.path();
+        if p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case(extension)) {
+            let stem = p.file_stem().unwrap_or_default().to_string_lossy().into_owned();
+            out.insert(stem, p);
+        }
+    }
+    Ok(out)
+}
+
+/// Prediction and ground-truth files paired by stem.
+#[derive(Clone, Debug, Default)]
+pub struct Pairing {
+    /// (stem, prediction, ground truth), sorted by stem.
+    pub pairs: Vec<(String, PathBuf, PathBuf)>,
+    /// Stems only in the prediction folder.
+    pub only_pred: Vec<String>,
+    /// Stems only in the ground-truth folder.
+    pub only_gt: Vec<String>,
+}
+
+/// Pairs the BVH files of two folders by file stem.
+pub fn pair_by_stem(pred: &Path, gt: &Path) -> Result<Pairing, String> {
+    let (p, g) = (files_by_stem(pred, "bvh")?, files_by_stem(gt, "bvh")?);
+    let mut out = Pairing::default();
+    for (stem, path) in &p {
+        match g.get(stem) {
+            Some(gpath) => out.pairs.push((stem.clone(), path.clone(), gpath.clone())),
+            None => out.only_pred.push(stem.clone()),
+        }
+    }
+    out.only_gt = g.keys().filter(|s| !p.contains_key(*s)).cloned().collect();
+    Ok(out)
+}
+
+/// The joints two sequences are compared on: all of them when the names agree; otherwise the
+/// ground truth's joints that the prediction also has (by name, namespace and case ignored), in
+/// the ground truth's order. Returns the index lists into each, or an error when fewer than half
+/// of the ground truth's joints are shared.
+pub fn common_joints(pred: &[String], gt: &[String]) -> Result<(Vec<usize>, Vec<usize>), String> {
+    let base = |s: &str| ug_motion::skeleton::base_name(s).to_ascii_lowercase();
+    if pred.len() == gt.len() && pred.iter().zip(gt).all(|(a, b)| base(a) == base(b)) {
+        return Ok(((0..pred.len()).collect(), (0..gt.len()).collect()));
+    }
+    let mut pi = Vec::new();
+    let mut gi = Vec::new();
+    for (g, name) in gt.iter().enumerate() {
+        if let Some(p) = pred.iter().position(|n| base(n) == base(name)) {
+            pi.push(p);
+            gi.push(g);
+        }
+    }
+    if gi.len() * 2 < gt.len() {
+        return Err(format!(
+            "the prediction shares only {} of the ground truth's {} joints by name; evaluate motions of the same skeleton and layout",
+            gi.len(),
+            gt.len()
+        ));
+    }
+    Ok((pi, gi))
+}
+
+/// The positions of the listed joints only.
+pub fn select_joints(p: &Positions, joints: &[usize]) -> Positions {
+    let names = joints.iter().map(|&j| p.names[j].clone()).collect();
+    let mut data = Vec::with_capacity(p.frames() * joints.len() * 3);
+    for t in 0..p.frames() {
+        for &j in joints {
+            data.extend(p.at(t, j));
+        }
+    }
+    Positions::new(p.fps, names, data)
+}
