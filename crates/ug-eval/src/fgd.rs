@@ -27,7 +27,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use ug_train::run::{LossLog, RunDir, RunError, RunMeta};
+use ug_train::run::{Progress, RunDir, RunError, RunMeta, Schedule, run_steps};
 
 use crate::Positions;
 use crate::load::Layout;
@@ -287,29 +287,12 @@ fn validation(model: &FgdNet, data: &FgdData, config: &FgdConfig) -> f64 {
     total / n.max(1) as f64
 }
 
-/// Progress callbacks of FGD training.
-pub trait FgdProgress {
-    /// Training starts at `step` of `total`.
-    fn start(&self, step: usize, total: usize);
-    /// A step finished with this loss (per window).
-    fn step(&self, step: usize, loss: f64);
-    /// A checkpoint was written.
-    fn checkpoint(&self, step: usize, path: &Path, val: f64);
-}
+/// What a training session did (losses per window).
+pub type FgdReport = ug_train::TrainReport;
 
-/// What a training session did.
-#[derive(Clone, Debug)]
-pub struct FgdReport {
-    /// First step of this session.
-    pub started_at: usize,
-    /// Steps run now.
-    pub steps_run: usize,
-    /// Wall time.
-    pub seconds: f64,
-    /// (step, [loss, val]) rows of the log (val NaN where not computed); losses per window.
-    pub losses: Vec<(usize, Vec<f64>)>,
-    /// Validation loss of the untrained network.
-    pub untrained_val: Option<f64>,
+/// The reference's optimiser: Adam with betas (0.5, 0.999).
+fn adam() -> ModuleOptimizer {
+    AdamConfig::new().with_beta_1(0.5).with_beta_2(0.999).init()
 }
 
 /// Trains (or with `resume` continues) the FGD network of `run` on `data`.
@@ -318,7 +301,7 @@ pub fn train_fgd(
     config: &FgdConfig,
     resume: bool,
     data: &FgdData,
-    progress: &dyn FgdProgress,
+    progress: &dyn Progress,
 ) -> Result<FgdReport, RunError> {
     let run = RunDir::new(run_path)?;
     let config = run.session_config(config, resume, |c: &mut FgdConfig| &mut c.steps)?;
@@ -335,53 +318,67 @@ pub fn train_fgd(
         run.write_json("meta.json", &RunMeta::now("fgd", config.seed))?;
     }
     let device = ug_models::default_device().autodiff();
-    let mut model = seeded_net(&config, &device, config.seed);
-    let mut optim: ModuleOptimizer = AdamConfig::new().with_beta_1(0.5).with_beta_2(0.999).init();
-    let untrained_val = if resume { None } else { Some(validation(&model.valid(), data, &config)) };
-    let mut step = 0;
-    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
-        model = model.try_load_file(dir.join("fgd.bpk")).map_err(other)?;
-        optim = optim.load(dir.join("optim.bpk")).map_err(other)?;
-        step = s;
+    let model = seeded_net(&config, &device, config.seed);
+    let optim = adam();
+    let mut stepper = Stepper { model: Some(model), optim, data, config: &config, device };
+    let plan = Schedule {
+        steps: config.steps,
+        checkpoint_every: config.checkpoint_every,
+        keep: config.keep_checkpoints,
+        title: "FGD autoencoder losses",
+    };
+    let report = run_steps(&run, &mut stepper, resume, &plan, progress)?;
+    ug_train::weights::export(&stepper.model()?.valid(), &run, report.started_at + report.steps_run)?;
+    Ok(report)
+}
+
+/// The network and its optimiser between steps.
+struct Stepper<'a> {
+    /// Always present between steps (moved through the optimiser during one).
+    model: Option<FgdNet>,
+    optim: ModuleOptimizer,
+    data: &'a FgdData,
+    config: &'a FgdConfig,
+    device: Device,
+}
+
+impl Stepper<'_> {
+    fn model(&self) -> Result<&FgdNet, RunError> {
+        self.model.as_ref().ok_or_else(|| other("the model was lost in a failed step"))
     }
-    let started_at = step;
-    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], started_at)?;
-    progress.start(step, config.steps);
-    let clock = std::time::Instant::now();
-    let b = config.batch_size.min(data.train.len());
-    while step < config.steps {
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0xF6D);
+}
+
+impl ug_train::Stepper for Stepper<'_> {
+    fn step(&mut self, step: usize) -> Result<f64, RunError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed ^ 0xF6D);
         rng.set_stream(step as u64 + 1);
-        let picks: Vec<usize> = (0..b).map(|_| rng.random_range(0..data.train.len())).collect();
-        let x = batch(&data.train, &picks, &config, &device);
+        let n = self.data.train.len();
+        let b = self.config.batch_size.min(n);
+        let picks: Vec<usize> = (0..b).map(|_| rng.random_range(0..n)).collect();
+        let x = batch(&self.data.train, &picks, self.config, &self.device);
+        let model = self.model.take().ok_or_else(|| other("the model was lost in a failed step"))?;
         let loss = reconstruction_loss(model.forward(x.clone()), x);
         let value = f64::from(loss.clone().into_scalar::<f32>()) / b as f64;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(config.learning_rate, model, grads);
-        step += 1;
-        let checkpoint = step % config.checkpoint_every == 0 || step == config.steps;
-        let val = checkpoint.then(|| validation(&model.valid(), data, &config));
-        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
-        progress.step(step, value);
-        if let Some(val) = val {
-            let path = run.checkpoint(step, config.keep_checkpoints, |dir| {
-                model.clone().save_file(dir.join("fgd.bpk")).map_err(other)?;
-                optim.save(dir.join("optim.bpk")).map_err(other)
-            })?;
-            log.save()?;
-            log.plot(&run.path.join("losses.png"), "FGD autoencoder losses")?;
-            progress.checkpoint(step, &path, val);
-        }
+        self.model = Some(self.optim.step(self.config.learning_rate, model, grads));
+        Ok(value)
     }
-    log.save()?;
-    ug_train::weights::export(&model.valid(), &run, step)?;
-    Ok(FgdReport {
-        started_at,
-        steps_run: step - started_at,
-        seconds: clock.elapsed().as_secs_f64(),
-        losses: log.rows().to_vec(),
-        untrained_val,
-    })
+
+    fn validate(&self) -> f64 {
+        self.model().map_or(f64::NAN, |m| validation(&m.valid(), self.data, self.config))
+    }
+
+    fn save(&self, dir: &Path) -> Result<(), RunError> {
+        self.model()?.clone().save_file(dir.join("fgd.bpk")).map_err(other)?;
+        self.optim.save(dir.join("optim.bpk")).map_err(other)
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<(), RunError> {
+        let model = self.model.take().ok_or_else(|| other("the model was lost in a failed step"))?;
+        self.model = Some(model.try_load_file(dir.join("fgd.bpk")).map_err(other)?);
+        self.optim = std::mem::replace(&mut self.optim, adam()).load(dir.join("optim.bpk")).map_err(other)?;
+        Ok(())
+    }
 }
 
 /// A trained FGD network, ready to compute features.

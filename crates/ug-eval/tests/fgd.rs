@@ -5,13 +5,14 @@
 
 use std::path::Path;
 
-use ug_eval::fgd::{FgdConfig, FgdData, FgdProgress, FgdRun, seeded_net, train_fgd, window_starts};
+use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, seeded_net, train_fgd, window_starts};
 use ug_eval::{Positions, frechet};
+use ug_train::Progress;
 
 struct Quiet;
-impl FgdProgress for Quiet {
+impl Progress for Quiet {
     fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64) {}
+    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
     fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
 }
 

@@ -8,4 +8,4 @@ pub mod retarget;
 pub mod run;
 pub mod weights;
 
-pub use run::{LossLog, RunDir, RunError, RunMeta};
+pub use run::{LossLog, Progress, RunDir, RunError, RunMeta, Schedule, Stepper, TrainReport, run_steps};

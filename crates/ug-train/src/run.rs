@@ -306,3 +306,97 @@ impl LossLog {
         crate::plot::plot_losses(path, title, "step", &series).map_err(RunError::Other)
     }
 }
+
+/// What a training session did.
+#[derive(Clone, Debug)]
+pub struct TrainReport {
+    /// First step of this session.
+    pub started_at: usize,
+    /// Steps run now.
+    pub steps_run: usize,
+    /// Their wall time.
+    pub seconds: f64,
+    /// (step, [loss, val]) of every logged step; val is NaN where not computed.
+    pub losses: Vec<(usize, Vec<f64>)>,
+    /// Validation loss of the untrained model (new runs of stages with a validation loss).
+    pub untrained_val: Option<f64>,
+}
+
+/// A stage's model and optimiser as [`run_steps`] drives them.
+pub trait Stepper {
+    /// Runs training step `step` (0-based) and returns its loss.
+    fn step(&mut self, step: usize) -> Result<f64, RunError>;
+    /// The validation loss of the current model.
+    fn validate(&self) -> f64;
+    /// Writes the model and optimiser state into a checkpoint folder.
+    fn save(&self, dir: &Path) -> Result<(), RunError>;
+    /// Reads them back from a checkpoint folder.
+    fn load(&mut self, dir: &Path) -> Result<(), RunError>;
+}
+
+/// Progress callbacks of [`run_steps`] (steps counted from 1).
+pub trait Progress {
+    /// Training starts (or resumes) at `step` of `total`.
+    fn start(&self, step: usize, total: usize);
+    /// A step finished with this training loss (and the validation loss at checkpoints).
+    fn step(&self, step: usize, loss: f64, val: Option<f64>);
+    /// A checkpoint was written.
+    fn checkpoint(&self, step: usize, path: &Path, val: f64);
+}
+
+/// How [`run_steps`] logs and checkpoints.
+pub struct Schedule<'a> {
+    /// Total steps.
+    pub steps: usize,
+    /// Steps between validations and checkpoints (also after the last step).
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep: usize,
+    /// Title of `losses.png`.
+    pub title: &'a str,
+}
+
+/// Trains to `schedule.steps`: a new run first records the untrained model's validation loss; with
+/// `resume` the newest checkpoint is loaded and training continues from its step. Every step
+/// logs `[loss, val]` in `losses.csv`; every `checkpoint_every` steps and after the last one the
+/// validation loss is computed, a checkpoint written and `losses.png` redrawn.
+pub fn run_steps(
+    run: &RunDir,
+    stepper: &mut dyn Stepper,
+    resume: bool,
+    schedule: &Schedule,
+    progress: &dyn Progress,
+) -> Result<TrainReport, RunError> {
+    let untrained_val = (!resume).then(|| stepper.validate());
+    let mut start = 0;
+    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
+        stepper.load(&dir)?;
+        start = s;
+    }
+    progress.start(start, schedule.steps);
+    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], start)?;
+    let clock = std::time::Instant::now();
+    let mut step = start;
+    while step < schedule.steps {
+        let value = stepper.step(step)?;
+        step += 1;
+        let checkpoint = step.is_multiple_of(schedule.checkpoint_every.max(1)) || step == schedule.steps;
+        let val = checkpoint.then(|| stepper.validate());
+        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
+        progress.step(step, value, val);
+        if let Some(val) = val {
+            let path = run.checkpoint(step, schedule.keep, |dir| stepper.save(dir))?;
+            log.save()?;
+            log.plot(&run.path.join("losses.png"), schedule.title)?;
+            progress.checkpoint(step, &path, val);
+        }
+    }
+    log.save()?;
+    Ok(TrainReport {
+        started_at: start,
+        steps_run: step - start,
+        seconds: clock.elapsed().as_secs_f64(),
+        losses: log.rows().to_vec(),
+        untrained_val,
+    })
+}

@@ -10,9 +10,8 @@ use std::path::{Path, PathBuf};
 
 use ug_data::Style;
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{
-    DiffusionLosses, DiffusionProgress, DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion,
-};
+use ug_train::Progress;
+use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
 use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
 
 struct Quiet;
@@ -23,9 +22,9 @@ impl TrainProgress for Quiet {
     fn checkpoint(&self, _: usize, _: &Path) {}
 }
 
-impl DiffusionProgress for Quiet {
+impl Progress for Quiet {
     fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: &DiffusionLosses) {}
+    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
     fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
 }
 

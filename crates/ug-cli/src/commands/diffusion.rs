@@ -4,34 +4,16 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use indicatif::ProgressBar;
 use ug_data::Style;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
 use ug_models::diffusion::Sampler;
 use ug_motion::ops::{apply_profile, contact_features, resample, unify};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
-use ug_train::diffusion::{
-    DiffusionLosses, DiffusionProgress, DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion,
-};
+use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
 use ug_train::retarget::encode::LatentIndex;
 
 use super::Context;
 use crate::cli::{GenerateArgs, OutputLayout, SamplerArg, TrainDiffusionArgs};
-
-struct Bar(ProgressBar);
-
-impl DiffusionProgress for Bar {
-    fn start(&self, step: usize, total: usize) {
-        super::start_steps(&self.0, step, total);
-    }
-    fn step(&self, step: usize, l: &DiffusionLosses) {
-        self.0.set_position(step as u64);
-        self.0.set_message(format!("loss {:.4}", l.loss));
-    }
-    fn checkpoint(&self, step: usize, path: &Path, val: f64) {
-        self.0.println(format!("step {step}: validation loss {val:.4}, checkpoint {}", path.display()));
-    }
-}
 
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut config = match &args.latents {
@@ -61,22 +43,12 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     );
     super::set(&mut config.standardise_target, args.standardise_target);
     super::set(&mut config.pool_audio, args.pool_audio);
-    let progress = Bar(ctx.training_bar());
+    let progress = super::StepBar(ctx.training_bar());
     let report = train_diffusion(&args.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {
-        let last_val = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
-        println!(
-            "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); validation loss {}{}",
-            args.run.display(),
-            report.steps_run,
-            report.started_at,
-            report.seconds,
-            report.steps_run as f64 / report.seconds.max(1e-9),
-            last_val.map_or("-".into(), |v| format!("{v:.4}")),
-            report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.4})")),
-        );
+        println!("{}", super::training_summary(&args.run, &report));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -6,10 +6,9 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use indicatif::ProgressBar;
 use ug_data::representation::virtual_joint_motion;
 use ug_data::{Corpus, Split, Style};
-use ug_eval::fgd::{FgdConfig, FgdData, FgdProgress, FgdRun, train_fgd as train_network};
+use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd as train_network};
 use ug_eval::load::{
     Layout, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion, read_positions,
 };
@@ -22,21 +21,6 @@ use ug_train::diffusion::GenerateOptions;
 
 use super::Context;
 use crate::cli::{EvalArgs, EvalLayoutArg, ProtocolArg, QualityArgs, TrainFgdArgs};
-
-struct Bar(ProgressBar);
-
-impl FgdProgress for Bar {
-    fn start(&self, step: usize, total: usize) {
-        super::start_steps(&self.0, step, total);
-    }
-    fn step(&self, step: usize, loss: f64) {
-        self.0.set_position(step as u64);
-        self.0.set_message(format!("loss {loss:.3}"));
-    }
-    fn checkpoint(&self, step: usize, path: &Path, val: f64) {
-        self.0.println(format!("step {step}: validation loss {val:.3}, checkpoint {}", path.display()));
-    }
-}
 
 fn protocol(p: ProtocolArg) -> Protocol {
     match p {
@@ -142,21 +126,12 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
             config.batch_size
         );
     }
-    let progress = Bar(ctx.training_bar());
+    let progress = super::StepBar(ctx.training_bar());
     let report = train_network(&args.run, &config, t.resume, &data, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {
-        let last = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
-        println!(
-            "{}: {} steps from step {} in {:.1} s; validation loss per window {}{}",
-            args.run.display(),
-            report.steps_run,
-            report.started_at,
-            report.seconds,
-            last.map_or("-".into(), |v| format!("{v:.3}")),
-            report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.3})")),
-        );
+        println!("{}", super::training_summary(&args.run, &report));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -342,7 +317,7 @@ fn quality_fgd(
     if !ctx.quiet {
         println!("training the FGD network of '{skeleton}' ({} steps) into {}", config.steps, run.display());
     }
-    let progress = Bar(ctx.training_bar());
+    let progress = super::StepBar(ctx.training_bar());
     let r = train_network(&run, &config, resume, &data, &progress);
     progress.0.finish_and_clear();
     r?;

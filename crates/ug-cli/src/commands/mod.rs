@@ -123,6 +123,37 @@ fn start_steps(bar: &ProgressBar, step: usize, total: usize) {
     bar.reset_eta();
 }
 
+/// The progress bar of a stage trained by `ug_train::run_steps`.
+pub struct StepBar(pub ProgressBar);
+
+impl ug_train::Progress for StepBar {
+    fn start(&self, step: usize, total: usize) {
+        start_steps(&self.0, step, total);
+    }
+    fn step(&self, step: usize, loss: f64, _: Option<f64>) {
+        self.0.set_position(step as u64);
+        self.0.set_message(format!("loss {loss:.4}"));
+    }
+    fn checkpoint(&self, step: usize, path: &Path, val: f64) {
+        self.0.println(format!("step {step}: validation loss {val:.4}, checkpoint {}", path.display()));
+    }
+}
+
+/// The closing line of a training session: steps, time, last and untrained validation loss.
+fn training_summary(run: &Path, report: &ug_train::TrainReport) -> String {
+    let last_val = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
+    format!(
+        "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); validation loss {}{}",
+        run.display(),
+        report.steps_run,
+        report.started_at,
+        report.seconds,
+        report.steps_run as f64 / report.seconds.max(1e-9),
+        last_val.map_or("-".into(), |v| format!("{v:.4}")),
+        report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.4})")),
+    )
+}
+
 /// Overrides a configuration value with a command-line option that was given.
 fn set<T: Copy>(value: &mut T, option: Option<T>) {
     if let Some(v) = option {

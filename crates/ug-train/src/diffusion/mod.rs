@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use ug_models::diffusion::DenoiserConfig;
 
 pub use generate::{DiffusionRun, GenerateOptions, Generated};
-pub use train::{DiffusionLosses, DiffusionProgress, DiffusionReport, train_diffusion};
+pub use train::{DiffusionReport, train_diffusion};
 
 /// Everything that defines a diffusion run (`RUN/config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

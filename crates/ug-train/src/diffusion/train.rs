@@ -14,41 +14,10 @@ use ug_models::diffusion::{CosineSchedule, Denoiser};
 
 use super::DiffusionTrainConfig;
 use super::data::{DiffusionData, Windows, load};
-use crate::run::{LossLog, RunDir, RunError, RunMeta};
+use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, run_steps};
 
-/// The losses of one step (validation only at checkpoints).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DiffusionLosses {
-    /// Training Huber loss.
-    pub loss: f64,
-    /// Validation Huber loss, when computed this step.
-    pub val: Option<f64>,
-}
-
-/// Progress callbacks.
-pub trait DiffusionProgress {
-    /// Training starts at `step` of `total`.
-    fn start(&self, step: usize, total: usize);
-    /// A step finished.
-    fn step(&self, step: usize, losses: &DiffusionLosses);
-    /// A checkpoint was written.
-    fn checkpoint(&self, step: usize, path: &Path, val: f64);
-}
-
-/// What a run did.
-#[derive(Clone, Debug)]
-pub struct DiffusionReport {
-    /// First step of this session.
-    pub started_at: usize,
-    /// Steps run now.
-    pub steps_run: usize,
-    /// Their wall time.
-    pub seconds: f64,
-    /// (step, [loss, val]) of every logged step; val is NaN where not computed.
-    pub losses: Vec<(usize, Vec<f64>)>,
-    /// Validation loss of the untrained model (fixed noise and steps).
-    pub untrained_val: Option<f64>,
-}
+/// What a training session did.
+pub type DiffusionReport = crate::run::TrainReport;
 
 fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
@@ -140,7 +109,7 @@ pub fn train_diffusion(
     run_path: &Path,
     config: &DiffusionTrainConfig,
     resume: bool,
-    progress: &dyn DiffusionProgress,
+    progress: &dyn Progress,
 ) -> Result<DiffusionReport, RunError> {
     let run = RunDir::new(run_path)?;
     let config = run.session_config(config, resume, |c: &mut DiffusionTrainConfig| &mut c.steps)?;
@@ -170,26 +139,46 @@ pub fn train_diffusion(
     let device = ug_models::default_device().autodiff();
     device.seed(config.seed);
     let schedule = CosineSchedule::new();
-    let mut model = Denoiser::new(&config.model, &device).map_err(other)?;
-    let mut optim: ModuleOptimizer =
+    let model = Denoiser::new(&config.model, &device).map_err(other)?;
+    let optim: ModuleOptimizer =
         AdamWConfig::new().with_weight_decay(config.weight_decay as f32).with_beta_1(0.9).with_beta_2(0.999).init();
-    let mut step = 0;
-    let untrained_val = if resume { None } else { Some(validation(&model.valid(), &data, &config, &schedule)) };
-    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
-        model = model.try_load_file(dir.join("denoiser.bpk")).map_err(other)?;
-        optim = optim.load(dir.join("optim.bpk")).map_err(other)?;
-        step = s;
+    let mut stepper = Stepper { model: Some(model), optim, data: &data, config: &config, schedule, device };
+    let plan = Schedule {
+        steps: config.steps,
+        checkpoint_every: config.checkpoint_every,
+        keep: config.keep_checkpoints,
+        title: "diffusion losses",
+    };
+    let report = run_steps(&run, &mut stepper, resume, &plan, progress)?;
+    crate::weights::export(&stepper.model()?.valid(), &run, report.started_at + report.steps_run)?;
+    Ok(report)
+}
+
+/// The denoiser and its optimiser between steps.
+struct Stepper<'a> {
+    /// Always present between steps (moved through the optimiser during one).
+    model: Option<Denoiser>,
+    optim: ModuleOptimizer,
+    data: &'a DiffusionData,
+    config: &'a DiffusionTrainConfig,
+    schedule: CosineSchedule,
+    device: Device,
+}
+
+impl Stepper<'_> {
+    fn model(&self) -> Result<&Denoiser, RunError> {
+        self.model.as_ref().ok_or_else(|| other("the model was lost in a failed step"))
     }
-    let started_at = step;
-    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], started_at)?;
-    progress.start(step, config.steps);
-    let clock = std::time::Instant::now();
-    while step < config.steps {
+}
+
+impl crate::run::Stepper for Stepper<'_> {
+    fn step(&mut self, step: usize) -> Result<f64, RunError> {
+        let (config, data, device) = (self.config, self.data, &self.device);
         let mut rng = step_rng(config.seed, step);
         // Dropout draws from the device's generator: reseed it per step so resuming is exact.
         device.seed(rng.random::<u64>());
         let picks: Vec<usize> = (0..config.batch_size).map(|_| rng.random_range(0..data.train.len())).collect();
-        let b = batch(&data.train, &picks, &data, config.model.seed_frames, &device);
+        let b = batch(&data.train, &picks, data, config.model.seed_frames, device);
         let steps: Vec<usize> = picks.iter().map(|_| rng.random_range(0..1000)).collect();
         let keep = |rng: &mut ChaCha8Rng| {
             picks
@@ -200,32 +189,28 @@ pub fn train_diffusion(
         let keep_style = keep(&mut rng);
         let keep_seed = keep(&mut rng);
         let noise = normal(&mut rng, picks.len() * data.x_dim * config.model.window);
-        let l = loss(&model, &b, &steps, noise, (keep_style, keep_seed), &schedule, &device);
+        let model = self.model.take().ok_or_else(|| other("the model was lost in a failed step"))?;
+        let l = loss(&model, &b, &steps, noise, (keep_style, keep_seed), &self.schedule, device);
         let value = f64::from(l.clone().into_scalar::<f32>());
         let grads = GradientsParams::from_grads(l.backward(), &model);
-        model = optim.step(config.learning_rate, model, grads);
-        step += 1;
-        let checkpoint = step % config.checkpoint_every == 0 || step == config.steps;
-        let val = checkpoint.then(|| validation(&model.valid(), &data, &config, &schedule));
-        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
-        progress.step(step, &DiffusionLosses { loss: value, val });
-        if let Some(val) = val {
-            let path = run.checkpoint(step, config.keep_checkpoints, |dir| {
-                model.clone().save_file(dir.join("denoiser.bpk")).map_err(other)?;
-                optim.save(dir.join("optim.bpk")).map_err(other)
-            })?;
-            log.save()?;
-            log.plot(&run.path.join("losses.png"), "diffusion losses")?;
-            progress.checkpoint(step, &path, val);
-        }
+        self.model = Some(self.optim.step(config.learning_rate, model, grads));
+        Ok(value)
     }
-    log.save()?;
-    crate::weights::export(&model.valid(), &run, step)?;
-    Ok(DiffusionReport {
-        started_at,
-        steps_run: step - started_at,
-        seconds: clock.elapsed().as_secs_f64(),
-        losses: log.rows().to_vec(),
-        untrained_val,
-    })
+
+    fn validate(&self) -> f64 {
+        self.model().map_or(f64::NAN, |m| validation(&m.valid(), self.data, self.config, &self.schedule))
+    }
+
+    fn save(&self, dir: &Path) -> Result<(), RunError> {
+        self.model()?.clone().save_file(dir.join("denoiser.bpk")).map_err(other)?;
+        self.optim.save(dir.join("optim.bpk")).map_err(other)
+    }
+
+    fn load(&mut self, dir: &Path) -> Result<(), RunError> {
+        let model = self.model.take().ok_or_else(|| other("the model was lost in a failed step"))?;
+        self.model = Some(model.try_load_file(dir.join("denoiser.bpk")).map_err(other)?);
+        let fresh = AdamWConfig::new().init();
+        self.optim = std::mem::replace(&mut self.optim, fresh).load(dir.join("optim.bpk")).map_err(other)?;
+        Ok(())
+    }
 }

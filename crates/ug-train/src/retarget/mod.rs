@@ -14,7 +14,7 @@ use ug_models::retarget::RetargetConfig;
 
 pub use infer::{RetargetRun, SkeletonModel};
 pub use losses::{LossWeights, Losses};
-pub use train::{TrainProgress, TrainReport, train_retarget};
+pub use train::{TrainProgress, train_retarget};
 
 /// Everything that defines a retargeting run (`RUN/config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -16,7 +16,7 @@ use super::RetargetTrainConfig;
 use super::data::{SkeletonData, load_windows};
 use super::losses::{Losses, SkeletonCtx, discriminator_loss, generator_step};
 use super::pool::ImagePool;
-use crate::run::{LossLog, RunDir, RunError, RunMeta};
+use crate::run::{LossLog, RunDir, RunError, RunMeta, TrainReport};
 
 /// Progress callbacks of a training run.
 pub trait TrainProgress {
@@ -26,19 +26,6 @@ pub trait TrainProgress {
     fn step(&self, step: usize, losses: &Losses);
     /// A checkpoint was written.
     fn checkpoint(&self, step: usize, path: &Path);
-}
-
-/// What a training run did.
-#[derive(Clone, Debug)]
-pub struct TrainReport {
-    /// The step training started at (0, or the checkpoint resumed from).
-    pub started_at: usize,
-    /// Steps run now.
-    pub steps_run: usize,
-    /// Wall time of those steps.
-    pub seconds: f64,
-    /// Every logged step, including those of earlier sessions.
-    pub losses: Vec<(usize, Vec<f64>)>,
 }
 
 fn other(e: impl std::fmt::Display) -> RunError {
@@ -202,6 +189,7 @@ pub fn train_retarget(
         steps_run: state.step - started_at,
         seconds: clock.elapsed().as_secs_f64(),
         losses: log.rows().to_vec(),
+        untrained_val: None,
     })
 }
 
