@@ -289,6 +289,8 @@ pub enum TrainCommand {
     Retarget(TrainRetargetArgs),
     /// Train the speech-driven denoiser on latents made by `unigesture encode`.
     Diffusion(TrainDiffusionArgs),
+    /// Train the VQ-VAE of upper-body gesture units on latents made by `unigesture encode`.
+    Vqvae(TrainVqArgs),
     /// Train the FGD feature network (the autoencoder whose 32-d features FGD compares) on
     /// ground-truth motion.
     Fgd(TrainFgdArgs),
@@ -459,6 +461,36 @@ pub struct GenerateArgs {
     /// Output layout (see `unigesture retarget --help`).
     #[arg(long, value_enum, default_value_t = OutputLayout::Virtual)]
     pub layout: OutputLayout,
+    /// A VQ-VAE run (`unigesture train vqvae`) that re-quantises the upper body into gesture
+    /// units (default: the diffusion run's own `vqvae/` folder, when it has one).
+    #[arg(long, value_name = "RUN")]
+    pub vq: Option<PathBuf>,
+    /// Keep the diffusion model's upper body as it is (no gesture units).
+    #[arg(long, conflicts_with_all = ["vq", "force_codes", "codes_out"])]
+    pub no_vq: bool,
+    /// Write the gesture units (one per 0.27 s) to this JSON file (with several --audio, one file
+    /// per input named after it in this folder).
+    #[arg(long, value_name = "JSON")]
+    pub codes_out: Option<PathBuf>,
+    /// Hold gesture units fixed: a codes JSON (as --codes-out writes; null entries stay free),
+    /// `A:B=codes.json` (positions A to B−1 from that file) or `A:B=c1,c2,…`. Repeatable.
+    #[arg(long, value_name = "SPEC")]
+    pub force_codes: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainVqArgs {
+    /// The latents folder written by `unigesture encode`.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Sizes and defaults: `paper` (width 512, 512 codes, batch 128, Adam 1e-4), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[command(flatten)]
+    pub training: TrainingArgs,
 }
 
 #[derive(Debug, Args)]

@@ -138,27 +138,10 @@ pub struct FgdNet {
     window: usize,
 }
 
-/// Serialises seeded initialisation: the device's generator is shared by every thread, so two
-/// networks initialised at once would interleave their draws.
-static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// Touches every parameter, so that burn's lazy initialisation draws now.
-struct Materialise;
-
-impl burn::module::ModuleVisitor for Materialise {
-    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-        let _ = param.val();
-    }
-}
-
 /// A network initialised from the device generator seeded with `seed` (the same seed gives the
 /// same weights whatever else runs at the time).
 pub fn seeded_net(config: &FgdConfig, device: &Device, seed: u64) -> FgdNet {
-    let _guard = INIT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    device.seed(seed);
-    let net = FgdNet::new(config, device);
-    net.visit(&mut Materialise);
-    net
+    ug_train::seeded(device, seed, || FgdNet::new(config, device))
 }
 
 fn bn1(x: &BatchNorm, v: Tensor<2>) -> Tensor<2> {
@@ -349,7 +332,7 @@ impl Stepper<'_> {
 }
 
 impl ug_train::Stepper for Stepper<'_> {
-    fn step(&mut self, step: usize) -> Result<f64, RunError> {
+    fn step(&mut self, step: usize) -> Result<Vec<f64>, RunError> {
         let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed ^ 0xF6D);
         rng.set_stream(step as u64 + 1);
         let n = self.data.train.len();
@@ -361,10 +344,10 @@ impl ug_train::Stepper for Stepper<'_> {
         let value = f64::from(loss.clone().into_scalar::<f32>()) / b as f64;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         self.model = Some(self.optim.step(self.config.learning_rate, model, grads));
-        Ok(value)
+        Ok(vec![value])
     }
 
-    fn validate(&self) -> f64 {
+    fn validate(&mut self) -> f64 {
         self.model().map_or(f64::NAN, |m| validation(&m.valid(), self.data, self.config))
     }
 

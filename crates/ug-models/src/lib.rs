@@ -1,10 +1,11 @@
 //! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
 //! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
-//! diffusion denoiser with its schedule and samplers.
+//! diffusion denoiser with its schedule and samplers, and the VQ-VAE of upper-body gesture units.
 
 pub mod diffusion;
 pub mod fk;
 pub mod retarget;
+pub mod vqvae;
 
 pub use burn;
 

@@ -1,11 +1,14 @@
 //! Training stages of unigesture: self-describing run directories with atomic checkpoints and
-//! exact resume, loss logs and plots, the retargeting stage and the diffusion stage with
-//! generation.
+//! exact resume, loss logs and plots, the retargeting stage, the diffusion stage with
+//! generation, and the VQ-VAE of upper-body gesture units.
 
 pub mod diffusion;
+mod init;
 pub mod plot;
 pub mod retarget;
 pub mod run;
+pub mod vqvae;
 pub mod weights;
 
+pub use init::seeded;
 pub use run::{LossLog, Progress, RunDir, RunError, RunMeta, Schedule, Stepper, TrainReport, run_steps};

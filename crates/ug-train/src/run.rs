@@ -316,7 +316,7 @@ pub struct TrainReport {
     pub steps_run: usize,
     /// Their wall time.
     pub seconds: f64,
-    /// (step, [loss, val]) of every logged step; val is NaN where not computed.
+    /// (step, [loss, further columns…, val]) of every logged step; val is NaN where not computed.
     pub losses: Vec<(usize, Vec<f64>)>,
     /// Validation loss of the untrained model (new runs of stages with a validation loss).
     pub untrained_val: Option<f64>,
@@ -324,10 +324,16 @@ pub struct TrainReport {
 
 /// A stage's model and optimiser as [`run_steps`] drives them.
 pub trait Stepper {
-    /// Runs training step `step` (0-based) and returns its loss.
-    fn step(&mut self, step: usize) -> Result<f64, RunError>;
-    /// The validation loss of the current model.
-    fn validate(&self) -> f64;
+    /// Names of the values [`Stepper::step`] returns (the first is the training loss).
+    fn columns(&self) -> &'static [&'static str] {
+        &["loss"]
+    }
+    /// Runs training step `step` (0-based) and returns its loss (and any further [`columns`]).
+    ///
+    /// [`columns`]: Stepper::columns
+    fn step(&mut self, step: usize) -> Result<Vec<f64>, RunError>;
+    /// The validation loss of the current model (a stage may remember its best model here).
+    fn validate(&mut self) -> f64;
     /// Writes the model and optimiser state into a checkpoint folder.
     fn save(&self, dir: &Path) -> Result<(), RunError>;
     /// Reads them back from a checkpoint folder.
@@ -358,7 +364,7 @@ pub struct Schedule<'a> {
 
 /// Trains to `schedule.steps`: a new run first records the untrained model's validation loss; with
 /// `resume` the newest checkpoint is loaded and training continues from its step. Every step
-/// logs `[loss, val]` in `losses.csv`; every `checkpoint_every` steps and after the last one the
+/// logs its columns and `val` in `losses.csv`; every `checkpoint_every` steps and after the last one the
 /// validation loss is computed, a checkpoint written and `losses.png` redrawn.
 pub fn run_steps(
     run: &RunDir,
@@ -374,15 +380,19 @@ pub fn run_steps(
         start = s;
     }
     progress.start(start, schedule.steps);
-    let mut log = LossLog::open(run.path.join("losses.csv"), &["loss", "val"], start)?;
+    let mut names = stepper.columns().to_vec();
+    names.push("val");
+    let mut log = LossLog::open(run.path.join("losses.csv"), &names, start)?;
     let clock = std::time::Instant::now();
     let mut step = start;
     while step < schedule.steps {
-        let value = stepper.step(step)?;
+        let mut values = stepper.step(step)?;
+        let value = values.first().copied().unwrap_or(f64::NAN);
         step += 1;
         let checkpoint = step.is_multiple_of(schedule.checkpoint_every.max(1)) || step == schedule.steps;
         let val = checkpoint.then(|| stepper.validate());
-        log.push(step - 1, vec![value, val.unwrap_or(f64::NAN)]);
+        values.push(val.unwrap_or(f64::NAN));
+        log.push(step - 1, values);
         progress.step(step, value, val);
         if let Some(val) = val {
             let path = run.checkpoint(step, schedule.keep, |dir| stepper.save(dir))?;

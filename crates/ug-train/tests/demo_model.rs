@@ -134,6 +134,8 @@ fn generated_arm_speed_follows_the_audio_onsets() {
             seed: clip as u64,
             sampler: Sampler::Ddim { steps: 25, eta: 0.0 },
             seed_gesture: None,
+            use_vq: false,
+            force_codes: Vec::new(),
         };
         let speed_of = |audio: &[f32]| {
             let g = run.generate(audio, &options, &|_, _| {}).unwrap();

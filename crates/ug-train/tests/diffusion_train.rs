@@ -67,6 +67,8 @@ fn options(seed: u64, style: Style) -> GenerateOptions {
         seed,
         sampler: Sampler::Ddim { steps: 10, eta: 0.0 },
         seed_gesture: None,
+        use_vq: false,
+        force_codes: Vec::new(),
     }
 }
 

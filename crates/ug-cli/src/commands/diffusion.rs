@@ -116,7 +116,15 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         audio.push(ug_audio::load_16k(path)?);
     }
     let several = args.audio.len() > 1;
-    let (run, _demo) = open_run(args.run.as_deref())?;
+    let (mut run, _demo) = open_run(args.run.as_deref())?;
+    if let Some(vq) = &args.vq {
+        run.attach_vq(ug_train::vqvae::VqRun::open(vq)?)?;
+    }
+    let force_codes = parse_forced(&args.force_codes)?;
+    anyhow::ensure!(
+        run.vq.is_some() || (args.codes_out.is_none() && force_codes.is_empty()),
+        "--codes-out and --force-codes need a VQ-VAE: this run has no vqvae/ folder; pass --vq RUN"
+    );
     let skeleton = match &args.skeleton {
         Some(n) => run
             .retarget
@@ -136,6 +144,8 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         seed: args.seed,
         sampler,
         seed_gesture: seed,
+        use_vq: !args.no_vq,
+        force_codes,
     };
     let target = run.retarget.skeletons[skeleton].spec.skeleton().map_err(anyhow::Error::msg)?;
     if several {
@@ -159,6 +169,24 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
             OutputLayout::Skeleton => motion_from_edges(&generated.motion, &target, 1.0 / 30.0)?,
         };
         write_bvh(&out, &motion, &WriteOptions::default())?;
+        if let (Some(codes_out), Some(codes)) = (&args.codes_out, &generated.codes) {
+            let file = if several {
+                std::fs::create_dir_all(codes_out).with_context(|| codes_out.display().to_string())?;
+                codes_out.join(path.file_stem().unwrap_or_default()).with_extension("json")
+            } else {
+                codes_out.clone()
+            };
+            let json = serde_json::json!({
+                "codes": codes,
+                "code_rate_hz": 3.75,
+                "codebook": run.vq.as_ref().map_or(0, |v| v.codes()),
+                "vq_run": run.vq.as_ref().map(|v| v.path.display().to_string()),
+                "audio": path.display().to_string(),
+            });
+            let text = serde_json::to_string_pretty(&json)?;
+            ug_motion::fsutil::write_atomic(&file, |w| w.write_all(text.as_bytes()))
+                .with_context(|| file.display().to_string())?;
+        }
         let seconds = samples.len() as f64 / 16_000.0;
         let line = format!(
             "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2})",
@@ -175,5 +203,89 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         }
     }
     progress.finish_and_clear();
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The codes of a codes JSON (`{"codes": [..]}` with null for free positions).
+fn codes_file(path: &Path) -> anyhow::Result<Vec<Option<usize>>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let list = v
+        .get("codes")
+        .and_then(|c| c.as_array())
+        .with_context(|| format!("{}: no \"codes\" list (write one with --codes-out)", path.display()))?;
+    list.iter()
+        .map(|c| match c {
+            serde_json::Value::Null => Ok(None),
+            c => c
+                .as_u64()
+                .map(|n| Some(n as usize))
+                .with_context(|| format!("{}: code {c} is not a number", path.display())),
+        })
+        .collect()
+}
+
+/// `--force-codes` specs as (position, code) pairs: `FILE.json`, `A:B=FILE.json` or `A:B=c1,c2,…`.
+fn parse_forced(specs: &[String]) -> anyhow::Result<Vec<(usize, usize)>> {
+    let mut out = Vec::new();
+    for spec in specs {
+        let Some((span, what)) = spec.split_once('=') else {
+            out.extend(codes_file(Path::new(spec))?.into_iter().enumerate().filter_map(|(i, c)| c.map(|c| (i, c))));
+            continue;
+        };
+        let (a, b) = span
+            .split_once(':')
+            .and_then(|(a, b)| Some((a.trim().parse::<usize>().ok()?, b.trim().parse::<usize>().ok()?)))
+            .filter(|(a, b)| a < b)
+            .with_context(|| format!("--force-codes {spec}: the span must be START:END with START < END"))?;
+        let codes: Vec<Option<usize>> = if what.ends_with(".json") {
+            let all = codes_file(Path::new(what))?;
+            anyhow::ensure!(b <= all.len(), "--force-codes {spec}: {what} has {} codes", all.len());
+            all[a..b].to_vec()
+        } else {
+            let list = what
+                .split(',')
+                .map(|c| c.trim().parse::<usize>().map(Some))
+                .collect::<Result<Vec<_>, _>>()
+                .with_context(|| format!("--force-codes {spec}: expected codes like 3,17,42"))?;
+            anyhow::ensure!(list.len() == b - a, "--force-codes {spec}: {} codes for {} positions", list.len(), b - a);
+            list
+        };
+        out.extend(codes.into_iter().enumerate().filter_map(|(i, c)| c.map(|c| (a + i, c))));
+    }
+    Ok(out)
+}
+
+pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    use ug_train::vqvae::{VqTrainConfig, read_index, train_vqvae};
+    let t = &args.training;
+    let mut config = match &args.latents {
+        Some(dir) => {
+            let index = read_index(dir).map_err(anyhow::Error::msg)?;
+            VqTrainConfig::preset(&args.preset, &dir.display().to_string(), &index)
+                .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
+        }
+        None => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
+    };
+    t.apply(
+        &mut config.steps,
+        &mut config.batch_size,
+        &mut config.learning_rate,
+        &mut config.checkpoint_every,
+        &mut config.seed,
+    );
+    let progress = super::StepBar(ctx.training_bar());
+    let report = train_vqvae(&args.run, &config, t.resume, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        println!("{}", super::training_summary(&args.run, &report));
+        if let Some((_, v)) = report.losses.last() {
+            println!(
+                "last step: reconstruction {:.4}, perplexity {:.1} of {} codes, {} dead codes",
+                v[1], v[3], config.model.codes, v[4]
+            );
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }

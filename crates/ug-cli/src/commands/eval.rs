@@ -376,10 +376,24 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut runs = Vec::new();
     let (main, _demo) = super::diffusion::open_run(args.run.as_deref())?;
     let main_name = if args.run.is_some() { "this run" } else { "demo model" };
-    runs.push((format!("{main_name} (without RL and VQ-VAE)"), main));
+    runs.push((main_name.to_string(), main));
     for r in &args.rows {
         let (name, path) = named(r, |s| s.to_string());
         runs.push((name, ug_train::diffusion::DiffusionRun::open(Path::new(&path))?));
+    }
+    // A run with a VQ-VAE gives the "without RL" row and, with the VQ-VAE switched off, the
+    // "without RL and VQ-VAE" row; the main run's rows are named by them.
+    let mut rows: Vec<(String, &ug_train::diffusion::DiffusionRun, bool)> = Vec::new();
+    for (i, (name, run)) in runs.iter().enumerate() {
+        let label = |what: &str| if i == 0 { format!("{name} ({what})") } else { name.clone() };
+        if run.vq.is_some() {
+            rows.push((label("without RL"), run, true));
+            if i == 0 {
+                rows.push((label("without RL and VQ-VAE"), run, false));
+            }
+        } else {
+            rows.push((label("without RL and VQ-VAE"), run, false));
+        }
     }
     let given: BTreeMap<String, PathBuf> =
         args.fgd.iter().map(|s| named(s, |_| String::new())).map(|(k, v)| (k, PathBuf::from(v))).collect();
@@ -400,7 +414,7 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     };
     let mut summary = String::from("# Quality tables\n\n");
     summary.push_str(&format!(
-        "Corpus `{}`, test split, {protocol_text}; DDIM-{} with seed {}, metric protocol '{}'. The full model and the without-RL row need the VQ-VAE and reinforcement-learning stages, which are not built yet: the diffusion run is the 'without RL and VQ-VAE' row.\n\n",
+        "Corpus `{}`, test split, {protocol_text}; DDIM-{} with seed {}, metric protocol '{}'. The full model row needs the reinforcement-learning stage, which is not built yet; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
         args.corpus.display(),
         args.steps,
         args.seed,
@@ -415,7 +429,7 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         let dir = args.out.join(&sec.skeleton);
         let mut methods = Vec::new();
         let mut notes = sec.notes.clone();
-        for (row, run) in &runs {
+        for (row, run, use_vq) in &rows {
             let Some(k) = run.retarget.skeleton_index(&sec.skeleton) else {
                 notes.push(format!("'{row}' was not trained on '{}'", sec.skeleton));
                 continue;
@@ -434,6 +448,8 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
                     seed: args.seed,
                     sampler: Sampler::Ddim { steps: args.steps, eta: 0.0 },
                     seed_gesture: None,
+                    use_vq: *use_vq,
+                    force_codes: Vec::new(),
                 };
                 let generated = run.generate(samples, &options, &|_, _| {})?;
                 let motion = virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?;

@@ -40,6 +40,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(crate::cli::TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
         Command::Eval(args) => eval::eval(&args, &ctx),
         Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
@@ -141,7 +142,7 @@ impl ug_train::Progress for StepBar {
 
 /// The closing line of a training session: steps, time, last and untrained validation loss.
 fn training_summary(run: &Path, report: &ug_train::TrainReport) -> String {
-    let last_val = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite()));
+    let last_val = report.losses.iter().rev().find_map(|(_, v)| v.last().copied().filter(|x| x.is_finite()));
     format!(
         "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); validation loss {}{}",
         run.display(),

@@ -16,6 +16,7 @@ use super::DiffusionTrainConfig;
 use super::data::{SAMPLES_PER_FRAME, standardise, window_features};
 use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError, RunMeta};
+use crate::vqvae::VqRun;
 
 /// A trained diffusion run with its retargeting run, ready to generate.
 pub struct DiffusionRun {
@@ -32,6 +33,8 @@ pub struct DiffusionRun {
     /// The per-dimension scale of a standardised target (`None`: the model works on raw targets).
     x0_scale: Option<Vec<f32>>,
     device: Device,
+    /// The VQ-VAE that re-quantises the upper body after diffusion (`RUN/vqvae`, or attached).
+    pub vq: Option<VqRun>,
 }
 
 /// How to generate.
@@ -51,6 +54,10 @@ pub struct GenerateOptions {
     pub sampler: Sampler,
     /// Optional seed gesture: `frames × x_dim` targets whose last frames seed the first window.
     pub seed_gesture: Option<Vec<f32>>,
+    /// Re-quantise the upper body through the run's VQ-VAE (when it has one).
+    pub use_vq: bool,
+    /// Gesture units held fixed: (code position, code); positions are at 3.75 Hz.
+    pub force_codes: Vec<(usize, usize)>,
 }
 
 /// A generated motion.
@@ -63,6 +70,8 @@ pub struct Generated {
     pub motion: Vec<f32>,
     /// Motion frames.
     pub frames: usize,
+    /// The upper-body gesture units (one per two latent frames), when a VQ-VAE was used.
+    pub codes: Option<Vec<usize>>,
 }
 
 fn other(e: impl std::fmt::Display) -> RunError {
@@ -101,7 +110,57 @@ impl DiffusionRun {
             let [mean] = run.read_tensors("x0_mean.safetensors", ["mean"])?;
             (mean, None)
         };
-        Ok(DiffusionRun { retarget, step, model, audio_mean, audio_std, x0_mean, x0_scale, config, device })
+        let vq_path = path.join("vqvae");
+        let vq = if vq_path.join("config.toml").is_file() { Some(VqRun::open(&vq_path)?) } else { None };
+        let mut run =
+            DiffusionRun { retarget, step, model, audio_mean, audio_std, x0_mean, x0_scale, config, device, vq: None };
+        if let Some(vq) = vq {
+            run.attach_vq(vq)?;
+        }
+        Ok(run)
+    }
+
+    /// Uses `vq` to re-quantise the upper body of generated latents; it must have been trained
+    /// on latents of this run's retargeting network (same channel layout).
+    pub fn attach_vq(&mut self, vq: VqRun) -> Result<(), RunError> {
+        let l = self.retarget.latent_channels();
+        if vq.config.upper[1] > l || vq.config.node_channels * 7 != l {
+            return Err(other(format!(
+                "the VQ-VAE {} was trained on latents of {} channels, this run's are {l}",
+                vq.path.display(),
+                vq.config.node_channels * 7
+            )));
+        }
+        self.vq = Some(vq);
+        Ok(())
+    }
+
+    /// Replaces the upper-body channels of `latent` (`frames × l`) by their VQ-VAE reconstruction,
+    /// holding `force` codes fixed; returns the codes.
+    fn requantise(&self, vq: &VqRun, latent: &mut [f32], force: &[(usize, usize)]) -> Result<Vec<usize>, RunError> {
+        let l = self.retarget.latent_channels();
+        let [lo, hi] = vq.config.upper;
+        let frames = latent.len() / l;
+        // An even number of frames: the last one repeated if needed.
+        let even = frames.div_ceil(2) * 2;
+        let upper: Vec<f32> =
+            (0..even).flat_map(|f| latent[f.min(frames - 1) * l + lo..f.min(frames - 1) * l + hi].to_vec()).collect();
+        let mut codes = vq.encode_codes(&upper);
+        for &(i, c) in force {
+            if i >= codes.len() || c >= vq.codes() {
+                return Err(other(format!(
+                    "forced code {c} at position {i}: the motion has {} code positions and the codebook {} codes",
+                    codes.len(),
+                    vq.codes()
+                )));
+            }
+            codes[i] = c;
+        }
+        let decoded = vq.decode_codes(&codes);
+        for f in 0..frames {
+            latent[f * l + lo..f * l + hi].copy_from_slice(&decoded[f * (hi - lo)..(f + 1) * (hi - lo)]);
+        }
+        Ok(codes)
     }
 
     fn style_tensor(&self, s: Style) -> Tensor<2> {
@@ -174,12 +233,21 @@ impl DiffusionRun {
             }
         }
         let l = self.retarget.latent_channels();
-        let latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
+        let mut latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
+        let codes = match (&self.vq, options.use_vq) {
+            (Some(vq), true) => Some(self.requantise(vq, &mut latent, &options.force_codes)?),
+            _ if !options.force_codes.is_empty() => {
+                return Err(other(
+                    "forcing gesture units needs the VQ-VAE in use (RUN/vqvae or --vq RUN, without --no-vq)",
+                ));
+            }
+            _ => None,
+        };
         let mut motion = self.retarget.decode(options.skeleton, &latent, None);
         let channels = self.retarget.skeletons[options.skeleton].spec.channels();
         let frames = ((seconds * 30.0).round() as usize).clamp(1, motion.len() / channels);
         motion.truncate(frames * channels);
-        Ok(Generated { latent, motion, frames })
+        Ok(Generated { latent, motion, frames, codes })
     }
 
     /// The x0 targets (`frames × x_dim`) of a motion of skeleton `k` (`frames × channels`,

@@ -172,7 +172,7 @@ impl Stepper<'_> {
 }
 
 impl crate::run::Stepper for Stepper<'_> {
-    fn step(&mut self, step: usize) -> Result<f64, RunError> {
+    fn step(&mut self, step: usize) -> Result<Vec<f64>, RunError> {
         let (config, data, device) = (self.config, self.data, &self.device);
         let mut rng = step_rng(config.seed, step);
         // Dropout draws from the device's generator: reseed it per step so resuming is exact.
@@ -194,10 +194,10 @@ impl crate::run::Stepper for Stepper<'_> {
         let value = f64::from(l.clone().into_scalar::<f32>());
         let grads = GradientsParams::from_grads(l.backward(), &model);
         self.model = Some(self.optim.step(config.learning_rate, model, grads));
-        Ok(value)
+        Ok(vec![value])
     }
 
-    fn validate(&self) -> f64 {
+    fn validate(&mut self) -> f64 {
         self.model().map_or(f64::NAN, |m| validation(&m.valid(), self.data, self.config, &self.schedule))
     }
 
