@@ -291,6 +291,8 @@ pub enum TrainCommand {
     Diffusion(TrainDiffusionArgs),
     /// Train the VQ-VAE of upper-body gesture units on latents made by `unigesture encode`.
     Vqvae(TrainVqArgs),
+    /// Train the reward model on demonstrations ranked by corruption of the gesture units.
+    Reward(TrainRewardArgs),
     /// Train the FGD feature network (the autoencoder whose 32-d features FGD compares) on
     /// ground-truth motion.
     Fgd(TrainFgdArgs),
@@ -476,6 +478,24 @@ pub struct GenerateArgs {
     /// `A:B=codes.json` (positions A to B−1 from that file) or `A:B=c1,c2,…`. Repeatable.
     #[arg(long, value_name = "SPEC")]
     pub force_codes: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainRewardArgs {
+    /// The latents folder written by `unigesture encode`.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The VQ-VAE run whose units the trajectories are made of.
+    #[arg(long, value_name = "RUN", required_unless_present = "resume")]
+    pub vq: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Sizes and defaults: `paper` (hidden 768, 12 heads, batch 128, Adam 5e-4), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[command(flatten)]
+    pub training: TrainingArgs,
 }
 
 #[derive(Debug, Args)]

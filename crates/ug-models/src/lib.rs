@@ -5,6 +5,7 @@
 pub mod diffusion;
 pub mod fk;
 pub mod retarget;
+pub mod reward;
 pub mod vqvae;
 
 pub use burn;

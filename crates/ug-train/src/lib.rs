@@ -6,6 +6,7 @@ pub mod diffusion;
 mod init;
 pub mod plot;
 pub mod retarget;
+pub mod reward;
 pub mod run;
 pub mod vqvae;
 pub mod weights;

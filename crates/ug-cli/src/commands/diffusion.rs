@@ -289,3 +289,35 @@ pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result
     }
     Ok(ExitCode::SUCCESS)
 }
+
+pub fn train_reward(args: &crate::cli::TrainRewardArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    use ug_train::reward::{RewardTrainConfig, train_reward as train};
+    let t = &args.training;
+    let mut config = match (&args.latents, &args.vq) {
+        (Some(dir), Some(vq)) => {
+            let codes = ug_train::vqvae::VqRun::open(vq)?.codes();
+            RewardTrainConfig::preset(&args.preset, &dir.display().to_string(), &vq.display().to_string(), codes)
+                .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
+        }
+        _ => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
+    };
+    t.apply(
+        &mut config.steps,
+        &mut config.batch_size,
+        &mut config.learning_rate,
+        &mut config.checkpoint_every,
+        &mut config.seed,
+    );
+    let progress = super::StepBar(ctx.training_bar());
+    let report = train(&args.run, &config, t.resume, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        println!("{}", super::training_summary(&args.run, &report.training));
+        println!(
+            "held-out pairwise ranking accuracy {:.3} (chance 0.5; {} training and {} validation windows)",
+            report.accuracy, report.windows.0, report.windows.1
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -41,6 +41,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(crate::cli::TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Reward(args)) => diffusion::train_reward(&args, &ctx),
         Command::Eval(args) => eval::eval(&args, &ctx),
         Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
@@ -151,7 +152,7 @@ fn training_summary(run: &Path, report: &ug_train::TrainReport) -> String {
         report.seconds,
         report.steps_run as f64 / report.seconds.max(1e-9),
         last_val.map_or("-".into(), |v| format!("{v:.4}")),
-        report.untrained_val.map_or(String::new(), |v| format!(" (untrained {v:.4})")),
+        report.untrained_val.filter(|v| v.is_finite()).map_or(String::new(), |v| format!(" (untrained {v:.4})")),
     )
 }
 
