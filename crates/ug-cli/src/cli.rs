@@ -293,6 +293,8 @@ pub enum TrainCommand {
     Vqvae(TrainVqArgs),
     /// Train the reward model on demonstrations ranked by corruption of the gesture units.
     Reward(TrainRewardArgs),
+    /// Fine-tune a diffusion run with REINFORCE against a reward model; writes a new diffusion run.
+    Reinforce(TrainReinforceArgs),
     /// Train the FGD feature network (the autoencoder whose 32-d features FGD compares) on
     /// ground-truth motion.
     Fgd(TrainFgdArgs),
@@ -496,6 +498,40 @@ pub struct TrainRewardArgs {
     pub preset: String,
     #[command(flatten)]
     pub training: TrainingArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainReinforceArgs {
+    /// The diffusion run to fine-tune; it needs a VQ-VAE in RUN/vqvae.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The reward run (`unigesture train reward`).
+    #[arg(long, value_name = "RUN")]
+    pub reward: PathBuf,
+    /// Where to write the fine-tuned diffusion run (its best validation-reward policy).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Passes over the training takes.
+    #[arg(long, default_value_t = 1)]
+    pub epochs: usize,
+    /// AdamW learning rate (the paper's 1e-6).
+    #[arg(long, default_value_t = 1e-6)]
+    pub lr: f64,
+    /// Gradient-norm clip.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_grad_norm: f64,
+    /// DDIM steps of the rollouts (a divisor of 1000).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// Updates (takes) between validation rewards.
+    #[arg(long, default_value_t = 20)]
+    pub validate_every: usize,
+    /// Use the raw rewards instead of standardising them over each take's windows.
+    #[arg(long)]
+    pub no_normalise: bool,
+    /// Seed of the take order, rollouts and sampled units.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Debug, Args)]

@@ -5,6 +5,7 @@
 pub mod diffusion;
 mod init;
 pub mod plot;
+pub mod reinforce;
 pub mod retarget;
 pub mod reward;
 pub mod run;

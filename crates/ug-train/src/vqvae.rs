@@ -419,6 +419,31 @@ impl VqRun {
         Ok(VqRun { config, path: path.to_path_buf(), step, model, book, device })
     }
 
+    /// A frozen copy of the network on `device` (the reinforcement-learning stage differentiates
+    /// through the encoder on the training device).
+    pub fn network_on(&self, device: &Device) -> Result<VqVae, RunError> {
+        let run = RunDir::open(&self.path)?;
+        let fresh = crate::seeded(device, 0, || VqVae::new(&self.config.model, device));
+        let model = match crate::weights::import(fresh.clone(), &run)? {
+            Some((m, _)) => m,
+            None => {
+                let (_, dir) = run.latest_checkpoint()?.ok_or_else(|| other("no weights"))?;
+                fresh.try_load_file(dir.join("vqvae.bpk")).map_err(other)?
+            }
+        };
+        Ok(model.no_grad())
+    }
+
+    /// The codebook.
+    pub fn codebook(&self) -> &Codebook {
+        &self.book
+    }
+
+    /// The network.
+    pub fn network(&self) -> &VqVae {
+        &self.model
+    }
+
     /// The codebook size.
     pub fn codes(&self) -> usize {
         self.config.model.codes

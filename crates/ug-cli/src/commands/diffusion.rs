@@ -321,3 +321,47 @@ pub fn train_reward(args: &crate::cli::TrainRewardArgs, ctx: &Context) -> anyhow
     }
     Ok(ExitCode::SUCCESS)
 }
+
+struct RlBar(indicatif::ProgressBar);
+
+impl ug_train::reinforce::ReinforceProgress for RlBar {
+    fn start(&self, updates: usize) {
+        self.0.set_length(updates as u64);
+    }
+    fn update(&self, update: usize, reward: f64) {
+        self.0.set_position(update as u64);
+        self.0.set_message(format!("reward {reward:.3}"));
+    }
+    fn validation(&self, update: usize, reward: f64) {
+        self.0.println(format!("update {update}: validation reward {reward:.3}"));
+    }
+}
+
+pub fn train_reinforce(args: &crate::cli::TrainReinforceArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    use ug_train::reinforce::{ReinforceConfig, train_reinforce as train};
+    anyhow::ensure!(args.steps > 0 && 1000 % args.steps == 0, "--steps {} must divide 1000", args.steps);
+    let mut config = ReinforceConfig::paper(&args.run.display().to_string(), &args.reward.display().to_string());
+    config.epochs = args.epochs;
+    config.learning_rate = args.lr;
+    config.max_grad_norm = args.max_grad_norm;
+    config.sampler_steps = args.steps;
+    config.checkpoint_every = args.validate_every;
+    config.normalise = !args.no_normalise;
+    config.seed = args.seed;
+    let bar = RlBar(ctx.bar("[{bar:25}] {pos}/{len} takes, ETA {eta} | {msg}"));
+    let report = train(&args.out, &config, &bar);
+    bar.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        let best = report.validation.iter().map(|v| v.1).fold(f64::MIN, f64::max);
+        println!(
+            "{}: {} updates in {:.1} s; validation reward {:.3} → best {:.3} (written as a diffusion run)",
+            args.out.display(),
+            report.rewards.len(),
+            report.seconds,
+            report.validation.first().map_or(f64::NAN, |v| v.1),
+            best
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

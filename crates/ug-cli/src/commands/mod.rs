@@ -42,6 +42,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(crate::cli::TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
         Command::Train(crate::cli::TrainCommand::Reward(args)) => diffusion::train_reward(&args, &ctx),
+        Command::Train(crate::cli::TrainCommand::Reinforce(args)) => diffusion::train_reinforce(&args, &ctx),
         Command::Eval(args) => eval::eval(&args, &ctx),
         Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),

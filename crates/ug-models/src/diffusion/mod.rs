@@ -9,7 +9,7 @@ pub mod schedule;
 use serde::{Deserialize, Serialize};
 
 pub use denoiser::{Condition, Denoiser};
-pub use sampler::{Guidance, Sampler, sample};
+pub use sampler::{Guidance, Sampler, Traced, sample, sample_traced};
 pub use schedule::CosineSchedule;
 
 /// Sizes of the denoiser.

@@ -76,12 +76,38 @@ pub fn sample(
     shape: [usize; 2],
     rng: &mut ChaCha8Rng,
 ) -> Tensor<3> {
+    sample_traced(model, schedule, sampler, cond, guidance, shape, rng).sample
+}
+
+/// A sample with the input of its final denoiser call.
+pub struct Traced {
+    /// The sample `(1, x_dim, frames)`.
+    pub sample: Tensor<3>,
+    /// x at the final denoiser call.
+    pub last_input: Tensor<3>,
+    /// The step index of that call (0 for both samplers).
+    pub last_step: usize,
+}
+
+/// [`sample`], also returning the input and step of the final denoiser call (what the
+/// reinforcement-learning stage differentiates through).
+pub fn sample_traced(
+    model: &Denoiser,
+    schedule: &CosineSchedule,
+    sampler: Sampler,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    shape: [usize; 2],
+    rng: &mut ChaCha8Rng,
+) -> Traced {
     let device = &cond.audio.device();
     let shape = [1, shape[0], shape[1]];
     let mut x = noise(rng, shape, device);
+    let (mut last_input, mut last_step) = (x.clone(), 0);
     match sampler {
         Sampler::Ddpm => {
             for i in (0..STEPS).rev() {
+                (last_input, last_step) = (x.clone(), i);
                 let x0 = predict(model, &x, i, cond, guidance);
                 let st = schedule.ddpm(i);
                 x = x0 * st.c1 + x * st.c2;
@@ -93,6 +119,7 @@ pub fn sample(
         Sampler::Ddim { steps, eta } => {
             let taus = CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect());
             for k in (0..taus.len()).rev() {
+                (last_input, last_step) = (x.clone(), taus[k]);
                 let x0 = predict(model, &x, taus[k], cond, guidance);
                 let st = schedule.ddim(taus[k], k.checked_sub(1).map(|p| taus[p]), eta);
                 x = x0 * st.a + x * st.b;
@@ -102,5 +129,5 @@ pub fn sample(
             }
         }
     }
-    x
+    Traced { sample: x, last_input, last_step }
 }

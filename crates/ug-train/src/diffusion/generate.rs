@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use ug_audio::Fbank96;
 use ug_data::Style;
-use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample, splice};
+use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample_traced, splice};
 
 use super::DiffusionTrainConfig;
 use super::data::{SAMPLES_PER_FRAME, standardise, window_features};
@@ -58,6 +58,23 @@ pub struct GenerateOptions {
     pub use_vq: bool,
     /// Gesture units held fixed: (code position, code); positions are at 3.75 Hz.
     pub force_codes: Vec<(usize, usize)>,
+}
+
+/// One sampled window, as the reinforcement-learning stage replays it.
+#[derive(Clone, Debug)]
+pub struct WindowTrace {
+    /// Standardised audio features `window × audio_dim`.
+    pub audio: Vec<f32>,
+    /// The seed frames `seed_frames × x_dim` (network units).
+    pub seed: Vec<f32>,
+    /// x at the final denoiser call, `x_dim × window`.
+    pub last_input: Vec<f32>,
+    /// The step of that call.
+    pub last_step: usize,
+    /// The sample `window × x_dim` (network units).
+    pub x0: Vec<f32>,
+    /// The first audio sample of the window (negative before the start).
+    pub start_sample: i64,
 }
 
 /// A generated motion.
@@ -171,13 +188,16 @@ impl DiffusionRun {
         Tensor::from_data(TensorData::new(vec![v], [1]), &self.device)
     }
 
-    /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
-    pub fn generate(
+    /// Samples the windows of 16 kHz mono `audio` with `model` (the run's own, or a policy being
+    /// fine-tuned), each seeded with the previous one's last frames. `on_window(i, of)` reports
+    /// progress.
+    pub fn rollout(
         &self,
+        model: &Denoiser,
         audio: &[f32],
         options: &GenerateOptions,
         on_window: &dyn Fn(usize, usize),
-    ) -> Result<Generated, RunError> {
+    ) -> Result<Vec<WindowTrace>, RunError> {
         let c = &self.config.model;
         let (x_dim, window, seed_frames, new) = (c.x_dim, c.window, c.seed_frames, c.new_frames());
         let seconds = audio.len() as f64 / 16_000.0;
@@ -197,7 +217,7 @@ impl DiffusionRun {
                 *v = (*v - self.x0_mean[i % x_dim]) / scale[i % x_dim];
             }
         }
-        let mut windows: Vec<Vec<f32>> = Vec::with_capacity(k);
+        let mut traces: Vec<WindowTrace> = Vec::with_capacity(k);
         for i in 0..k {
             on_window(i, k);
             // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
@@ -205,13 +225,16 @@ impl DiffusionRun {
                 - (seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
             let mut features = window_features(&fb, audio, start, window, self.config.pool_audio);
             standardise(&mut features, &self.audio_mean, &self.audio_std);
-            let a = Tensor::<3>::from_data(TensorData::new(features, [1, window, self.audio_mean.len()]), &self.device);
+            let a = Tensor::<3>::from_data(
+                TensorData::new(features.clone(), [1, window, self.audio_mean.len()]),
+                &self.device,
+            );
             // seed is frames × x_dim; the network takes (1, x_dim, frames).
             let s = Tensor::<2>::from_data(TensorData::new(seed.clone(), [seed_frames, x_dim]), &self.device)
                 .transpose()
                 .unsqueeze_dim::<3>(0);
             let cond = |style: Style, keep: f32| {
-                self.model.condition(a.clone(), self.style_tensor(style), s.clone(), self.keep(keep), self.keep(keep))
+                model.condition(a.clone(), self.style_tensor(style), s.clone(), self.keep(keep), self.keep(keep))
             };
             let main: Condition = cond(options.style, 1.0);
             let guidance = match (options.style_to, options.guidance) {
@@ -219,13 +242,64 @@ impl DiffusionRun {
                 (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
                 (None, None) => None,
             };
-            let x =
-                sample(&self.model, &schedule, options.sampler, &main, guidance.as_ref(), [x_dim, window], &mut rng);
-            let frames = x.reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+            let t =
+                sample_traced(model, &schedule, options.sampler, &main, guidance.as_ref(), [x_dim, window], &mut rng);
+            let frames =
+                t.sample.reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+            let last_input = t.last_input.into_data().try_to_vec::<f32>().map_err(other)?;
+            traces.push(WindowTrace {
+                audio: features,
+                seed: seed.clone(),
+                last_input,
+                last_step: t.last_step,
+                x0: frames.clone(),
+                start_sample: start,
+            });
             seed = frames[new * x_dim..].to_vec();
-            windows.push(frames);
         }
         on_window(k, k);
+        Ok(traces)
+    }
+
+    /// The x0 frames (`window × x_dim`) of a window in the latent's own units (undoing the
+    /// target standardisation when the run uses it).
+    pub fn unstandardise(&self, frames: &mut [f32]) {
+        let x_dim = self.config.model.x_dim;
+        if let Some(scale) = &self.x0_scale {
+            for (i, v) in frames.iter_mut().enumerate() {
+                *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
+            }
+        }
+    }
+
+    /// The per-dimension (mean, scale) of a standardised target, when the run uses one.
+    pub fn target_scale(&self) -> Option<(&[f32], &[f32])> {
+        self.x0_scale.as_deref().map(|s| (self.x0_mean.as_slice(), s))
+    }
+
+    /// The style one-hot `(1, 7)` and a keep mask `(1)` on the run's device.
+    pub fn style_and_keep(&self, s: Style) -> (Tensor<2>, Tensor<1>) {
+        (self.style_tensor(s), self.keep(1.0))
+    }
+
+    /// The run's denoiser.
+    pub fn model(&self) -> &Denoiser {
+        &self.model
+    }
+
+    /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
+    pub fn generate(
+        &self,
+        audio: &[f32],
+        options: &GenerateOptions,
+        on_window: &dyn Fn(usize, usize),
+    ) -> Result<Generated, RunError> {
+        let c = &self.config.model;
+        let (x_dim, window, seed_frames) = (c.x_dim, c.window, c.seed_frames);
+        let seconds = audio.len() as f64 / 16_000.0;
+        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
+        let windows: Vec<Vec<f32>> =
+            self.rollout(&self.model, audio, options, on_window)?.into_iter().map(|t| t.x0).collect();
         let mut x0 = splice(&windows, x_dim, seed_frames, window, n_lat);
         if let Some(scale) = &self.x0_scale {
             for (i, v) in x0.iter_mut().enumerate() {

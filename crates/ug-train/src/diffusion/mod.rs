@@ -8,8 +8,8 @@ mod train;
 use serde::{Deserialize, Serialize};
 use ug_models::diffusion::DenoiserConfig;
 
-pub use generate::{DiffusionRun, GenerateOptions, Generated};
-pub use train::{DiffusionReport, train_diffusion};
+pub use generate::{DiffusionRun, GenerateOptions, Generated, WindowTrace};
+pub use train::{DiffusionReport, train_diffusion, validation_loss};
 
 /// Everything that defines a diffusion run (`RUN/config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -104,6 +104,20 @@ fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
     run.write_tensors("x0_mean.safetensors", &x0, "average gesture and target scale")
 }
 
+/// The validation loss (fixed noise and steps, as logged during training) of `model` on the
+/// held-out windows of the run's latents.
+pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Result<f64, RunError> {
+    let data = load(
+        Path::new(&config.latents),
+        config.model.window,
+        config.stride,
+        config.standardise_target,
+        config.pool_audio,
+    )
+    .map_err(other)?;
+    Ok(validation(model, &data, config, &CosineSchedule::new()))
+}
+
 /// Trains (or with `resume` continues) the denoiser of `run`.
 pub fn train_diffusion(
     run_path: &Path,

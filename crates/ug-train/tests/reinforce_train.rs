@@ -1,0 +1,91 @@
+//! REINFORCE on a small synthetic corpus: tiny retargeting, diffusion, VQ-VAE and reward runs,
+//! then a short fine-tuning run that raises the held-out reward while the denoiser's validation
+//! loss stays close to where it was.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::Path;
+
+use ug_train::Progress;
+use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, train_diffusion, validation_loss};
+use ug_train::reinforce::{ReinforceConfig, ReinforceProgress, train_reinforce};
+use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
+use ug_train::reward::{RewardTrainConfig, train_reward};
+use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
+
+struct Quiet;
+
+impl TrainProgress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &Losses) {}
+    fn checkpoint(&self, _: usize, _: &Path) {}
+}
+
+impl Progress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
+    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
+}
+
+impl ReinforceProgress for Quiet {
+    fn start(&self, _: usize) {}
+    fn update(&self, _: usize, _: f64) {}
+    fn validation(&self, _: usize, _: f64) {}
+}
+
+#[test]
+fn reinforce_raises_the_held_out_reward() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let corpus = common::corpus(root, 1.5, 8);
+    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
+    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (60, 60, 4, 1e-3);
+    let retarget = root.join("retarget");
+    train_retarget(&retarget, &c, false, &Quiet).unwrap();
+    let latents = root.join("latents");
+    let run = RetargetRun::open(&retarget).unwrap();
+    encode::encode_corpus(&run, &retarget, &ug_data::Corpus::open(&corpus).unwrap(), &latents, &|_| {}).unwrap();
+    let index = read_index(&latents).unwrap();
+    let mut d = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
+    (d.steps, d.checkpoint_every, d.batch_size, d.seed) = (60, 60, 8, 3);
+    d.latents = latents.display().to_string();
+    d.corpus = index.corpus.clone();
+    d.retarget_run = index.run.clone();
+    let diffusion = root.join("diffusion");
+    let untrained = train_diffusion(&diffusion, &d, false, &Quiet).unwrap().untrained_val.unwrap();
+    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    (v.steps, v.checkpoint_every) = (150, 150);
+    train_vqvae(&diffusion.join("vqvae"), &v, false, &Quiet).unwrap();
+    let codes = VqRun::open(&diffusion.join("vqvae")).unwrap().codes();
+    let vq = diffusion.join("vqvae");
+    let mut r = RewardTrainConfig::preset("tiny", latents.to_str().unwrap(), vq.to_str().unwrap(), codes).unwrap();
+    (r.steps, r.checkpoint_every, r.seed) = (200, 200, 4);
+    train_reward(&root.join("reward"), &r, false, &Quiet).unwrap();
+
+    let mut rl = ReinforceConfig::paper(diffusion.to_str().unwrap(), root.join("reward").to_str().unwrap());
+    (rl.epochs, rl.learning_rate, rl.sampler_steps, rl.checkpoint_every) = (3, 5e-4, 10, 6);
+    let out = root.join("rl");
+    let report = train_reinforce(&out, &rl, &Quiet).unwrap();
+    let start = report.validation[0].1;
+    let best = report.validation.iter().map(|v| v.1).fold(f64::MIN, f64::max);
+    println!(
+        "REINFORCE: {} updates, held-out reward {start:.3} → best {best:.3} ({:?})",
+        report.rewards.len(),
+        report.validation
+    );
+    assert!(best > start, "held-out reward {start} → {best}");
+
+    // The fine-tuned policy is a diffusion run; its denoising loss stays near the original's.
+    let before = DiffusionRun::open(&diffusion).unwrap();
+    let after = DiffusionRun::open(&out).unwrap();
+    assert!(after.vq.is_some());
+    let (l0, l1) = (
+        validation_loss(before.model(), &before.config).unwrap(),
+        validation_loss(after.model(), &after.config).unwrap(),
+    );
+    println!("denoiser validation loss {l0:.4} → {l1:.4} (untrained {untrained:.4})");
+    // The bound: the fine-tuned denoiser keeps at least 80% of what training gained over the
+    // untrained network.
+    assert!(l1 < l0 + 0.2 * (untrained - l0), "validation loss {l0} → {l1}, untrained {untrained}");
+}
