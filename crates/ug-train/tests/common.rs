@@ -27,3 +27,40 @@ pub fn corpus(root: &Path, minutes: f64, seed: u64) -> PathBuf {
         .unwrap();
     out
 }
+
+/// Progress callbacks that print nothing.
+pub struct Quiet;
+
+impl ug_train::retarget::TrainProgress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: &ug_train::retarget::Losses) {}
+    fn checkpoint(&self, _: usize, _: &Path) {}
+}
+
+impl ug_train::Progress for Quiet {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
+    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
+}
+
+impl ug_train::reinforce::ReinforceProgress for Quiet {
+    fn start(&self, _: usize) {}
+    fn update(&self, _: usize, _: f64) {}
+    fn validation(&self, _: usize, _: f64) {}
+}
+
+/// Corpus ([`corpus`]) → tiny retargeting run of `steps` steps (the tests need an encoder, not a
+/// good one) → latents. Returns the latents folder.
+pub fn latents(root: &Path, minutes: f64, seed: u64, steps: usize) -> PathBuf {
+    use ug_train::retarget::{RetargetRun, RetargetTrainConfig, encode, train_retarget};
+    let corpus = corpus(root, minutes, seed);
+    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
+    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (steps, steps, 4, 1e-3);
+    let run_path = root.join("retarget");
+    train_retarget(&run_path, &c, false, &Quiet).unwrap();
+    let run = RetargetRun::open(&run_path).unwrap();
+    let out = root.join("latents");
+    let corpus = ug_data::Corpus::open(&corpus).unwrap();
+    encode::encode_corpus(&run, &run_path, &corpus, &out, &|_| {}).unwrap();
+    out
+}

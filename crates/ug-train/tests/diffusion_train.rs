@@ -6,41 +6,17 @@
 
 mod common;
 
+use common::Quiet;
+
 use std::path::{Path, PathBuf};
 
 use ug_data::Style;
 use ug_models::diffusion::Sampler;
-use ug_train::Progress;
 use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
-use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
+use ug_train::retarget::encode;
 
-struct Quiet;
-
-impl TrainProgress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: &Losses) {}
-    fn checkpoint(&self, _: usize, _: &Path) {}
-}
-
-impl Progress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
-    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
-}
-
-/// Corpus → tiny retargeting run (a few steps: the test needs an encoder, not a good one) →
-/// latents. Returns the latents folder.
 fn latents(root: &Path) -> PathBuf {
-    let corpus = common::corpus(root, 1.0, 8);
-    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
-    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (40, 40, 4, 1e-3);
-    let run_path = root.join("retarget");
-    train_retarget(&run_path, &c, false, &Quiet).unwrap();
-    let run = RetargetRun::open(&run_path).unwrap();
-    let out = root.join("latents");
-    let corpus = ug_data::Corpus::open(&corpus).unwrap();
-    encode::encode_corpus(&run, &run_path, &corpus, &out, &|_| {}).unwrap();
-    out
+    common::latents(root, 1.0, 8, 40)
 }
 
 fn config(latents: &Path, steps: usize) -> DiffusionTrainConfig {

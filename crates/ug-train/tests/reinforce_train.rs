@@ -5,47 +5,18 @@
 
 mod common;
 
-use std::path::Path;
+use common::Quiet;
 
-use ug_train::Progress;
 use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, train_diffusion, validation_loss};
-use ug_train::reinforce::{ReinforceConfig, ReinforceProgress, train_reinforce};
-use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
+use ug_train::reinforce::{ReinforceConfig, train_reinforce};
 use ug_train::reward::{RewardTrainConfig, train_reward};
 use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
-
-struct Quiet;
-
-impl TrainProgress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: &Losses) {}
-    fn checkpoint(&self, _: usize, _: &Path) {}
-}
-
-impl Progress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
-    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
-}
-
-impl ReinforceProgress for Quiet {
-    fn start(&self, _: usize) {}
-    fn update(&self, _: usize, _: f64) {}
-    fn validation(&self, _: usize, _: f64) {}
-}
 
 #[test]
 fn reinforce_raises_the_held_out_reward() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let corpus = common::corpus(root, 1.5, 8);
-    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
-    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (60, 60, 4, 1e-3);
-    let retarget = root.join("retarget");
-    train_retarget(&retarget, &c, false, &Quiet).unwrap();
-    let latents = root.join("latents");
-    let run = RetargetRun::open(&retarget).unwrap();
-    encode::encode_corpus(&run, &retarget, &ug_data::Corpus::open(&corpus).unwrap(), &latents, &|_| {}).unwrap();
+    let latents = common::latents(root, 1.5, 8, 60);
     let index = read_index(&latents).unwrap();
     let mut d = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
     (d.steps, d.checkpoint_every, d.batch_size, d.seed) = (60, 60, 8, 3);

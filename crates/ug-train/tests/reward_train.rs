@@ -4,27 +4,11 @@
 
 mod common;
 
-use std::path::Path;
+use common::Quiet;
 
 use rand::SeedableRng;
-use ug_train::Progress;
-use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, encode, train_retarget};
 use ug_train::reward::{RewardTrainConfig, corrupt, train_reward};
 use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
-
-struct Quiet;
-
-impl TrainProgress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: &Losses) {}
-    fn checkpoint(&self, _: usize, _: &Path) {}
-}
-
-impl Progress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
-    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
-}
 
 #[test]
 fn corruption_replaces_exactly_the_chosen_positions() {
@@ -44,14 +28,7 @@ fn corruption_replaces_exactly_the_chosen_positions() {
 fn tiny_reward_model_ranks_held_out_trajectories() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let corpus = common::corpus(root, 1.5, 8);
-    let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
-    (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (60, 60, 4, 1e-3);
-    let run_path = root.join("retarget");
-    train_retarget(&run_path, &c, false, &Quiet).unwrap();
-    let run = RetargetRun::open(&run_path).unwrap();
-    let latents = root.join("latents");
-    encode::encode_corpus(&run, &run_path, &ug_data::Corpus::open(&corpus).unwrap(), &latents, &|_| {}).unwrap();
+    let latents = common::latents(root, 1.5, 8, 60);
     let index = read_index(&latents).unwrap();
     let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
     (v.steps, v.checkpoint_every) = (150, 150);
