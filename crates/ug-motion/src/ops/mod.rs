@@ -2,6 +2,7 @@
 //! keeping the skeleton valid.
 
 mod contact;
+pub mod footlock;
 mod resample;
 mod retarget;
 mod subset;
