@@ -83,69 +83,28 @@ fn gesture_units_can_be_written_and_forced() {
     run(&["train", "vqvae", "--latents", s(&latents), "--run", s(&vq), "--preset", "tiny", "--steps", "40", "-q"]);
 
     let wav = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/speech/speech.wav");
+    // Generates the clip with `extra` options, writing its units to `codes_out`.
+    let generate = |extra: &[&str], codes_out: &Path, bvh: &str| {
+        let (wav, diffusion, vq, out) = (s(&wav), s(&diffusion), s(&vq), d.join(bvh));
+        let mut args = vec!["generate", "--audio", wav, "--run", diffusion, "--vq", vq, "--steps", "10"];
+        args.extend_from_slice(extra);
+        args.extend(["--codes-out", s(codes_out), "--out", s(&out), "-q"]);
+        run(&args);
+    };
     let free = d.join("free.json");
-    run(&[
-        "generate",
-        "--audio",
-        s(&wav),
-        "--run",
-        s(&diffusion),
-        "--vq",
-        s(&vq),
-        "--steps",
-        "10",
-        "--codes-out",
-        s(&free),
-        "--out",
-        s(&d.join("a.bvh")),
-        "-q",
-    ]);
+    generate(&[], &free, "a.bvh");
     let units = codes(&free);
     assert_eq!(units.len(), 15, "4 s of speech: 30 latent frames, one unit per two");
     // Span syntax: positions 2 and 3 forced, the others as before.
     let held = d.join("held.json");
-    run(&[
-        "generate",
-        "--audio",
-        s(&wav),
-        "--run",
-        s(&diffusion),
-        "--vq",
-        s(&vq),
-        "--steps",
-        "10",
-        "--force-codes",
-        "2:4=5,6",
-        "--codes-out",
-        s(&held),
-        "--out",
-        s(&d.join("b.bvh")),
-        "-q",
-    ]);
+    generate(&["--force-codes", "2:4=5,6"], &held, "b.bvh");
     let forced = codes(&held);
     assert_eq!(forced[2..4], [5, 6]);
     assert_eq!(forced[..2], units[..2]);
     assert_eq!(forced[4..], units[4..]);
     // File syntax: a codes file forces every position.
     let again = d.join("again.json");
-    run(&[
-        "generate",
-        "--audio",
-        s(&wav),
-        "--run",
-        s(&diffusion),
-        "--vq",
-        s(&vq),
-        "--steps",
-        "10",
-        "--force-codes",
-        s(&held),
-        "--codes-out",
-        s(&again),
-        "--out",
-        s(&d.join("c.bvh")),
-        "-q",
-    ]);
+    generate(&["--force-codes", s(&held)], &again, "c.bvh");
     assert_eq!(codes(&again), forced);
     // A bad span is refused with the reason.
     let bad = Command::new(env!("CARGO_BIN_EXE_unigesture"))

@@ -55,12 +55,12 @@ pub enum Layout {
 
 /// The skeleton of a corpus's skeleton entry.
 pub fn corpus_skeleton(corpus: &Corpus, skeleton: &str) -> Result<ug_motion::Skeleton, String> {
-    let entry = corpus.skeleton(skeleton).ok_or_else(|| {
-        let names: Vec<&str> = corpus.index.skeletons.iter().map(|s| s.name.as_str()).collect();
+    let specs = ug_train::retarget::data::corpus_specs(corpus);
+    let spec = specs.iter().find(|s| s.name == skeleton).ok_or_else(|| {
+        let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
         format!("the corpus has no skeleton '{skeleton}' (it has {})", names.join(", "))
     })?;
-    ug_motion::Skeleton::from_parts(&entry.profile.joints, &entry.parents, &entry.offsets)
-        .map_err(|e| format!("skeleton '{skeleton}': {e}"))
+    spec.skeleton()
 }
 
 /// The positions of `frames × channels` per-edge representation rows on `skeleton` at 30 fps.

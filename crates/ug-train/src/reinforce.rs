@@ -37,7 +37,6 @@ use crate::diffusion::data::{standardise, window_features};
 use crate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
 use crate::reward::RewardTrainConfig;
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
-use crate::vqvae::read_index;
 
 /// Everything that defines a REINFORCE run (`OUT/reinforce.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -118,7 +117,7 @@ struct Take {
 }
 
 fn takes(config: &DiffusionTrainConfig, split: Split) -> Result<Vec<Take>, RunError> {
-    let index = read_index(Path::new(&config.latents)).map_err(other)?;
+    let index = crate::retarget::encode::LatentIndex::read(Path::new(&config.latents)).map_err(other)?;
     let corpus = Corpus::open(&index.corpus).map_err(other)?;
     let mut out = Vec::new();
     for t in index.takes.iter().filter(|t| t.split == split) {

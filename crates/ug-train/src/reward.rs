@@ -28,8 +28,9 @@ use ug_data::{Corpus, Split};
 use ug_models::reward::{RewardConfig, RewardModel};
 
 use crate::diffusion::data::{SAMPLES_PER_FRAME, standardise, window_features};
+use crate::retarget::encode::LatentIndex;
 use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps};
-use crate::vqvae::{VqRun, read_index};
+use crate::vqvae::VqRun;
 
 /// Everything that defines a reward run (`RUN/config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -125,7 +126,7 @@ pub fn corrupt(codes: &[usize], k: usize, n: usize, rng: &mut ChaCha8Rng) -> Vec
 /// Builds the demonstrations of `config` (units from its VQ-VAE run).
 pub fn load(config: &RewardTrainConfig) -> Result<RewardData, String> {
     let dir = Path::new(&config.latents);
-    let index = read_index(dir)?;
+    let index = LatentIndex::read(dir)?;
     let vq = VqRun::open(Path::new(&config.vq_run)).map_err(|e| e.to_string())?;
     let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
     let [lo, hi] = vq.config.upper;

@@ -123,18 +123,10 @@ pub struct VqData {
     pub val: Vec<Vec<f32>>,
 }
 
-/// Reads the latents index of a folder.
-pub fn read_index(latents: &Path) -> Result<LatentIndex, String> {
-    let path = latents.join("latents.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text)
-        .map_err(|e| format!("{}: not a latents index (make one with `unigesture encode`): {e}", path.display()))
-}
-
 /// Loads the windows of `config.latents`.
 pub fn load(config: &VqTrainConfig) -> Result<VqData, String> {
     let dir = Path::new(&config.latents);
-    let index = read_index(dir)?;
+    let index = LatentIndex::read(dir)?;
     let (lo, hi) = (config.upper[0], config.upper[1]);
     let c = hi - lo;
     let mut out = VqData::default();

@@ -20,8 +20,7 @@ fn latents(root: &Path) -> PathBuf {
 }
 
 fn config(latents: &Path, steps: usize) -> DiffusionTrainConfig {
-    let index: encode::LatentIndex =
-        serde_json::from_str(&std::fs::read_to_string(latents.join("latents.json")).unwrap()).unwrap();
+    let index = encode::LatentIndex::read(latents).unwrap();
     let mut c = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
     (c.steps, c.checkpoint_every, c.batch_size, c.seed) = (steps, 100, 8, 3);
     c.latents = latents.display().to_string();

@@ -9,15 +9,16 @@ use common::Quiet;
 
 use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, train_diffusion, validation_loss};
 use ug_train::reinforce::{ReinforceConfig, train_reinforce};
+use ug_train::retarget::encode::LatentIndex;
 use ug_train::reward::{RewardTrainConfig, train_reward};
-use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
+use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
 
 #[test]
 fn reinforce_raises_the_held_out_reward() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
     let latents = common::latents(root, 1.5, 8, 60);
-    let index = read_index(&latents).unwrap();
+    let index = LatentIndex::read(&latents).unwrap();
     let mut d = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
     (d.steps, d.checkpoint_every, d.batch_size, d.seed) = (60, 60, 8, 3);
     d.latents = latents.display().to_string();

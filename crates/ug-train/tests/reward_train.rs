@@ -7,8 +7,9 @@ mod common;
 use common::Quiet;
 
 use rand::SeedableRng;
+use ug_train::retarget::encode::LatentIndex;
 use ug_train::reward::{RewardTrainConfig, corrupt, train_reward};
-use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
+use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
 
 #[test]
 fn corruption_replaces_exactly_the_chosen_positions() {
@@ -29,7 +30,7 @@ fn tiny_reward_model_ranks_held_out_trajectories() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
     let latents = common::latents(root, 1.5, 8, 60);
-    let index = read_index(&latents).unwrap();
+    let index = LatentIndex::read(&latents).unwrap();
     let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
     (v.steps, v.checkpoint_every) = (150, 150);
     let vq = root.join("vq");

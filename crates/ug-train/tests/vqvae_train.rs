@@ -12,14 +12,15 @@ use std::path::{Path, PathBuf};
 use ug_data::Style;
 use ug_models::diffusion::Sampler;
 use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
-use ug_train::vqvae::{VqRun, VqTrainConfig, read_index, train_vqvae};
+use ug_train::retarget::encode::LatentIndex;
+use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
 
 fn latents(root: &Path) -> PathBuf {
     common::latents(root, 1.0, 8, 60)
 }
 
 fn config(latents: &Path, steps: usize) -> VqTrainConfig {
-    let index = read_index(latents).unwrap();
+    let index = LatentIndex::read(latents).unwrap();
     let mut c = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
     (c.steps, c.checkpoint_every, c.seed) = (steps, 50, 2);
     c
@@ -74,7 +75,7 @@ fn tiny_vqvae_trains_keeps_its_codebook_in_use_and_resumes() {
 fn generation_uses_the_vqvae_and_holds_forced_codes() {
     let dir = tempfile::tempdir().unwrap();
     let latents = latents(dir.path());
-    let index = read_index(&latents).unwrap();
+    let index = LatentIndex::read(&latents).unwrap();
     let mut d = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
     (d.steps, d.checkpoint_every, d.batch_size, d.seed) = (30, 30, 8, 3);
     d.latents = latents.display().to_string();

@@ -18,12 +18,7 @@ use crate::cli::{GenerateArgs, OutputLayout, SamplerArg, TrainDiffusionArgs};
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut config = match &args.latents {
         Some(latents) => {
-            let path = latents.join("latents.json");
-            let index: LatentIndex =
-                serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| path.display().to_string())?)
-                    .with_context(|| {
-                        format!("{}: not a latents index (make one with `unigesture encode`)", path.display())
-                    })?;
+            let index = LatentIndex::read(latents).map_err(anyhow::Error::msg)?;
             let mut c = DiffusionTrainConfig::preset(&args.preset, 3 * index.channels + 27, ug_audio::fbank::DIMS)
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?;
             c.latents = latents.display().to_string();
@@ -43,10 +38,7 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     );
     super::set(&mut config.standardise_target, args.standardise_target);
     super::set(&mut config.pool_audio, args.pool_audio);
-    let progress = super::StepBar(ctx.training_bar());
-    let report = train_diffusion(&args.run, &config, t.resume, &progress);
-    progress.0.finish_and_clear();
-    let report = report?;
+    let report = ctx.with_step_bar(|bar| train_diffusion(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report));
     }
@@ -257,11 +249,11 @@ fn parse_forced(specs: &[String]) -> anyhow::Result<Vec<(usize, usize)>> {
 }
 
 pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
-    use ug_train::vqvae::{VqTrainConfig, read_index, train_vqvae};
+    use ug_train::vqvae::{VqTrainConfig, train_vqvae};
     let t = &args.training;
     let mut config = match &args.latents {
         Some(dir) => {
-            let index = read_index(dir).map_err(anyhow::Error::msg)?;
+            let index = LatentIndex::read(dir).map_err(anyhow::Error::msg)?;
             VqTrainConfig::preset(&args.preset, &dir.display().to_string(), &index)
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
         }
@@ -274,10 +266,7 @@ pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result
         &mut config.checkpoint_every,
         &mut config.seed,
     );
-    let progress = super::StepBar(ctx.training_bar());
-    let report = train_vqvae(&args.run, &config, t.resume, &progress);
-    progress.0.finish_and_clear();
-    let report = report?;
+    let report = ctx.with_step_bar(|bar| train_vqvae(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report));
         if let Some((_, v)) = report.losses.last() {
@@ -308,10 +297,7 @@ pub fn train_reward(args: &crate::cli::TrainRewardArgs, ctx: &Context) -> anyhow
         &mut config.checkpoint_every,
         &mut config.seed,
     );
-    let progress = super::StepBar(ctx.training_bar());
-    let report = train(&args.run, &config, t.resume, &progress);
-    progress.0.finish_and_clear();
-    let report = report?;
+    let report = ctx.with_step_bar(|bar| train(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report.training));
         println!(

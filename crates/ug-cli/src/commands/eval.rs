@@ -126,10 +126,7 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
             config.batch_size
         );
     }
-    let progress = super::StepBar(ctx.training_bar());
-    let report = train_network(&args.run, &config, t.resume, &data, &progress);
-    progress.0.finish_and_clear();
-    let report = report?;
+    let report = ctx.with_step_bar(|bar| train_network(&args.run, &config, t.resume, &data, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report));
     }
@@ -181,20 +178,16 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             (n, PathBuf::from(d))
         })
         .collect();
-    // Stems every method has.
-    let mut stems: Option<Vec<String>> = None;
+    // Each method's (prediction, ground truth) files by stem, and the stems every method has.
+    let mut paired: Vec<BTreeMap<String, (PathBuf, PathBuf)>> = Vec::new();
     for (name, dir) in &methods {
         let pairing = pair_by_stem(dir, &args.gt).map_err(anyhow::Error::msg)?;
         if !pairing.only_pred.is_empty() {
             tracing::warn!("{name}: {} files without ground truth left out", pairing.only_pred.len());
         }
-        let these: Vec<String> = pairing.pairs.into_iter().map(|p| p.0).collect();
-        stems = Some(match stems {
-            None => these,
-            Some(s) => s.into_iter().filter(|x| these.contains(x)).collect(),
-        });
+        paired.push(pairing.pairs.into_iter().map(|(stem, p, g)| (stem, (p, g))).collect());
     }
-    let stems = stems.unwrap_or_default();
+    let stems: Vec<String> = paired[0].keys().filter(|s| paired.iter().all(|m| m.contains_key(*s))).cloned().collect();
     anyhow::ensure!(
         !stems.is_empty(),
         "no BVH file of {} has a ground-truth file of the same name in {}",
@@ -211,10 +204,9 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         bar.inc(1);
         p
     };
-    let gt_files = ug_eval::load::files_by_stem(&args.gt, "bvh").map_err(anyhow::Error::msg)?;
     let mut gt = Vec::new();
     for stem in &stems {
-        let path = &gt_files[stem];
+        let path = &paired[0][stem].1;
         let onsets = match &wavs {
             Some(w) => {
                 let wav = w.get(stem).with_context(|| {
@@ -234,9 +226,8 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         anyhow::ensure!(g.positions.names == gt_names, "{}: the ground-truth files have different skeletons", g.name);
     }
     let mut preds: Vec<(String, Vec<Positions>)> = Vec::new();
-    for (name, dir) in &methods {
-        let files = ug_eval::load::files_by_stem(dir, "bvh").map_err(anyhow::Error::msg)?;
-        let seqs = stems.iter().map(|s| read(&files[s])).collect::<anyhow::Result<Vec<_>>>()?;
+    for ((name, _), files) in methods.iter().zip(&paired) {
+        let seqs = stems.iter().map(|s| read(&files[s].0)).collect::<anyhow::Result<Vec<_>>>()?;
         preds.push((name.clone(), seqs));
     }
     bar.finish_and_clear();
@@ -317,10 +308,7 @@ fn quality_fgd(
     if !ctx.quiet {
         println!("training the FGD network of '{skeleton}' ({} steps) into {}", config.steps, run.display());
     }
-    let progress = super::StepBar(ctx.training_bar());
-    let r = train_network(&run, &config, resume, &data, &progress);
-    progress.0.finish_and_clear();
-    r?;
+    ctx.with_step_bar(|bar| train_network(&run, &config, resume, &data, bar))?;
     Ok(FgdRun::open(&run)?)
 }
 

@@ -113,6 +113,15 @@ impl Context {
         bar
     }
 
+    /// Runs a training session of a stage driven by `ug_train::run_steps` with its progress bar,
+    /// which is cleared when the session ends (successfully or not).
+    pub fn with_step_bar<R, E>(&self, train: impl FnOnce(&StepBar) -> Result<R, E>) -> Result<R, E> {
+        let bar = StepBar(self.training_bar());
+        let result = train(&bar);
+        bar.0.finish_and_clear();
+        result
+    }
+
     /// The progress bar of a training run, positioned by [`start_steps`].
     pub fn training_bar(&self) -> ProgressBar {
         self.bar("[{bar:25}] {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}")

@@ -127,9 +127,7 @@ pub fn load(
     standardise_target: bool,
     pool_audio: bool,
 ) -> Result<DiffusionData, String> {
-    let text = std::fs::read_to_string(latents_dir.join("latents.json"))
-        .map_err(|e| format!("{}: {e}", latents_dir.join("latents.json").display()))?;
-    let index: LatentIndex = serde_json::from_str(&text).map_err(|e| format!("latents.json: {e}"))?;
+    let index = LatentIndex::read(latents_dir)?;
     let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
     // Generation computes the features from speech, so training uses the same built-in
     // featuriser on each window's own samples; a corpus must name it.

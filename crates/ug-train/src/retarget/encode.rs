@@ -60,6 +60,16 @@ pub struct LatentIndex {
     pub takes: Vec<LatentTake>,
 }
 
+impl LatentIndex {
+    /// Reads `DIR/latents.json`.
+    pub fn read(latents: &Path) -> Result<LatentIndex, String> {
+        let path = latents.join("latents.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        serde_json::from_str(&text)
+            .map_err(|e| format!("{}: not a latents index (make one with `unigesture encode`): {e}", path.display()))
+    }
+}
+
 /// Encodes every take of `corpus` whose skeleton the run knows into `out`.
 pub fn encode_corpus(
     run: &RetargetRun,
