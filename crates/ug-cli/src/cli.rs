@@ -54,6 +54,14 @@ pub enum Command {
     /// Score generated motion against ground truth with the field's metrics (CCA, FGD, diversity,
     /// jerk, acceleration, Hellinger, beat alignment, foot skating) and write the paper's tables.
     Eval(EvalArgs),
+    /// Pin the feet while they touch the ground: foot-contact detection, blended foot targets and
+    /// a two-bone leg IK that changes only the legs (and the root with --smooth-root).
+    Ik(IkArgs),
+    /// Draw BVH motion as a stick figure from a fixed camera: a PNG frame, an animated GIF, or an
+    /// MP4 with the speech muxed in (MP4 needs ffmpeg on the PATH).
+    Render(RenderArgs),
+    /// Serve the local web viewer: play BVH with its audio, upload a WAV, generate and download.
+    Serve(ServeArgs),
     /// List and show skeleton profiles (the TOML files describing each skeleton standard).
     #[command(subcommand)]
     Profile(ProfileCommand),
@@ -476,6 +484,9 @@ pub struct GenerateArgs {
     /// per input named after it in this folder).
     #[arg(long, value_name = "JSON")]
     pub codes_out: Option<PathBuf>,
+    /// Post-process with the foot-contact IK (`unigesture ik`): feet stay put while in contact.
+    #[arg(long)]
+    pub ik: bool,
     /// Hold gesture units fixed: a codes JSON (as --codes-out writes; null entries stay free),
     /// `A:B=codes.json` (positions A to B−1 from that file) or `A:B=c1,c2,…`. Repeatable.
     #[arg(long, value_name = "SPEC")]
@@ -659,6 +670,16 @@ pub enum ProfileCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// Foot skating before and after the foot-contact IK, and its speed, on motion the demo model
+    /// generates and on real motion capture.
+    Ik {
+        /// Real BVH files (default: the shared ZEGGS take, when present). Each needs a profile.
+        #[arg(long = "bvh", value_name = "BVH")]
+        files: Vec<PathBuf>,
+        /// Seconds of procedural speech generated per skeleton and style.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+    },
     /// BVH parse, forward-kinematics and write throughput on one file.
     Bvh {
         /// The file to measure (default: ../shared/data/zeggs/067_Speech_2_x_1_0.bvh).
@@ -751,4 +772,100 @@ pub struct QualityArgs {
     /// Bootstrap resamples for confidence intervals.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub bootstrap: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct IkArgs {
+    /// The BVH file to fix.
+    #[arg(value_name = "IN.bvh")]
+    pub input: PathBuf,
+    /// Where to write the result.
+    #[arg(value_name = "OUT.bvh")]
+    pub output: PathBuf,
+    /// Skeleton profile naming the foot joints (default: the best match).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub profile: Option<String>,
+    /// Reference height h in cm that normalises foot speeds (default: the skeleton's own height;
+    /// the reference implementation uses 181.409 for every skeleton).
+    #[arg(long, value_name = "CM")]
+    pub height: Option<f64>,
+    /// Also move the Hips onto their smoothed trajectory (Savitzky–Golay 41/2). This moves the
+    /// whole body, hands and head included, by the smoothing correction.
+    #[arg(long)]
+    pub smooth_root: bool,
+}
+
+/// What `render` writes, from the output's extension unless given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum RenderFormat {
+    /// One frame (see --frame).
+    Png,
+    /// An animated GIF.
+    Gif,
+    /// H.264 video with the audio (needs ffmpeg).
+    Mp4,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// BVH files; several are drawn side by side in one image (see --grid).
+    #[arg(value_name = "IN.bvh", required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output file: .png (one frame), .gif or .mp4.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Speech to mux into an MP4 (ignored for PNG and GIF).
+    #[arg(long, value_name = "WAV")]
+    pub audio: Option<PathBuf>,
+    /// Columns of the grid when several files are given (default: all in one row up to 4).
+    #[arg(long, value_name = "COLUMNS")]
+    pub grid: Option<usize>,
+    /// Output format (default: from the extension of --out).
+    #[arg(long, value_enum)]
+    pub format: Option<RenderFormat>,
+    /// Size of each panel in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "480x480", value_name = "WxH")]
+    pub size: String,
+    /// Frames per second of GIF and MP4 output (motion is sampled at this rate).
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// The frame a PNG shows (default 0).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+    /// Camera heading in degrees around the vertical axis (0 looks at a character facing +z
+    /// from the front).
+    #[arg(long, default_value_t = 20.0, allow_hyphen_values = true)]
+    pub yaw: f64,
+    /// A title above each panel (default: the file name).
+    #[arg(long, value_name = "TEXT")]
+    pub label: Vec<String>,
+    /// Draw no titles.
+    #[arg(long)]
+    pub no_labels: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// A diffusion run to generate with (default: the embedded demo model).
+    #[arg(long, value_name = "RUN")]
+    pub run: Option<PathBuf>,
+    /// Port to listen on (0 picks a free one and prints it).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    /// Address to bind. The default serves this machine only; anything else exposes the
+    /// generator to the network.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// Largest WAV upload accepted, in MB.
+    #[arg(long, default_value_t = 20.0, value_name = "MB")]
+    pub max_upload_mb: f64,
+    /// Longest speech accepted for generation, in seconds.
+    #[arg(long, default_value_t = 120.0, value_name = "S")]
+    pub max_seconds: f64,
+    /// A BVH file (and --audio) the page opens with.
+    #[arg(long, value_name = "BVH")]
+    pub bvh: Option<PathBuf>,
+    /// The speech of --bvh.
+    #[arg(long, value_name = "WAV", requires = "bvh")]
+    pub audio: Option<PathBuf>,
 }

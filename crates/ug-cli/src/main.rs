@@ -3,6 +3,7 @@
 mod cli;
 mod commands;
 mod demo;
+mod render;
 
 use std::process::ExitCode;
 

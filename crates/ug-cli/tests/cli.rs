@@ -229,6 +229,10 @@ fn help_explains_every_command() {
         &["bvh", "convert", "--help"],
         &["bvh", "retarget-classic", "--help"],
         &["bench", "bvh", "--help"],
+        &["bench", "ik", "--help"],
+        &["ik", "--help"],
+        &["render", "--help"],
+        &["serve", "--help"],
         &["profile", "--help"],
     ] {
         let out = run(args);

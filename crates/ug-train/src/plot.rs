@@ -32,7 +32,13 @@ const COLORS: [(u8, u8, u8); 8] = [
 ];
 
 fn text(pixmap: &mut Pixmap, s: &str, x: f32, y: f32, scale: u32) {
-    let Some(black) = tiny_skia::PremultipliedColorU8::from_rgba(0, 0, 0, 255) else { return };
+    draw_text(pixmap, s, x, y, scale, (0, 0, 0));
+}
+
+/// Draws `s` with its top-left corner at (x, y) in the 8×8 bitmap font, each font pixel
+/// `scale`×`scale` screen pixels; characters outside ASCII draw as blanks.
+pub fn draw_text(pixmap: &mut Pixmap, s: &str, x: f32, y: f32, scale: u32, rgb: (u8, u8, u8)) {
+    let Some(black) = tiny_skia::PremultipliedColorU8::from_rgba(rgb.0, rgb.1, rgb.2, 255) else { return };
     let width = pixmap.width() as i64;
     let height = pixmap.height() as i64;
     let pixels = pixmap.pixels_mut();

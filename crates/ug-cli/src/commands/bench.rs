@@ -14,6 +14,7 @@ const DEFAULT_BVH: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.bvh";
 
 pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> {
     match cmd {
+        BenchCommand::Ik { files, seconds } => ik(files, seconds, ctx),
         BenchCommand::Bvh { file, repeat } => bvh(file, repeat.max(1)),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
@@ -303,5 +304,73 @@ fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
             seconds / s
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench ik`: skating before → after on generated and real motion, with the solve's speed.
+fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_train::diffusion::GenerateOptions;
+    anyhow::ensure!(seconds > 0.0 && seconds.is_finite(), "--seconds must be positive");
+    println!("machine  {} logical cores, single-threaded IK timings", cores());
+    println!(
+        "{:<44} {:>7} {:>10} {:>10} {:>9} {:>10}",
+        "motion", "frames", "before", "after", "contact", "IK ms/frame"
+    );
+    let row = |name: &str, motion: &ug_motion::Motion, profile: &ug_motion::Profile| -> anyhow::Result<()> {
+        let clock = Instant::now();
+        let (fixed, report) = super::ik::apply(motion, profile, None, false)?;
+        let ms = clock.elapsed().as_secs_f64() * 1e3 / motion.frames().max(1) as f64;
+        let (before, after) = (super::ik::skating(motion), super::ik::skating(&fixed));
+        let contact = report.contact_frames.iter().sum::<usize>() as f64 / (4 * report.frames.max(1)) as f64;
+        println!(
+            "{name:<44} {:>7} {:>7.2} cm/s {:>5.2} cm/s {:>8.0}% {:>10.4}",
+            motion.frames(),
+            before.speed,
+            after.speed,
+            100.0 * contact,
+            ms
+        );
+        Ok(())
+    };
+    let (run, _demo) = super::diffusion::open_run(None)?;
+    let voice = ug_data::synth::speech::Voice::new(190.0, ug_data::Style::Neutral);
+    let speech = ug_data::synth::speech::procedural_speech(seconds, voice, 5);
+    for (k, skeleton) in run.retarget.skeletons.iter().enumerate() {
+        let target = skeleton.spec.skeleton().map_err(anyhow::Error::msg)?;
+        for style in [ug_data::Style::Neutral, ug_data::Style::Happy, ug_data::Style::Angry] {
+            let options = GenerateOptions {
+                skeleton: k,
+                style,
+                style_to: None,
+                guidance: None,
+                seed: 7,
+                sampler: ug_models::diffusion::Sampler::Ddim { steps: 50, eta: 0.0 },
+                seed_gesture: None,
+                use_vq: true,
+                force_codes: Vec::new(),
+            };
+            let generated = run.generate(&speech, &options, &|_, _| {})?;
+            let motion =
+                super::diffusion::output_motion(&generated.motion, &target, crate::cli::OutputLayout::Virtual)?;
+            let profile = super::diffusion::target_profile(ctx, &skeleton.spec.name, &motion)?;
+            row(&format!("demo model, {}, {}", skeleton.spec.name, style.name()), &motion, &profile)?;
+        }
+    }
+    let files = if files.is_empty() {
+        let default = PathBuf::from("../shared/data/zeggs/067_Speech_2_x_1_0.bvh");
+        if default.is_file() { vec![default] } else { Vec::new() }
+    } else {
+        files
+    };
+    for path in &files {
+        let motion = ug_motion::read_bvh(path, &ug_motion::ReadOptions::default())?.motion;
+        let Some(profile) = ctx.choose_profile(None, motion.skeleton(), true).ok().flatten() else {
+            println!("{:<44} no profile matches: skipped", path.display().to_string());
+            continue;
+        };
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        row(&format!("{name} ({})", profile.name), &motion, &profile)?;
+    }
+    println!("skating: mean horizontal foot speed within 2.5 cm of the floor (unigesture eval's metric)");
     Ok(ExitCode::SUCCESS)
 }

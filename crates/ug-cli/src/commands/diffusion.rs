@@ -156,10 +156,15 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
             progress.set_length(n as u64);
             progress.set_position(i as u64);
         })?;
-        let motion = match args.layout {
-            OutputLayout::Virtual => virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?,
-            OutputLayout::Skeleton => motion_from_edges(&generated.motion, &target, 1.0 / 30.0)?,
-        };
+        let mut motion = output_motion(&generated.motion, &target, args.layout)?;
+        let mut ik_line = String::new();
+        if args.ik {
+            let profile = target_profile(ctx, &run.retarget.skeletons[skeleton].spec.name, &motion)?;
+            let (fixed, report) = super::ik::apply(&motion, &profile, None, false)?;
+            ik_line =
+                format!("; {}", super::ik::summary(&report, &super::ik::skating(&motion), &super::ik::skating(&fixed)));
+            motion = fixed;
+        }
         write_bvh(&out, &motion, &WriteOptions::default())?;
         if let (Some(codes_out), Some(codes)) = (&args.codes_out, &generated.codes) {
             let file = if several {
@@ -181,7 +186,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         }
         let seconds = samples.len() as f64 / 16_000.0;
         let line = format!(
-            "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2})",
+            "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2}){ik_line}",
             path.display(),
             out.display(),
             seconds,
@@ -196,6 +201,26 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     }
     progress.finish_and_clear();
     Ok(ExitCode::SUCCESS)
+}
+
+/// Generated edge rotations as a BVH motion of the target skeleton, in the chosen layout.
+pub fn output_motion(
+    edges: &[f32],
+    target: &ug_motion::Skeleton,
+    layout: OutputLayout,
+) -> anyhow::Result<ug_motion::Motion> {
+    Ok(match layout {
+        OutputLayout::Virtual => virtual_joint_motion(edges, target, 1.0 / 30.0)?,
+        OutputLayout::Skeleton => motion_from_edges(edges, target, 1.0 / 30.0)?,
+    })
+}
+
+/// The profile of a run's target skeleton: by name, else the best match of the written motion.
+pub fn target_profile(ctx: &Context, name: &str, motion: &ug_motion::Motion) -> anyhow::Result<ug_motion::Profile> {
+    if let Some(p) = ctx.profiles.get(name) {
+        return Ok(p.clone());
+    }
+    ctx.choose_profile(None, motion.skeleton(), true)?.context("no profile for the foot IK")
 }
 
 /// The codes of a codes JSON (`{"codes": [..]}` with null for free positions).

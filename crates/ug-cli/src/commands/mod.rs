@@ -6,8 +6,11 @@ mod bvh;
 mod data;
 mod diffusion;
 mod eval;
+mod ik;
 mod profile;
+mod render;
 mod retarget;
+mod serve;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -48,6 +51,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
         Command::Encode(args) => retarget::encode(&args, &ctx),
         Command::EvalRetarget(args) => retarget::eval(&args),
+        Command::Ik(args) => ik::run(&args, &ctx),
+        Command::Render(args) => render::run(&args, &ctx),
+        Command::Serve(args) => serve::run(&args, &ctx),
         Command::Profile(c) => profile::run(c, &ctx),
         Command::Bench(c) => bench::run(c, &ctx),
     }

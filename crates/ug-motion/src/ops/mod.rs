@@ -3,12 +3,14 @@
 
 mod contact;
 pub mod footlock;
+mod ik;
 mod resample;
 mod retarget;
 mod subset;
 mod unify;
 
 pub use contact::{CONTACT_FEATURES, contact_features, downsample_every};
+pub use ik::{FootIkOptions, FootIkReport, IkError, foot_ik};
 pub use resample::resample;
 pub use retarget::{RetargetOptions, retarget_classic};
 pub use subset::{apply_profile, select_joints};

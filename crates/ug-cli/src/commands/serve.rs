@@ -1,0 +1,413 @@
+//! `unigesture serve`: the local web viewer. The page (`viewer/`, embedded in the binary) plays
+//! BVH with its audio in sync and generates from an uploaded WAV through a small JSON API:
+//!
+//! - `GET /api/info`: skeletons, styles, defaults, limits and the file the page opens with;
+//! - `POST /api/generate?skeleton=&style=&style_to=&gamma=&seed=&steps=&ik=` with the WAV as
+//!   the body: generates and answers `{id, frames, fps, seconds, bvh, audio, ...}`;
+//! - `GET /api/result/ID.bvh` (add `?download=1` for an attachment) and `/api/result/ID.wav`.
+//!
+//! Requests are handled one at a time on the thread that owns the model. Uploads are capped
+//! before they are read, results live in memory (the newest [`KEEP`]), and nothing a client
+//! sends is ever used as a file path: results are named by a server-side counter.
+
+use std::collections::VecDeque;
+use std::io::Read;
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use serde_json::json;
+use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
+use ug_data::Style;
+use ug_models::diffusion::Sampler;
+use ug_motion::{WriteOptions, bvh::write_bvh_to};
+use ug_train::diffusion::{DiffusionRun, GenerateOptions};
+
+use super::Context;
+use crate::cli::{OutputLayout, ServeArgs};
+
+/// Results kept for download.
+const KEEP: usize = 16;
+
+/// The embedded page: (URL path, content type, bytes).
+const ASSETS: &[(&str, &str, &[u8])] = &[
+    ("/", "text/html; charset=utf-8", include_bytes!("../../../../viewer/index.html")),
+    ("/app.js", "text/javascript; charset=utf-8", include_bytes!("../../../../viewer/app.js")),
+    ("/style.css", "text/css; charset=utf-8", include_bytes!("../../../../viewer/style.css")),
+    (
+        "/vendor/three-bundle.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../../../viewer/vendor/three-bundle.js"),
+    ),
+];
+
+struct Stored {
+    id: u64,
+    bvh: Vec<u8>,
+    wav: Vec<u8>,
+    name: String,
+}
+
+struct App {
+    run: DiffusionRun,
+    model: String,
+    max_upload: usize,
+    max_seconds: f64,
+    results: VecDeque<Stored>,
+    next_id: u64,
+    /// (name, bvh, wav) the page opens with.
+    initial: Option<(String, Vec<u8>, Option<Vec<u8>>)>,
+}
+
+/// An error answered to the client: status and a one-line message.
+struct HttpError(u16, String);
+
+impl<E: std::fmt::Display> From<E> for HttpError {
+    fn from(e: E) -> Self {
+        HttpError(500, e.to_string())
+    }
+}
+
+fn bad(msg: impl Into<String>) -> HttpError {
+    HttpError(400, msg.into())
+}
+
+pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
+    let (run, _demo) = super::diffusion::open_run(args.run.as_deref())?;
+    let initial = match &args.bvh {
+        Some(b) => {
+            // Read now, so a bad path fails before the server starts; checked as BVH too.
+            ug_motion::read_bvh(b, &ug_motion::ReadOptions::default())?;
+            let bvh = std::fs::read(b).with_context(|| b.display().to_string())?;
+            let wav = match &args.audio {
+                Some(a) => {
+                    ug_audio::read_wav(a)?;
+                    Some(std::fs::read(a).with_context(|| a.display().to_string())?)
+                }
+                None => None,
+            };
+            let name = b.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            Some((name, bvh, wav))
+        }
+        None => None,
+    };
+    let server = Server::http((args.host.as_str(), args.port))
+        .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.host, args.port))?;
+    let addr = server.server_addr().to_ip().context("the server has no IP address")?;
+    let model = match &args.run {
+        Some(p) => p.display().to_string(),
+        None => "the embedded demo model".to_string(),
+    };
+    let mut app = App {
+        run,
+        model,
+        max_upload: (args.max_upload_mb * 1e6) as usize,
+        max_seconds: args.max_seconds,
+        results: VecDeque::new(),
+        next_id: 1,
+        initial,
+    };
+    // The first stdout line is the address (tests and scripts read it).
+    println!("unigesture viewer on http://{addr}/ (Ctrl-C to stop)");
+    use std::io::Write as _;
+    std::io::stdout().flush()?;
+    for request in server.incoming_requests() {
+        let (method, url) = (request.method().clone(), request.url().to_string());
+        let clock = std::time::Instant::now();
+        let status = app.handle(request, ctx);
+        tracing::info!("{method} {url} → {status} in {:.0} ms", clock.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn header(name: &str, value: &str) -> Header {
+    #[allow(clippy::expect_used)]
+    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("a valid header")
+}
+
+fn respond(request: Request, status: u16, content_type: &str, body: Vec<u8>, extra: &[(&str, String)]) -> u16 {
+    let mut response = Response::from_data(body)
+        .with_status_code(StatusCode(status))
+        .with_header(header("Content-Type", content_type))
+        .with_header(header("Cache-Control", "no-store"))
+        .with_header(header("X-Content-Type-Options", "nosniff"));
+    for (k, v) in extra {
+        response.add_header(header(k, v));
+    }
+    // A client that went away is not the server's problem.
+    let _ = request.respond(response);
+    status
+}
+
+fn respond_json(request: Request, status: u16, value: serde_json::Value) -> u16 {
+    respond(request, status, "application/json", value.to_string().into_bytes(), &[])
+}
+
+/// `key=value` pairs of a query string, percent-decoded.
+fn query(url: &str) -> Vec<(String, String)> {
+    let Some((_, q)) = url.split_once('?') else { return Vec::new() };
+    q.split('&')
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (k, v) = p.split_once('=').unwrap_or((p, ""));
+            (decode(k), decode(v))
+        })
+        .collect()
+}
+
+fn decode(s: &str) -> String {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'+' => out.push(b' '),
+            b'%' => match std::str::from_utf8(&bytes[i + 1..(i + 3).min(bytes.len())])
+                .ok()
+                .filter(|h| h.len() == 2)
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+            {
+                Some(b) => {
+                    out.push(b);
+                    i += 2;
+                }
+                None => out.push(b'%'),
+            },
+            b => out.push(b),
+        }
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+impl App {
+    fn handle(&mut self, request: Request, ctx: &Context) -> u16 {
+        let url = request.url().to_string();
+        let path = url.split('?').next().unwrap_or("/").to_string();
+        let method = request.method().clone();
+        if let Some((_, kind, body)) =
+            ASSETS.iter().find(|(p, _, _)| *p == path || (path == "/index.html" && *p == "/"))
+        {
+            if method != Method::Get && method != Method::Head {
+                return respond(request, 405, "text/plain", b"GET only".to_vec(), &[]);
+            }
+            return respond(request, 200, kind, body.to_vec(), &[]);
+        }
+        match (method, path.as_str()) {
+            (Method::Get, "/api/info") => {
+                let info = self.info();
+                respond_json(request, 200, info)
+            }
+            (Method::Post, "/api/generate") => match self.generate(request, &url, ctx) {
+                Ok((request, value)) => respond_json(request, 200, value),
+                Err((request, HttpError(status, msg))) => respond_json(request, status, json!({ "error": msg })),
+            },
+            (Method::Get, p) if p.starts_with("/api/result/") => self.result(request, &p["/api/result/".len()..], &url),
+            (Method::Get, "/api/initial.bvh") => match &self.initial {
+                Some((_, bvh, _)) => respond(request, 200, "text/plain; charset=utf-8", bvh.clone(), &[]),
+                None => respond(request, 404, "text/plain", b"no initial file".to_vec(), &[]),
+            },
+            (Method::Get, "/api/initial.wav") => match self.initial.as_ref().and_then(|i| i.2.as_ref()) {
+                Some(wav) => respond(request, 200, "audio/wav", wav.clone(), &[]),
+                None => respond(request, 404, "text/plain", b"no initial audio".to_vec(), &[]),
+            },
+            (Method::Get, "/favicon.ico") => respond(request, 204, "text/plain", Vec::new(), &[]),
+            _ => respond(request, 404, "text/plain", format!("not found: {path}").into_bytes(), &[]),
+        }
+    }
+
+    fn info(&self) -> serde_json::Value {
+        let skeletons: Vec<&str> = self.run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect();
+        let initial = self.initial.as_ref().map(|(name, _, wav)| {
+            json!({ "name": name, "bvh": "/api/initial.bvh", "audio": wav.as_ref().map(|_| "/api/initial.wav") })
+        });
+        json!({
+            "model": self.model,
+            "skeletons": skeletons,
+            "styles": Style::ALL.map(|s| s.name()),
+            "defaults": { "style": "Neutral", "gamma": 1.0, "seed": 123456, "steps": 50 },
+            "steps": [10, 20, 25, 40, 50, 100, 125, 200, 250, 500, 1000],
+            "max_upload_bytes": self.max_upload,
+            "max_seconds": self.max_seconds,
+            "has_vq": self.run.vq.is_some(),
+            "initial": initial,
+        })
+    }
+
+    fn options(&self, url: &str) -> Result<(GenerateOptions, bool, String), HttpError> {
+        let mut o = GenerateOptions {
+            skeleton: 0,
+            style: Style::Neutral,
+            style_to: None,
+            guidance: None,
+            seed: 123456,
+            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            seed_gesture: None,
+            use_vq: true,
+            force_codes: Vec::new(),
+        };
+        let (mut ik, mut gamma, mut style_to) = (false, None, None);
+        let style = |v: &str| Style::from_label(v).ok_or_else(|| bad(format!("unknown style '{v}'")));
+        for (k, v) in query(url) {
+            match k.as_str() {
+                "skeleton" => {
+                    o.skeleton = self.run.retarget.skeleton_index(&v).ok_or_else(|| {
+                        bad(format!("unknown skeleton '{v}': the model knows {}", self.run.retarget.skeleton_names()))
+                    })?
+                }
+                "style" => o.style = style(&v)?,
+                "style_to" if v.is_empty() => {}
+                "style_to" => style_to = Some(style(&v)?),
+                "gamma" => {
+                    gamma = Some(
+                        v.parse::<f64>()
+                            .ok()
+                            .filter(|g| g.is_finite() && (0.0..=3.0).contains(g))
+                            .ok_or_else(|| bad(format!("gamma '{v}' must be a number in [0, 3]")))?,
+                    )
+                }
+                "seed" => o.seed = v.parse().map_err(|_| bad(format!("seed '{v}' must be a whole number")))?,
+                "steps" => {
+                    let steps = v.parse::<usize>().ok().filter(|s| *s > 0 && 1000 % s == 0);
+                    let steps = steps.ok_or_else(|| bad(format!("steps '{v}' must divide 1000 (e.g. 25, 50)")))?;
+                    o.sampler = Sampler::Ddim { steps, eta: 0.0 };
+                }
+                "ik" => ik = matches!(v.as_str(), "1" | "true" | "on"),
+                _ => return Err(bad(format!("unknown parameter '{k}'"))),
+            }
+        }
+        match (style_to, gamma) {
+            (Some(to), g) => o.style_to = Some((to, g.unwrap_or(0.5))),
+            (None, Some(_)) => return Err(bad("gamma needs style_to (the style to blend with)")),
+            (None, None) => {}
+        }
+        let name =
+            format!("{}-{}", self.run.retarget.skeletons[o.skeleton].spec.name, o.style.name().to_ascii_lowercase());
+        Ok((o, ik, name))
+    }
+
+    #[allow(clippy::result_large_err)]
+    fn generate(
+        &mut self,
+        mut request: Request,
+        url: &str,
+        ctx: &Context,
+    ) -> Result<(Request, serde_json::Value), (Request, HttpError)> {
+        let (options, ik, name) = match self.options(url) {
+            Ok(o) => o,
+            Err(e) => return Err((request, e)),
+        };
+        if let Some(len) = request.body_length()
+            && len > self.max_upload
+        {
+            let msg = format!("the upload is {len} bytes; the limit is {} (see --max-upload-mb)", self.max_upload);
+            return Err((request, HttpError(413, msg)));
+        }
+        let mut wav = Vec::new();
+        let read = request.as_reader().take(self.max_upload as u64 + 1).read_to_end(&mut wav);
+        if let Err(e) = read {
+            return Err((request, bad(format!("reading the upload: {e}"))));
+        }
+        if wav.len() > self.max_upload {
+            let msg = format!("the upload exceeds the limit of {} bytes (see --max-upload-mb)", self.max_upload);
+            return Err((request, HttpError(413, msg)));
+        }
+        match self.generate_from(&wav, options, ik, &name, ctx) {
+            Ok(v) => Ok((request, v)),
+            Err(e) => Err((request, e)),
+        }
+    }
+
+    fn generate_from(
+        &mut self,
+        wav: &[u8],
+        options: GenerateOptions,
+        ik: bool,
+        name: &str,
+        ctx: &Context,
+    ) -> Result<serde_json::Value, HttpError> {
+        let audio = ug_audio::decode_wav(wav.to_vec(), Path::new("the upload")).map_err(|e| bad(e.to_string()))?;
+        let seconds = audio.duration();
+        if seconds > self.max_seconds {
+            return Err(bad(format!(
+                "the speech is {seconds:.1} s long; the limit is {} s (see --max-seconds)",
+                self.max_seconds
+            )));
+        }
+        if seconds < 0.1 {
+            return Err(bad(format!("the speech is only {seconds:.3} s long")));
+        }
+        let samples = ug_audio::to_16k(&audio).map_err(|e| bad(e.to_string()))?;
+        let clock = std::time::Instant::now();
+        let generated = self.run.generate(&samples, &options, &|_, _| {}).map_err(|e| HttpError(500, e.to_string()))?;
+        let spec = &self.run.retarget.skeletons[options.skeleton].spec;
+        let target = spec.skeleton().map_err(|e| HttpError(500, e))?;
+        let mut motion = super::diffusion::output_motion(&generated.motion, &target, OutputLayout::Virtual)?;
+        let mut skating = None;
+        if ik {
+            let profile = super::diffusion::target_profile(ctx, &spec.name, &motion)?;
+            let (fixed, _) = super::ik::apply(&motion, &profile, None, false)?;
+            skating = Some([super::ik::skating(&motion).speed, super::ik::skating(&fixed).speed]);
+            motion = fixed;
+        }
+        let mut bvh = Vec::new();
+        write_bvh_to(&mut bvh, &motion, &WriteOptions::default())?;
+        let id = self.next_id;
+        self.next_id += 1;
+        let file = format!("unigesture-{id}-{name}.bvh");
+        self.results.push_back(Stored { id, bvh, wav: wav.to_vec(), name: file.clone() });
+        while self.results.len() > KEEP {
+            self.results.pop_front();
+        }
+        Ok(json!({
+            "id": id,
+            "frames": motion.frames(),
+            "fps": motion.fps(),
+            "seconds": seconds,
+            "elapsed": clock.elapsed().as_secs_f64(),
+            "name": file,
+            "skeleton": spec.name,
+            "bvh": format!("/api/result/{id}.bvh"),
+            "audio": format!("/api/result/{id}.wav"),
+            "foot_skating": skating,
+        }))
+    }
+
+    fn result(&self, request: Request, tail: &str, url: &str) -> u16 {
+        let (id, ext) = tail.split_once('.').unwrap_or((tail, ""));
+        let stored = id.parse::<u64>().ok().filter(|_| id.bytes().all(|b| b.is_ascii_digit()));
+        let Some(stored) = stored.and_then(|id| self.results.iter().find(|r| r.id == id)) else {
+            return respond(request, 404, "text/plain", b"no such result (the newest 16 are kept)".to_vec(), &[]);
+        };
+        let download = query(url).iter().any(|(k, v)| k == "download" && v == "1");
+        match ext {
+            "bvh" => {
+                let extra: Vec<(&str, String)> = if download {
+                    vec![("Content-Disposition", format!("attachment; filename=\"{}\"", stored.name))]
+                } else {
+                    Vec::new()
+                };
+                respond(request, 200, "text/plain; charset=utf-8", stored.bvh.clone(), &extra)
+            }
+            "wav" => respond(request, 200, "audio/wav", stored.wav.clone(), &[]),
+            _ => respond(request, 404, "text/plain", b"results are .bvh or .wav".to_vec(), &[]),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn query_strings_are_decoded() {
+        let q = query("/api/generate?style=Happy&style_to=&gamma=1.5&x=a%20b+c&bad=%zz&end=%4");
+        assert_eq!(q[0], ("style".into(), "Happy".into()));
+        assert_eq!(q[1], ("style_to".into(), String::new()));
+        assert_eq!(q[3], ("x".into(), "a b c".into()));
+        assert_eq!(q[4], ("bad".into(), "%zz".into()));
+        assert_eq!(q[5], ("end".into(), "%4".into()));
+        assert!(query("/").is_empty());
+    }
+}

@@ -1,0 +1,396 @@
+// The unigesture viewer: plays a BVH with its audio in sync (the audio clock drives the
+// animation), generates from an uploaded WAV through `unigesture serve`'s API, and offers the
+// result for download. Draws with WebGL (three.js) and falls back to a 2-D canvas without it.
+//
+// `window.unigesture` holds the playback state (frame, time, playing, renderer, generations) for
+// scripts and the browser test.
+
+import {
+  AnimationMixer, Box3, BVHLoader, Color, CylinderGeometry, DirectionalLight, GridHelper, Group,
+  HemisphereLight, Mesh, MeshStandardMaterial, OrbitControls, PerspectiveCamera, Quaternion, Scene,
+  SphereGeometry, Vector3, WebGLRenderer,
+} from './vendor/three-bundle.js';
+
+const $ = (id) => document.getElementById(id);
+const audio = $('audio');
+const stage = $('stage');
+const state = (window.unigesture = {
+  ready: false, loaded: null, frame: 0, frames: 0, time: 0, duration: 0, fps: 30,
+  playing: false, renderer: null, generations: 0, error: null,
+});
+
+const COLORS = { left: 0x2e68b2, right: 0xde7a26, centre: 0x48484e };
+const side = (name) => {
+  const n = name.toLowerCase();
+  if (n.startsWith('left') || n.startsWith('l_')) return 'left';
+  if (n.startsWith('right') || n.startsWith('r_')) return 'right';
+  return 'centre';
+};
+
+// ---- drawing -----------------------------------------------------------------------------
+
+class GlView {
+  constructor(container) {
+    this.renderer = new WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    container.appendChild(this.renderer.domElement);
+    this.scene = new Scene();
+    this.scene.background = new Color(0xf6f6f3);
+    this.scene.add(new HemisphereLight(0xffffff, 0x9a9a90, 2.2));
+    const sun = new DirectionalLight(0xffffff, 1.6);
+    sun.position.set(150, 400, 250);
+    this.scene.add(sun);
+    this.grid = new GridHelper(400, 20, 0xb8b8b0, 0xdcdcd6);
+    this.scene.add(this.grid);
+    this.camera = new PerspectiveCamera(35, 1, 1, 5000);
+    this.controls = new OrbitControls(this.camera, this.renderer.domElement);
+    this.figure = new Group();
+    this.scene.add(this.figure);
+    this.materials = Object.fromEntries(
+      Object.entries(COLORS).map(([k, c]) => [k, new MeshStandardMaterial({ color: c, roughness: 0.6 })]));
+    this.cylinder = new CylinderGeometry(1, 1, 1, 10);
+    this.cylinder.translate(0, 0.5, 0);
+    this.sphere = new SphereGeometry(1, 16, 12);
+  }
+
+  setBones(bones, height) {
+    this.figure.clear();
+    const r = Math.max(height * 0.018, 0.5);
+    this.limbs = bones.map((b) => {
+      const mesh = new Mesh(this.cylinder, this.materials[b.side]);
+      mesh.scale.set(r, 1, r);
+      this.figure.add(mesh);
+      return mesh;
+    });
+    this.joints = bones.map((b) => {
+      const mesh = new Mesh(this.sphere, this.materials[b.side]);
+      const size = b.head ? r * 4.2 : r * 1.15;
+      mesh.scale.set(size, size, size);
+      this.figure.add(mesh);
+      return mesh;
+    });
+    this.grid.scale.setScalar(Math.max(height / 180, 0.01));
+  }
+
+  frame(centre, height) {
+    this.controls.target.copy(centre);
+    this.camera.position.set(centre.x + height * 0.9, centre.y + height * 0.25, centre.z + height * 2.6);
+    this.camera.near = height * 0.01;
+    this.camera.far = height * 50;
+    this.camera.updateProjectionMatrix();
+    this.controls.update();
+  }
+
+  draw(segments) {
+    const up = new Vector3(0, 1, 0);
+    const dir = new Vector3();
+    const q = new Quaternion();
+    segments.forEach(([a, b, bone], i) => {
+      const limb = this.limbs[i];
+      const joint = this.joints[i];
+      joint.position.copy(b);
+      dir.subVectors(b, a);
+      const len = dir.length();
+      limb.visible = len > 1e-6;
+      joint.visible = bone.head || len > 1e-6;
+      if (!limb.visible) return;
+      q.setFromUnitVectors(up, dir.divideScalar(len));
+      limb.position.copy(a);
+      limb.quaternion.copy(q);
+      limb.scale.y = len;
+    });
+    this.renderer.render(this.scene, this.camera);
+  }
+
+  resize(w, h) {
+    this.renderer.setSize(w, h, false);
+    this.camera.aspect = w / Math.max(h, 1);
+    this.camera.updateProjectionMatrix();
+  }
+}
+
+class CanvasView {
+  constructor(container) {
+    this.canvas = document.createElement('canvas');
+    container.appendChild(this.canvas);
+    this.ctx = this.canvas.getContext('2d');
+  }
+  setBones() {}
+  frame(centre, height) {
+    this.centre = centre;
+    this.height = height;
+  }
+  draw(segments) {
+    const { ctx, canvas } = this;
+    ctx.fillStyle = '#f6f6f3';
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+    if (!this.centre) return;
+    const s = (0.8 * canvas.height) / this.height;
+    const px = (p) => [canvas.width / 2 + s * (p.x - this.centre.x), canvas.height / 2 - s * (p.y - this.centre.y)];
+    ctx.lineCap = 'round';
+    ctx.lineWidth = Math.max(2, s * 3.2);
+    for (const [a, b, bone] of segments) {
+      ctx.strokeStyle = '#' + COLORS[bone.side].toString(16).padStart(6, '0');
+      ctx.beginPath();
+      ctx.moveTo(...px(a));
+      ctx.lineTo(...px(b));
+      ctx.stroke();
+      if (bone.head) {
+        ctx.beginPath();
+        ctx.arc(...px(b), s * 9, 0, 2 * Math.PI);
+        ctx.fillStyle = ctx.strokeStyle;
+        ctx.fill();
+      }
+    }
+  }
+  resize(w, h) {
+    this.canvas.width = w;
+    this.canvas.height = h;
+  }
+}
+
+let view;
+try {
+  view = new GlView(stage);
+  state.renderer = 'webgl';
+} catch (e) {
+  console.warn('WebGL is unavailable, drawing in 2-D:', e.message);
+  view = new CanvasView(stage);
+  state.renderer = '2d';
+}
+
+function resize() {
+  const r = stage.getBoundingClientRect();
+  view.resize(Math.max(1, Math.floor(r.width)), Math.max(1, Math.floor(r.height)));
+}
+window.addEventListener('resize', resize);
+resize();
+
+// ---- motion ------------------------------------------------------------------------------
+
+let motion = null; // { root, mixer, bones: [{bone, parent, side, head}], duration, fps, frames }
+let clock = { start: 0, offset: 0 }; // used when there is no audio
+
+function loadBvh(text, name, audioUrl) {
+  const result = new BVHLoader().parse(text);
+  const root = result.skeleton.bones[0];
+  const holder = new Group();
+  holder.add(root);
+  const mixer = new AnimationMixer(root);
+  mixer.clipAction(result.clip).play();
+  const bones = result.skeleton.bones
+    .filter((b) => b.parent && b.parent.isBone)
+    .map((b) => {
+      const named = b.name === 'ENDSITE' ? b.parent.name : b.name;
+      return { bone: b, parent: b.parent, side: side(named), head: b.parent.name.toLowerCase() === 'head' && b.name === 'ENDSITE' };
+    });
+  const times = result.clip.tracks[0]?.times ?? [0];
+  const fps = times.length > 1 ? 1 / (times[1] - times[0]) : 30;
+  motion = { root, holder, mixer, bones, duration: result.clip.duration, fps, frames: times.length };
+  // Frame the whole figure at the first frame.
+  mixer.setTime(0);
+  root.updateMatrixWorld(true);
+  const box = new Box3();
+  for (const b of result.skeleton.bones) box.expandByPoint(b.getWorldPosition(new Vector3()));
+  const size = box.getSize(new Vector3());
+  const height = Math.max(size.y, size.x, 1);
+  view.setBones(bones, height);
+  view.frame(box.getCenter(new Vector3()), height);
+  Object.assign(state, { loaded: name, frames: motion.frames, fps, duration: motion.duration, frame: 0, time: 0 });
+  $('scrub').max = String(motion.duration);
+  if (audioUrl) {
+    audio.src = audioUrl;
+  } else {
+    audio.removeAttribute('src');
+    audio.load();
+  }
+  clock = { start: performance.now(), offset: 0 };
+  state.playing = false;
+  render(0);
+}
+
+function render(t) {
+  if (!motion) return;
+  const time = Math.min(Math.max(t, 0), motion.duration);
+  motion.mixer.setTime(time);
+  motion.root.updateMatrixWorld(true);
+  const segments = motion.bones.map((b) => [
+    b.parent.getWorldPosition(new Vector3()), b.bone.getWorldPosition(new Vector3()), b,
+  ]);
+  view.draw(segments);
+  state.time = time;
+  state.frame = Math.min(Math.floor(time * motion.fps + 1e-6), motion.frames - 1);
+  $('clock').textContent = `frame ${state.frame + 1}/${motion.frames} · ${time.toFixed(2)} s`;
+  if (document.activeElement !== $('scrub')) $('scrub').value = String(time);
+}
+
+// The src attribute, not currentSrc: currentSrc is only set once the browser has picked the source.
+const hasAudio = () => audio.hasAttribute('src');
+
+function currentTime() {
+  if (hasAudio()) return audio.currentTime;
+  if (!state.playing) return clock.offset;
+  return clock.offset + (performance.now() - clock.start) / 1000;
+}
+
+async function play() {
+  if (!motion) return;
+  if (hasAudio()) {
+    if (audio.ended || audio.currentTime >= motion.duration) audio.currentTime = 0;
+    try {
+      await audio.play();
+    } catch (e) {
+      setStatus('Press ▶ to play (the browser blocked autoplay).');
+      return;
+    }
+  } else {
+    if (clock.offset >= motion.duration) clock.offset = 0;
+    clock.start = performance.now();
+  }
+  state.playing = true;
+  $('play').textContent = '❚❚';
+}
+
+function pause() {
+  if (hasAudio()) audio.pause();
+  else clock.offset = currentTime();
+  state.playing = false;
+  $('play').textContent = '▶';
+}
+
+audio.addEventListener('ended', () => { state.playing = false; $('play').textContent = '▶'; });
+audio.addEventListener('pause', () => { state.playing = false; $('play').textContent = '▶'; });
+
+function tick() {
+  if (motion) {
+    let t = currentTime();
+    if (!hasAudio() && state.playing && t >= motion.duration) {
+      clock.offset = motion.duration;
+      pause();
+      t = motion.duration;
+    }
+    render(t);
+  }
+  requestAnimationFrame(tick);
+}
+requestAnimationFrame(tick);
+
+$('play').addEventListener('click', () => (state.playing ? pause() : play()));
+window.addEventListener('keydown', (e) => {
+  if (e.code === 'Space' && e.target === document.body) {
+    e.preventDefault();
+    state.playing ? pause() : play();
+  }
+});
+$('scrub').addEventListener('input', (e) => {
+  const t = Number(e.target.value);
+  if (hasAudio()) audio.currentTime = t;
+  else {
+    clock.offset = t;
+    clock.start = performance.now();
+  }
+});
+
+// ---- server ------------------------------------------------------------------------------
+
+function setStatus(text, error = false) {
+  $('status').textContent = text;
+  $('status').classList.toggle('error', error);
+  if (error) state.error = text;
+}
+
+function fill(select, values, chosen) {
+  select.replaceChildren(...values.map((v) => new Option(String(v), String(v), false, String(v) === String(chosen))));
+}
+
+let info = null;
+
+async function init() {
+  try {
+    info = await (await fetch('/api/info')).json();
+  } catch (e) {
+    setStatus(`Cannot reach the server: ${e.message}`, true);
+    return;
+  }
+  $('model').textContent = `model: ${info.model}`;
+  fill($('skeleton'), info.skeletons, info.skeletons[0]);
+  fill($('style'), info.styles, info.defaults.style);
+  $('style-to').append(...info.styles.map((s) => new Option(s, s)));
+  fill($('steps'), info.steps, info.defaults.steps);
+  $('seed').value = info.defaults.seed;
+  if (info.initial) {
+    const text = await (await fetch(info.initial.bvh)).text();
+    loadBvh(text, info.initial.name, info.initial.audio);
+    setStatus(`Opened ${info.initial.name}.`);
+  } else {
+    setStatus('Choose a WAV file and press Generate, or open a BVH.');
+  }
+  state.ready = true;
+}
+
+$('style-to').addEventListener('change', () => { $('gamma').disabled = !$('style-to').value; });
+$('gamma').addEventListener('input', () => { $('gamma-value').textContent = Number($('gamma').value).toFixed(2); });
+
+$('generate').addEventListener('click', async () => {
+  const file = $('wav').files[0];
+  if (!file) return setStatus('Choose a WAV file first.', true);
+  if (info && file.size > info.max_upload_bytes) {
+    return setStatus(`${file.name} is ${(file.size / 1e6).toFixed(1)} MB; the server takes up to ${(info.max_upload_bytes / 1e6).toFixed(1)} MB.`, true);
+  }
+  const q = new URLSearchParams({
+    skeleton: $('skeleton').value, style: $('style').value, seed: $('seed').value, steps: $('steps').value,
+    ik: $('ik').checked ? '1' : '0',
+  });
+  if ($('style-to').value) {
+    q.set('style_to', $('style-to').value);
+    q.set('gamma', $('gamma').value);
+  }
+  $('generate').disabled = true;
+  setStatus(`Generating from ${file.name}…`);
+  try {
+    const response = await fetch(`/api/generate?${q}`, { method: 'POST', body: file, headers: { 'Content-Type': 'audio/wav' } });
+    const result = await response.json();
+    if (!response.ok) throw new Error(result.error || response.statusText);
+    const text = await (await fetch(result.bvh)).text();
+    pause();
+    loadBvh(text, result.name, URL.createObjectURL(file));
+    const link = $('download');
+    link.href = `${result.bvh}?download=1`;
+    link.download = result.name;
+    link.textContent = `Download ${result.name}`;
+    link.hidden = false;
+    state.generations += 1;
+    let line = `${result.frames} frames (${result.seconds.toFixed(2)} s of speech) in ${result.elapsed.toFixed(2)} s.`;
+    if (result.foot_skating) line += `\nFoot skating ${result.foot_skating[0].toFixed(2)} → ${result.foot_skating[1].toFixed(2)} cm/s.`;
+    setStatus(line);
+    await play();
+  } catch (e) {
+    setStatus(`Generation failed: ${e.message}`, true);
+  } finally {
+    $('generate').disabled = false;
+  }
+});
+
+$('bvh-file').addEventListener('change', async () => {
+  const file = $('bvh-file').files[0];
+  if (!file) return;
+  try {
+    const audioFile = $('audio-file').files[0];
+    pause();
+    loadBvh(await file.text(), file.name, audioFile ? URL.createObjectURL(audioFile) : null);
+    $('download').hidden = true;
+    setStatus(`Opened ${file.name}${audioFile ? ` with ${audioFile.name}` : ''}.`);
+  } catch (e) {
+    setStatus(`${file.name}: ${e.message}`, true);
+  }
+});
+
+$('audio-file').addEventListener('change', () => {
+  const f = $('audio-file').files[0];
+  if (f && motion) {
+    pause();
+    audio.src = URL.createObjectURL(f);
+  }
+});
+
+init();

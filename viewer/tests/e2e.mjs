@@ -1,0 +1,88 @@
+// Browser test of the viewer: headless Chromium loads the page `unigesture serve` hosts, uploads
+// a WAV, generates, and checks that the animation advances, the audio element plays, and the
+// download link serves the BVH; then saves a screenshot.
+//
+//   node tests/e2e.mjs URL WAV SCREENSHOT.png
+//
+// Chromium is Debian's (/usr/bin/chromium, or $CHROMIUM); playwright-core drives it.
+import { chromium } from 'playwright-core';
+
+const [url, wav, screenshot] = process.argv.slice(2);
+if (!url || !wav || !screenshot) {
+  console.error('usage: node tests/e2e.mjs URL WAV SCREENSHOT.png');
+  process.exit(2);
+}
+
+const fail = (msg) => {
+  throw new Error(msg);
+};
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+  headless: true,
+  args: [
+    '--no-sandbox',
+    '--no-first-run',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--disable-sync',
+    '--disable-quic',
+    '--autoplay-policy=no-user-gesture-required',
+    // Software WebGL, so the three.js renderer runs without a GPU.
+    '--use-angle=swiftshader',
+    '--enable-unsafe-swiftshader',
+  ],
+});
+const errors = [];
+try {
+  const page = await browser.newPage({ viewport: { width: 1100, height: 720 } });
+  page.on('console', (m) => console.log(`[page ${m.type()}] ${m.text()}`));
+  page.on('pageerror', (e) => errors.push(e.message));
+
+  await page.goto(url);
+  await page.waitForFunction(() => window.unigesture && window.unigesture.ready, null, { timeout: 30000 });
+  const skeletons = await page.$$eval('#skeleton option', (o) => o.map((x) => x.value));
+  if (skeletons.length === 0) fail('no skeletons offered');
+
+  await page.setInputFiles('#wav', wav);
+  await page.selectOption('#style', 'Happy');
+  await page.selectOption('#steps', '10');
+  await page.check('#ik');
+  await page.click('#generate');
+  await page.waitForFunction(() => window.unigesture.generations >= 1 || window.unigesture.error, null, {
+    timeout: 120000,
+  });
+  const after = await page.evaluate(() => ({ ...window.unigesture }));
+  if (after.error) fail(`the page reported: ${after.error}`);
+  if (!(after.frames > 0)) fail(`no frames loaded: ${JSON.stringify(after)}`);
+
+  // The animation follows the audio clock: both must advance.
+  const first = await page.evaluate(() => ({
+    frame: window.unigesture.frame,
+    time: document.getElementById('audio').currentTime,
+  }));
+  await page.waitForTimeout(1200);
+  const later = await page.evaluate(() => {
+    const a = document.getElementById('audio');
+    return { frame: window.unigesture.frame, time: a.currentTime, paused: a.paused, src: a.currentSrc };
+  });
+  console.log(`renderer ${after.renderer}; frames ${after.frames}; frame ${first.frame} → ${later.frame}; ` +
+    `audio ${first.time.toFixed(2)} → ${later.time.toFixed(2)} s, paused ${later.paused}`);
+  if (!later.src) fail('the audio element has no source');
+  if (later.paused && later.time < 0.5) fail('the audio element is not playing');
+  if (!(later.time > first.time + 0.3)) fail(`audio did not advance: ${first.time} → ${later.time}`);
+  if (!(later.frame > first.frame)) fail(`animation did not advance: frame ${first.frame} → ${later.frame}`);
+  // In sync: the frame shown is the audio time's frame (within a frame or two of rendering lag).
+  const expected = Math.floor(later.time * after.fps);
+  if (Math.abs(later.frame - expected) > 3) fail(`frame ${later.frame} vs audio frame ${expected}`);
+
+  const href = await page.getAttribute('#download', 'href');
+  const head = await page.evaluate(async (h) => (await (await fetch(h)).text()).slice(0, 9), href);
+  if (head !== 'HIERARCHY') fail(`the download link ${href} does not serve a BVH (${head})`);
+
+  await page.screenshot({ path: screenshot });
+  if (errors.length) fail(`page errors: ${errors.join('; ')}`);
+  console.log(`ok: screenshot ${screenshot}`);
+} finally {
+  await browser.close();
+}
