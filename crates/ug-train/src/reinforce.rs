@@ -252,15 +252,11 @@ fn validation_reward(run: &DiffusionRun, policy: &Denoiser, critic: &Critic, val
 
 fn options(style: Style, seed: u64, steps: usize) -> GenerateOptions {
     GenerateOptions {
-        skeleton: 0,
         style,
-        style_to: None,
-        guidance: None,
         seed,
         sampler: Sampler::Ddim { steps, eta: 0.0 },
-        seed_gesture: None,
         use_vq: false,
-        force_codes: Vec::new(),
+        ..GenerateOptions::default()
     }
 }
 

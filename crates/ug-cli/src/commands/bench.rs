@@ -338,17 +338,7 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
     for (k, skeleton) in run.retarget.skeletons.iter().enumerate() {
         let target = skeleton.spec.skeleton().map_err(anyhow::Error::msg)?;
         for style in [ug_data::Style::Neutral, ug_data::Style::Happy, ug_data::Style::Angry] {
-            let options = GenerateOptions {
-                skeleton: k,
-                style,
-                style_to: None,
-                guidance: None,
-                seed: 7,
-                sampler: ug_models::diffusion::Sampler::Ddim { steps: 50, eta: 0.0 },
-                seed_gesture: None,
-                use_vq: true,
-                force_codes: Vec::new(),
-            };
+            let options = GenerateOptions { skeleton: k, style, seed: 7, ..GenerateOptions::default() };
             let generated = run.generate(&speech, &options, &|_, _| {})?;
             let motion =
                 super::diffusion::output_motion(&generated.motion, &target, crate::cli::OutputLayout::Virtual)?;

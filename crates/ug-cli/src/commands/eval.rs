@@ -431,13 +431,10 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
                 let options = GenerateOptions {
                     skeleton: k,
                     style: *style,
-                    style_to: None,
-                    guidance: None,
                     seed: args.seed,
                     sampler: Sampler::Ddim { steps: args.steps, eta: 0.0 },
-                    seed_gesture: None,
                     use_vq: *use_vq,
-                    force_codes: Vec::new(),
+                    ..GenerateOptions::default()
                 };
                 let generated = run.generate(samples, &options, &|_, _| {})?;
                 let motion = virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?;

@@ -236,17 +236,7 @@ impl App {
     }
 
     fn options(&self, url: &str) -> Result<(GenerateOptions, bool, String), HttpError> {
-        let mut o = GenerateOptions {
-            skeleton: 0,
-            style: Style::Neutral,
-            style_to: None,
-            guidance: None,
-            seed: 123456,
-            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
-            seed_gesture: None,
-            use_vq: true,
-            force_codes: Vec::new(),
-        };
+        let mut o = GenerateOptions::default();
         let (mut ik, mut gamma, mut style_to) = (false, None, None);
         let style = |v: &str| Style::from_label(v).ok_or_else(|| bad(format!("unknown style '{v}'")));
         for (k, v) in query(url) {

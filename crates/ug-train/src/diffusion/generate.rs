@@ -60,6 +60,24 @@ pub struct GenerateOptions {
     pub force_codes: Vec<(usize, usize)>,
 }
 
+impl Default for GenerateOptions {
+    /// The first skeleton, Neutral, seed 123456, DDIM with 50 deterministic steps, gesture units
+    /// when the run has a VQ-VAE: `unigesture generate`'s defaults.
+    fn default() -> Self {
+        GenerateOptions {
+            skeleton: 0,
+            style: Style::Neutral,
+            style_to: None,
+            guidance: None,
+            seed: 123456,
+            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            seed_gesture: None,
+            use_vq: true,
+            force_codes: Vec::new(),
+        }
+    }
+}
+
 /// One sampled window, as the reinforcement-learning stage replays it.
 #[derive(Clone, Debug)]
 pub struct WindowTrace {
