@@ -247,6 +247,22 @@ pub struct PrepareArgs {
     /// Angry, Relaxed, Still): skip them (the paper's protocol) or keep them as Neutral.
     #[arg(long, value_enum, default_value_t = UnknownStyleArg::Skip)]
     pub unknown_style: UnknownStyleArg,
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
+
+/// Speech features beyond the built-in FBANK96.
+#[derive(Debug, Args)]
+pub struct FeatureArgs {
+    /// WavLM speech features: `wavlm:PATH`, where PATH is a model-hub folder (config.json with
+    /// model.safetensors or pytorch_model.bin), such a weights file, or Microsoft's
+    /// WavLM-Large.pt. Default: the built-in FBANK96 featuriser.
+    #[arg(long, value_name = "wavlm:PATH")]
+    pub features: Option<String>,
+    /// The WavLM hidden state to use (0 = the transformer's input; default: the last hidden
+    /// state, after the final layer norm of WavLM Large, as in the paper).
+    #[arg(long, value_name = "N", requires = "features")]
+    pub layer: Option<usize>,
 }
 
 /// See [`PrepareArgs::unknown_style`].
@@ -414,6 +430,10 @@ pub struct TrainDiffusionArgs {
     /// (default: on for `small`, off for `paper` and `tiny`).
     #[arg(long, value_name = "BOOL")]
     pub pool_audio: Option<bool>,
+    /// Condition on the built-in FBANK96 features even when the corpus has WavLM features
+    /// (made by `unigesture prepare --features wavlm:PATH`, used by default).
+    #[arg(long)]
+    pub fbank96: bool,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -484,6 +504,11 @@ pub struct GenerateArgs {
     /// per input named after it in this folder).
     #[arg(long, value_name = "JSON")]
     pub codes_out: Option<PathBuf>,
+    #[command(flatten)]
+    pub features: FeatureArgs,
+    /// Where WavLM features of the speech are cached (default: ~/.cache/unigesture/wavlm).
+    #[arg(long, value_name = "DIR")]
+    pub feature_cache: Option<PathBuf>,
     /// Post-process with the foot-contact IK (`unigesture ik`): feet stay put while in contact.
     #[arg(long)]
     pub ik: bool,
@@ -670,6 +695,19 @@ pub enum ProfileCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// WavLM feature speed (seconds of audio per second) with a WavLM-Large-sized model of
+    /// random weights (or --model), beside the built-in FBANK96 featuriser.
+    Wavlm {
+        /// Seconds of procedural speech to featurise.
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Transformer layers of the random model (WavLM Large has 24).
+        #[arg(long, default_value_t = 24)]
+        layers: usize,
+        /// A real checkpoint to time instead of the random model.
+        #[arg(long, value_name = "PATH")]
+        model: Option<PathBuf>,
+    },
     /// Foot skating before and after the foot-contact IK, and its speed, on motion the demo model
     /// generates and on real motion capture.
     Ik {
@@ -868,4 +906,7 @@ pub struct ServeArgs {
     /// The speech of --bvh.
     #[arg(long, value_name = "WAV", requires = "bvh")]
     pub audio: Option<PathBuf>,
+    /// For a run trained on WavLM features: the same checkpoint.
+    #[command(flatten)]
+    pub features: FeatureArgs,
 }

@@ -265,6 +265,26 @@ fn synth_then_prepare_from_the_command_line() {
     assert!(corpus.join("corpus.json").is_file());
     let (stdout, _) = text(&run(&prep));
     assert!(stdout.contains("(0 takes computed"), "{stdout}");
+    // WavLM features of every take, from a small checkpoint in the model-hub layout; a second
+    // run finds them all in the cache.
+    let hub = root().join("crates/ug-models/tests/golden/wavlm/large_like.hub");
+    let features = format!("wavlm:{}", s(&hub));
+    let with = [&prep[..], &["--features", &features]].concat();
+    let (stdout, stderr) = text(&run(&with));
+    assert!(stdout.contains("WavLM features (wavlm (64-d, last hidden state"), "{stdout}{stderr}");
+    assert!(stdout.contains("takes computed") && stdout.contains(", 0 cached"), "{stdout}");
+    assert!(corpus.join("features/wavlm.json").is_file());
+    let (stdout, _) = text(&run(&with));
+    assert!(stdout.contains(": 0 takes computed"), "{stdout}");
+    // The demo model was trained on FBANK96: WavLM features are refused with the reason.
+    let wav = root().join("assets/speech/speech.wav");
+    let generated =
+        run(&["generate", "--audio", s(&wav), "--out", s(&dir.path().join("g.bvh")), "--features", &features]);
+    assert!(text(&generated).1.contains("the run was trained on fbank96"), "{}", text(&generated).1);
+    let bogus = run(&["prepare", "--skeleton", &zeggs, "--out", s(&corpus), "--features", "hubert:x"]);
+    assert!(text(&bogus).1.contains("expected wavlm:PATH"), "{}", text(&bogus).1);
+    let missing = run(&["prepare", "--skeleton", &zeggs, "--out", s(&corpus), "--features", "wavlm:/nonexistent"]);
+    assert!(text(&missing).1.contains("/nonexistent"), "{}", text(&missing).1);
     // Mistakes get clear messages.
     let bad = run(&["prepare", "--skeleton", "zeggs", "--out", s(&corpus)]);
     assert!(text(&bad).1.contains("expected PROFILE=DIR"), "{}", text(&bad).1);

@@ -1,12 +1,14 @@
 //! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
 //! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
-//! diffusion denoiser with its schedule and samplers, and the VQ-VAE of upper-body gesture units.
+//! diffusion denoiser with its schedule and samplers, the VQ-VAE of upper-body gesture units, the
+//! reward transformer, and WavLM for speech features loaded from published checkpoints.
 
 pub mod diffusion;
 pub mod fk;
 pub mod retarget;
 pub mod reward;
 pub mod vqvae;
+pub mod wavlm;
 
 pub use burn;
 

@@ -3,6 +3,7 @@
 //! generation, and the VQ-VAE of upper-body gesture units.
 
 pub mod diffusion;
+pub mod features;
 mod init;
 pub mod plot;
 pub mod reinforce;

@@ -136,6 +136,7 @@ fn generated_arm_speed_follows_the_audio_onsets() {
             seed_gesture: None,
             use_vq: false,
             force_codes: Vec::new(),
+            audio_features: None,
         };
         let speed_of = |audio: &[f32]| {
             let g = run.generate(audio, &options, &|_, _| {}).unwrap();

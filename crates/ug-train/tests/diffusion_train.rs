@@ -44,6 +44,7 @@ fn options(seed: u64, style: Style) -> GenerateOptions {
         seed_gesture: None,
         use_vq: false,
         force_codes: Vec::new(),
+        audio_features: None,
     }
 }
 

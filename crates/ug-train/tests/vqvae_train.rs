@@ -99,6 +99,7 @@ fn generation_uses_the_vqvae_and_holds_forced_codes() {
         seed_gesture: None,
         use_vq,
         force_codes,
+        audio_features: None,
     };
     let plain = run.generate(&audio, &options(false, vec![]), &|_, _| {}).unwrap();
     let free = run.generate(&audio, &options(true, vec![]), &|_, _| {}).unwrap();

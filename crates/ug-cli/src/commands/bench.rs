@@ -15,6 +15,7 @@ const DEFAULT_BVH: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.bvh";
 pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Ik { files, seconds } => ik(files, seconds, ctx),
+        BenchCommand::Wavlm { seconds, layers, model } => wavlm(seconds, layers, model),
         BenchCommand::Bvh { file, repeat } => bvh(file, repeat.max(1)),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
@@ -362,5 +363,42 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
         row(&format!("{name} ({})", profile.name), &motion, &profile)?;
     }
     println!("skating: mean horizontal foot speed within 2.5 cm of the floor (unigesture eval's metric)");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench wavlm`: seconds of audio featurised per second by WavLM and by FBANK96.
+fn wavlm(seconds: f64, layers: usize, model: Option<PathBuf>) -> anyhow::Result<ExitCode> {
+    use ug_models::wavlm::{WavLm, WavLmConfig};
+    anyhow::ensure!(seconds > 0.0 && seconds.is_finite(), "--seconds must be positive");
+    let voice = ug_data::synth::speech::Voice::new(190.0, ug_data::Style::Neutral);
+    let samples = ug_data::synth::speech::procedural_speech(seconds, voice, 3);
+    let threads = rayon::current_num_threads();
+    println!("machine  {} logical cores, {threads} threads; {seconds} s of procedural speech", cores());
+    let fb = ug_audio::Fbank96::new();
+    let t = seconds_of(|| drop(std::hint::black_box(fb.compute(&samples))));
+    println!("fbank96  {:8.2} s  {:10.1} s of audio per second (single thread)", t, seconds / t);
+    let device = ug_models::default_device();
+    let clock = Instant::now();
+    let (net, what) = match &model {
+        Some(p) => (WavLm::open(p, &device)?, p.display().to_string()),
+        None => {
+            let mut config = WavLmConfig::large();
+            config.layers = layers;
+            (
+                WavLm::random(config, 1, &device)?,
+                format!("random WavLM-Large-sized model ({layers} layers, width 1024)"),
+            )
+        }
+    };
+    println!("wavlm    {what}, built in {:.1} s", clock.elapsed().as_secs_f64());
+    let c = net.config();
+    let t = seconds_of(|| drop(std::hint::black_box(net.features(&samples, None))));
+    println!(
+        "wavlm    {:8.2} s  {:10.2} s of audio per second (last layer, {} frames × {}, chunks of 20 s with 4 s context)",
+        t,
+        seconds / t,
+        c.frames(samples.len()),
+        c.hidden
+    );
     Ok(ExitCode::SUCCESS)
 }

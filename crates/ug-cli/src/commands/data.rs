@@ -36,6 +36,8 @@ pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         UnknownStyleArg::Skip => UnknownStyle::Skip,
         UnknownStyleArg::Neutral => UnknownStyle::Neutral,
     };
+    // A bad checkpoint fails before any take is prepared.
+    let wavlm = super::wavlm_features(&args.features)?;
     let options = PrepareOptions { sources, out: args.out.clone(), unknown_style };
     let bar = Bar(ctx.progress(0, "preparing"));
     let report = run_prepare(&options, &bar);
@@ -43,6 +45,27 @@ pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let report = report?;
     if !ctx.quiet {
         print_report(&report, &args.out);
+    }
+    if let Some(wavlm) = wavlm {
+        let bar = ctx.progress(0, "WavLM features");
+        let clock = std::time::Instant::now();
+        let done = ug_train::features::featurise_corpus(&args.out, &wavlm, &|i, n| {
+            bar.set_length(n as u64);
+            bar.set_position(i as u64);
+        });
+        bar.finish_and_clear();
+        let done = done.map_err(anyhow::Error::msg)?;
+        if !ctx.quiet {
+            let seconds = clock.elapsed().as_secs_f64();
+            println!(
+                "WavLM features ({}): {} takes computed ({:.1} s of audio in {seconds:.1} s, {:.2} s of audio per second), {} cached",
+                wavlm.spec().describe(),
+                done.computed,
+                done.seconds,
+                done.seconds / seconds.max(1e-9),
+                done.cached
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

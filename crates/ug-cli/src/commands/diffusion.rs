@@ -19,8 +19,18 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     let mut config = match &args.latents {
         Some(latents) => {
             let index = LatentIndex::read(latents).map_err(anyhow::Error::msg)?;
-            let mut c = DiffusionTrainConfig::preset(&args.preset, 3 * index.channels + 27, ug_audio::fbank::DIMS)
+            // WavLM features when the corpus has them, unless --fbank96.
+            let features =
+                match ug_train::features::corpus_features(Path::new(&index.corpus)).map_err(anyhow::Error::msg)? {
+                    Some(f) if !args.fbank96 => f.spec,
+                    _ => ug_train::features::FeatureSpec::Fbank96,
+                };
+            if !ctx.quiet {
+                println!("speech features: {}", features.describe());
+            }
+            let mut c = DiffusionTrainConfig::preset(&args.preset, 3 * index.channels + 27, features.dims())
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?;
+            c.features = features;
             c.latents = latents.display().to_string();
             c.corpus = index.corpus;
             c.retarget_run = index.run;
@@ -107,6 +117,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     for path in &args.audio {
         audio.push(ug_audio::load_16k(path)?);
     }
+    let wavlm = super::wavlm_features(&args.features)?;
     let several = args.audio.len() > 1;
     let (mut run, _demo) = open_run(args.run.as_deref())?;
     if let Some(vq) = &args.vq {
@@ -128,7 +139,16 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         Some(p) => Some(seed_gesture(&run, p)?),
         None => None,
     };
-    let options = GenerateOptions {
+    if let Some(w) = &wavlm {
+        anyhow::ensure!(
+            run.config.features == w.spec(),
+            "--features: the run was trained on {}, not on {}",
+            run.config.features.describe(),
+            w.spec().describe()
+        );
+    }
+    let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
+    let mut options = GenerateOptions {
         skeleton,
         style: style_main,
         style_to,
@@ -138,6 +158,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         seed_gesture: seed,
         use_vq: !args.no_vq,
         force_codes,
+        audio_features: None,
     };
     let target = run.retarget.skeletons[skeleton].spec.skeleton().map_err(anyhow::Error::msg)?;
     if several {
@@ -152,6 +173,10 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         };
         progress.set_message(path.display().to_string());
         let clock = std::time::Instant::now();
+        if let Some(w) = &wavlm {
+            let (f, _) = w.features(samples, &cache).map_err(anyhow::Error::msg)?;
+            options.audio_features = Some(std::sync::Arc::new(f));
+        }
         let generated = run.generate(samples, &options, &|i, n| {
             progress.set_length(n as u64);
             progress.set_position(i as u64);
@@ -201,6 +226,16 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     }
     progress.finish_and_clear();
     Ok(ExitCode::SUCCESS)
+}
+
+/// `$XDG_CACHE_HOME/unigesture/wavlm`, else `~/.cache/unigesture/wavlm`, else a folder in the
+/// system's temporary directory.
+fn default_feature_cache() -> PathBuf {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+        .unwrap_or_else(std::env::temp_dir);
+    base.join("unigesture/wavlm")
 }
 
 /// Generated edge rotations as a BVH motion of the target skeleton, in the chosen layout.

@@ -59,6 +59,22 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// The WavLM featuriser `--features wavlm:PATH [--layer N]` asks for (None for the built-in
+/// FBANK96, also spelt `--features fbank96`).
+pub fn wavlm_features(args: &crate::cli::FeatureArgs) -> anyhow::Result<Option<ug_train::features::WavLmFeatures>> {
+    let Some(spec) = &args.features else { return Ok(None) };
+    if spec == "fbank96" {
+        anyhow::ensure!(args.layer.is_none(), "--layer needs --features wavlm:PATH");
+        return Ok(None);
+    }
+    let path = spec
+        .strip_prefix("wavlm:")
+        .filter(|p| !p.is_empty())
+        .with_context(|| format!("--features {spec}: expected wavlm:PATH (or fbank96)"))?;
+    let features = ug_train::features::WavLmFeatures::open(Path::new(path), args.layer).map_err(anyhow::Error::msg)?;
+    Ok(Some(features))
+}
+
 impl Context {
     /// The requested profile, or when `required` the best-matching one for `skeleton`.
     pub fn choose_profile(

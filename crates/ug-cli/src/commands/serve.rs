@@ -57,6 +57,9 @@ struct App {
     next_id: u64,
     /// (name, bvh, wav) the page opens with.
     initial: Option<(String, Vec<u8>, Option<Vec<u8>>)>,
+    /// WavLM features for runs trained on them.
+    wavlm: Option<ug_train::features::WavLmFeatures>,
+    feature_cache: std::path::PathBuf,
 }
 
 /// An error answered to the client: status and a one-line message.
@@ -75,6 +78,17 @@ fn bad(msg: impl Into<String>) -> HttpError {
 pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
     let (run, _demo) = super::diffusion::open_run(args.run.as_deref())?;
+    let wavlm = super::wavlm_features(&args.features)?;
+    if let Some(w) = &wavlm {
+        anyhow::ensure!(
+            run.config.features == w.spec(),
+            "--features: the run was trained on {}, not on {}",
+            run.config.features.describe(),
+            w.spec().describe()
+        );
+    }
+    // Features of uploads are cached in a folder that goes away with the server.
+    let feature_cache = tempfile::tempdir()?;
     let initial = match &args.bvh {
         Some(b) => {
             // Read now, so a bad path fails before the server starts; checked as BVH too.
@@ -107,6 +121,8 @@ pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         results: VecDeque::new(),
         next_id: 1,
         initial,
+        wavlm,
+        feature_cache: feature_cache.path().to_path_buf(),
     };
     // The first stdout line is the address (tests and scripts read it).
     println!("unigesture viewer on http://{addr}/ (Ctrl-C to stop)");
@@ -330,6 +346,11 @@ impl App {
         }
         let samples = ug_audio::to_16k(&audio).map_err(|e| bad(e.to_string()))?;
         let clock = std::time::Instant::now();
+        let mut options = options;
+        if let Some(w) = &self.wavlm {
+            let (f, _) = w.features(&samples, &self.feature_cache).map_err(|e| HttpError(500, e))?;
+            options.audio_features = Some(std::sync::Arc::new(f));
+        }
         let generated = self.run.generate(&samples, &options, &|_, _| {}).map_err(|e| HttpError(500, e.to_string()))?;
         let spec = &self.run.retarget.skeletons[options.skeleton].spec;
         let target = spec.skeleton().map_err(|e| HttpError(500, e))?;

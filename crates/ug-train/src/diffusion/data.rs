@@ -12,6 +12,7 @@ use ug_data::corpus::tensors_from_bytes;
 use ug_data::{Corpus, Split};
 use ug_models::diffusion::x0_target;
 
+use crate::features::FeatureSpec;
 use crate::retarget::encode::LatentIndex;
 
 /// Audio samples per latent frame (16000 / 7.5).
@@ -126,6 +127,7 @@ pub fn load(
     stride: usize,
     standardise_target: bool,
     pool_audio: bool,
+    features: &FeatureSpec,
 ) -> Result<DiffusionData, String> {
     let index = LatentIndex::read(latents_dir)?;
     let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
@@ -138,6 +140,30 @@ pub fn load(
             info.name, info.dims
         ));
     }
+    // WavLM features come from the corpus's cache, made by `unigesture prepare --features`.
+    let cache = match features {
+        FeatureSpec::Fbank96 => None,
+        FeatureSpec::Wavlm { .. } => {
+            let have = crate::features::corpus_features(Path::new(&index.corpus))?;
+            match have {
+                Some(h) if &h.spec == features => Some(crate::features::corpus_paths(Path::new(&index.corpus)).1),
+                Some(h) => {
+                    return Err(format!(
+                        "the corpus has {} features, not the {} this run needs",
+                        h.spec.describe(),
+                        features.describe()
+                    ));
+                }
+                None => {
+                    return Err(format!(
+                        "the corpus {} has no WavLM features: run `unigesture prepare --features wavlm:PATH` on it",
+                        index.corpus
+                    ));
+                }
+            }
+        }
+    };
+    let dims = features.dims();
     let l = index.channels;
     let x_dim = 3 * l + 27;
     let fb = Fbank96::new();
@@ -158,6 +184,19 @@ pub fn load(
                 .find(|c| c.name == t.name && c.skeleton == t.skeleton)
                 .ok_or_else(|| format!("take {} is not in the corpus", t.name))?;
             let audio = corpus.load_take(entry).map_err(|e| e.to_string())?.audio;
+            let take_features = match &cache {
+                None => None,
+                Some(dir) => Some(
+                    crate::features::read_cached(dir, &crate::features::cache_key(features, &audio), dims).ok_or_else(
+                        || {
+                            format!(
+                                "take {}: no cached WavLM features; run `unigesture prepare --features` again",
+                                t.name
+                            )
+                        },
+                    )?,
+                ),
+            };
             let frames = t.frames;
             let mut out = Windows::default();
             let mut s = 0;
@@ -169,7 +208,11 @@ pub fn load(
                     }
                 }
                 let start = (s as f64 * SAMPLES_PER_FRAME).floor() as i64;
-                out.push(w, window_features(&fb, &audio, start, window, pool_audio), t.style);
+                let a = match &take_features {
+                    Some(f) => crate::features::window_from_frames(f, dims, start, window, pool_audio),
+                    None => window_features(&fb, &audio, start, window, pool_audio),
+                };
+                out.push(w, a, t.style);
                 s += stride;
             }
             Ok((t.split, out))
@@ -194,7 +237,7 @@ pub fn load(
     if train.is_empty() {
         return Err(format!("no take has {window} latent frames ({:.1} s) or more to train on", window as f64 / 7.5));
     }
-    let (audio_mean, audio_std) = column_stats(&train.audio, fbank::DIMS);
+    let (audio_mean, audio_std) = column_stats(&train.audio, dims);
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
         standardise(features, &audio_mean, &audio_std);
     }

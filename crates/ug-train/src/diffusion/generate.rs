@@ -14,6 +14,7 @@ use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sample
 
 use super::DiffusionTrainConfig;
 use super::data::{SAMPLES_PER_FRAME, standardise, window_features};
+use crate::features::{FeatureSpec, window_from_frames};
 use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError, RunMeta};
 use crate::vqvae::VqRun;
@@ -58,6 +59,9 @@ pub struct GenerateOptions {
     pub use_vq: bool,
     /// Gesture units held fixed: (code position, code); positions are at 3.75 Hz.
     pub force_codes: Vec<(usize, usize)>,
+    /// The speech's WavLM features (`frames × dims` at 50 Hz, see [`crate::features`]) when the
+    /// run was trained on WavLM; None for FBANK96 runs.
+    pub audio_features: Option<std::sync::Arc<Vec<f32>>>,
 }
 
 impl Default for GenerateOptions {
@@ -74,6 +78,7 @@ impl Default for GenerateOptions {
             seed_gesture: None,
             use_vq: true,
             force_codes: Vec::new(),
+            audio_features: None,
         }
     }
 }
@@ -235,13 +240,29 @@ impl DiffusionRun {
                 *v = (*v - self.x0_mean[i % x_dim]) / scale[i % x_dim];
             }
         }
+        let precomputed = match (&self.config.features, &options.audio_features) {
+            (FeatureSpec::Fbank96, None) => None,
+            (FeatureSpec::Wavlm { dims, .. }, Some(f)) => Some((f.clone(), *dims)),
+            (FeatureSpec::Fbank96, Some(_)) => {
+                return Err(other("this run was trained on fbank96 features; leave out --features".to_string()));
+            }
+            (spec @ FeatureSpec::Wavlm { .. }, None) => {
+                return Err(other(format!(
+                    "this run was trained on {}: pass the same checkpoint with --features wavlm:PATH",
+                    spec.describe()
+                )));
+            }
+        };
         let mut traces: Vec<WindowTrace> = Vec::with_capacity(k);
         for i in 0..k {
             on_window(i, k);
             // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
             let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
                 - (seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
-            let mut features = window_features(&fb, audio, start, window, self.config.pool_audio);
+            let mut features = match &precomputed {
+                Some((f, dims)) => window_from_frames(f, *dims, start, window, self.config.pool_audio),
+                None => window_features(&fb, audio, start, window, self.config.pool_audio),
+            };
             standardise(&mut features, &self.audio_mean, &self.audio_std);
             let a = Tensor::<3>::from_data(
                 TensorData::new(features.clone(), [1, window, self.audio_mean.len()]),

@@ -49,6 +49,9 @@ pub struct DiffusionTrainConfig {
     /// `paper`, on in `small`.
     #[serde(default)]
     pub pool_audio: bool,
+    /// The speech features the network is conditioned on (default: FBANK96).
+    #[serde(default)]
+    pub features: crate::features::FeatureSpec,
     /// The corpus (audio).
     pub corpus: String,
     /// The encoded latents (`latents.json`'s folder).
@@ -79,6 +82,7 @@ impl DiffusionTrainConfig {
             condition_dropout: 0.1,
             standardise_target: name == "small",
             pool_audio: name == "small",
+            features: crate::features::FeatureSpec::Fbank96,
             corpus: String::new(),
             latents: String::new(),
             retarget_run: String::new(),

@@ -113,6 +113,7 @@ pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Resul
         config.stride,
         config.standardise_target,
         config.pool_audio,
+        &config.features,
     )
     .map_err(other)?;
     Ok(validation(model, &data, config, &CosineSchedule::new()))
@@ -134,6 +135,7 @@ pub fn train_diffusion(
         config.stride,
         config.standardise_target,
         config.pool_audio,
+        &config.features,
     )
     .map_err(other)?;
     if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {

@@ -1,0 +1,287 @@
+//! Speech features of the diffusion stage: the built-in FBANK96 (computed per window from the
+//! samples) or WavLM (computed once per file, cached on disk by content hash, then cut into
+//! windows).
+//!
+//! WavLM features of a take or of the speech given to `generate` come from the whole file,
+//! processed in chunks of 20 s with 4 s of context on each side ([`WavLm::features`]), so memory
+//! stays bounded for any length. A window then takes the F feature frames its samples would give
+//! on their own (F = 239 for 4.8 s: frames of 400 samples every 320, starting at the window's
+//! first sample rounded to the 320-sample grid; frames before the start or after the end of the
+//! file repeat the first or last frame) and brings them to the window's frames exactly as FBANK96
+//! is (interpolation with aligned corners, or pooling). Running WavLM on each window's own
+//! samples, as the reference does, would cost one model run per window (a dozen per second of
+//! speech at the training stride) and give each frame less context.
+//!
+//! Cache files are `<key>.safetensors` holding one tensor `features` (frames × dims), where key =
+//! SHA-256 of the checkpoint's fingerprint, the layer and the 16 kHz samples. A corpus keeps
+//! its in `CORPUS/features/wavlm/`, described by `CORPUS/features/wavlm.json`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use ug_audio::{interpolate_frames, pool_frames};
+use ug_data::corpus::{tensors_from_bytes, tensors_to_bytes};
+use ug_models::wavlm::WavLm;
+
+use crate::diffusion::data::SAMPLES_PER_FRAME;
+
+/// WavLM's hop and receptive field in samples (its front end is fixed: strides 5·2⁶, kernels
+/// 10, 3, 3, 3, 3, 2, 2).
+pub const WAVLM_HOP: usize = 320;
+/// See [`WAVLM_HOP`].
+pub const WAVLM_FIELD: usize = 400;
+
+/// Which speech features a diffusion run was trained on.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum FeatureSpec {
+    /// The built-in 96-d featuriser.
+    #[default]
+    Fbank96,
+    /// A WavLM checkpoint's hidden state.
+    Wavlm {
+        /// Feature width (1024 for WavLM Large).
+        dims: usize,
+        /// The hidden state used (None: the last hidden state).
+        layer: Option<usize>,
+        /// SHA-256 (first 16 bytes, hex) of the checkpoint's files.
+        fingerprint: String,
+    },
+}
+
+impl FeatureSpec {
+    /// Feature width.
+    pub fn dims(&self) -> usize {
+        match self {
+            FeatureSpec::Fbank96 => ug_audio::fbank::DIMS,
+            FeatureSpec::Wavlm { dims, .. } => *dims,
+        }
+    }
+
+    /// A short description for messages.
+    pub fn describe(&self) -> String {
+        match self {
+            FeatureSpec::Fbank96 => "fbank96".into(),
+            FeatureSpec::Wavlm { dims, layer, fingerprint } => format!(
+                "wavlm ({dims}-d, {}, checkpoint {fingerprint})",
+                layer.map_or("last hidden state".to_string(), |l| format!("hidden state {l}"))
+            ),
+        }
+    }
+}
+
+/// The files that make a checkpoint, for its fingerprint.
+fn checkpoint_files(path: &Path) -> Vec<PathBuf> {
+    if path.is_dir() {
+        ["config.json", "model.safetensors", "pytorch_model.bin"]
+            .iter()
+            .map(|f| path.join(f))
+            .filter(|p| p.is_file())
+            .collect()
+    } else {
+        let mut files = vec![path.to_path_buf()];
+        if let Some(c) = path.parent().map(|d| d.join("config.json")).filter(|p| p.is_file()) {
+            files.push(c);
+        }
+        files
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A WavLM checkpoint ready to featurise speech.
+pub struct WavLmFeatures {
+    model: WavLm,
+    layer: Option<usize>,
+    fingerprint: String,
+    /// Where the checkpoint was read from.
+    pub path: PathBuf,
+}
+
+impl WavLmFeatures {
+    /// Loads a checkpoint (see [`WavLm::open`]); `layer` picks a hidden state (default: the last).
+    pub fn open(path: &Path, layer: Option<usize>) -> Result<WavLmFeatures, String> {
+        let model = WavLm::open(path, &ug_models::default_device()).map_err(|e| format!("{}: {e}", path.display()))?;
+        if let Some(l) = layer
+            && l > model.config().layers
+        {
+            return Err(format!("--layer {l}: the model has hidden states 0 to {}", model.config().layers));
+        }
+        let mut h = Sha256::new();
+        for f in checkpoint_files(path) {
+            let bytes = std::fs::read(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(&bytes);
+        }
+        let fingerprint = hex(&h.finalize()[..16]);
+        Ok(WavLmFeatures { model, layer, fingerprint, path: path.to_path_buf() })
+    }
+
+    /// The spec a run trained on these features records.
+    pub fn spec(&self) -> FeatureSpec {
+        FeatureSpec::Wavlm {
+            dims: self.model.config().hidden,
+            layer: self.layer,
+            fingerprint: self.fingerprint.clone(),
+        }
+    }
+
+    /// Features of 16 kHz `samples`, `frames × dims`, read from `cache` when computed before.
+    /// Returns whether they came from the cache.
+    pub fn features(&self, samples: &[f32], cache: &Path) -> Result<(Vec<f32>, bool), String> {
+        let spec = self.spec();
+        let key = cache_key(&spec, samples);
+        let frames = self.model.config().frames(samples.len());
+        if let Some(f) = read_cached(cache, &key, spec.dims()).filter(|f| f.len() == frames * spec.dims()) {
+            return Ok((f, true));
+        }
+        let f = self.model.features(samples, self.layer);
+        std::fs::create_dir_all(cache).map_err(|e| format!("{}: {e}", cache.display()))?;
+        let bytes = tensors_to_bytes(&[("features", vec![frames, spec.dims()], &f)], "{}")?;
+        let path = cache.join(format!("{key}.safetensors"));
+        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok((f, false))
+    }
+}
+
+/// The cache key of features of `samples` under `spec`.
+pub fn cache_key(spec: &FeatureSpec, samples: &[f32]) -> String {
+    let mut h = Sha256::new();
+    h.update(b"unigesture-features-1");
+    h.update(serde_json::to_string(spec).unwrap_or_default().as_bytes());
+    for s in samples {
+        h.update(s.to_le_bytes());
+    }
+    hex(&h.finalize()[..16])
+}
+
+/// Cached features of `key`, if present and `dims` wide.
+pub fn read_cached(cache: &Path, key: &str, dims: usize) -> Option<Vec<f32>> {
+    let bytes = std::fs::read(cache.join(format!("{key}.safetensors"))).ok()?;
+    let (shape, values) = tensors_from_bytes(&bytes).ok()?.remove("features")?;
+    (shape.len() == 2 && shape[1] == dims).then_some(values)
+}
+
+/// A window's features from a file's 50 Hz features (see the module documentation):
+/// `frames × dims` for the window of `frames` latent frames starting at `start_sample`.
+pub fn window_from_frames(features: &[f32], dims: usize, start_sample: i64, frames: usize, pool: bool) -> Vec<f32> {
+    let total = features.len() / dims.max(1);
+    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
+    let f = if length < WAVLM_FIELD { 1 } else { (length - WAVLM_FIELD) / WAVLM_HOP + 1 };
+    if total == 0 {
+        return vec![0.0; frames * dims];
+    }
+    let offset = (start_sample as f64 / WAVLM_HOP as f64).round() as i64;
+    let mut slice = Vec::with_capacity(f * dims);
+    for j in 0..f as i64 {
+        let g = (offset + j).clamp(0, total as i64 - 1) as usize;
+        slice.extend_from_slice(&features[g * dims..(g + 1) * dims]);
+    }
+    if pool { pool_frames(&slice, f, dims, frames) } else { interpolate_frames(&slice, f, dims, frames) }
+}
+
+/// `CORPUS/features/wavlm.json`: which checkpoint a corpus's WavLM features come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CorpusFeatures {
+    /// The features' spec.
+    pub spec: FeatureSpec,
+    /// The checkpoint they were computed with.
+    pub checkpoint: String,
+    /// Takes featurised.
+    pub takes: usize,
+}
+
+/// The manifest's path and the cache folder of a corpus.
+pub fn corpus_paths(corpus: &Path) -> (PathBuf, PathBuf) {
+    (corpus.join("features/wavlm.json"), corpus.join("features/wavlm"))
+}
+
+/// The corpus's WavLM manifest, if it has one.
+pub fn corpus_features(corpus: &Path) -> Result<Option<CorpusFeatures>, String> {
+    let (manifest, _) = corpus_paths(corpus);
+    if !manifest.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&manifest).map_err(|e| format!("{}: {e}", manifest.display()))?;
+    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", manifest.display()))
+}
+
+/// What [`featurise_corpus`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeaturiseReport {
+    /// Takes computed now.
+    pub computed: usize,
+    /// Takes found in the cache.
+    pub cached: usize,
+    /// Seconds of audio computed now.
+    pub seconds: f64,
+}
+
+/// Computes (or finds cached) WavLM features of every take of a corpus and writes its manifest.
+/// `progress(done, of)` is called after each take.
+pub fn featurise_corpus(
+    corpus_dir: &Path,
+    wavlm: &WavLmFeatures,
+    progress: &dyn Fn(usize, usize),
+) -> Result<FeaturiseReport, String> {
+    let corpus = ug_data::Corpus::open(corpus_dir).map_err(|e| e.to_string())?;
+    let (manifest, cache) = corpus_paths(corpus_dir);
+    let takes = &corpus.index.takes;
+    let mut report = FeaturiseReport { computed: 0, cached: 0, seconds: 0.0 };
+    for (i, take) in takes.iter().enumerate() {
+        let audio = corpus.load_take(take).map_err(|e| e.to_string())?.audio;
+        let (_, cached) = wavlm.features(&audio, &cache).map_err(|e| format!("take {}: {e}", take.name))?;
+        if cached {
+            report.cached += 1;
+        } else {
+            report.computed += 1;
+            report.seconds += audio.len() as f64 / 16_000.0;
+        }
+        progress(i + 1, takes.len());
+    }
+    let info = CorpusFeatures { spec: wavlm.spec(), checkpoint: wavlm.path.display().to_string(), takes: takes.len() };
+    let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?;
+    ug_motion::fsutil::write_atomic(&manifest, |w| w.write_all(text.as_bytes()))
+        .map_err(|e| format!("{}: {e}", manifest.display()))?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_window_takes_the_frames_its_samples_would_give() {
+        // Feature frame g holds the value g in each of 2 dims.
+        let dims = 2;
+        let feats: Vec<f32> = (0..400).flat_map(|g| [g as f32, -(g as f32)]).collect();
+        // 36 latent frames = 76,800 samples = 239 WavLM frames; start at sample 3200 = frame 10.
+        let w = window_from_frames(&feats, dims, 3200, 36, false);
+        assert_eq!(w.len(), 36 * dims);
+        // Aligned corners: frame j reads position 10 + j·238/35.
+        for j in [0, 1, 17, 35] {
+            let want = 10.0 + j as f32 * 238.0 / 35.0;
+            assert!((w[j * 2] - want).abs() < 1e-3, "{j}: {}", w[j * 2]);
+            assert!((w[j * 2 + 1] + want).abs() < 1e-3);
+        }
+        // Before the start of the file the first frame repeats.
+        let w = window_from_frames(&feats, dims, -12_800, 36, false);
+        assert_eq!(w[0], 0.0);
+    }
+
+    #[test]
+    fn specs_round_trip_and_key_on_everything() {
+        let spec = FeatureSpec::Wavlm { dims: 1024, layer: None, fingerprint: "ab".into() };
+        let text = serde_json::to_string(&spec).unwrap();
+        assert_eq!(serde_json::from_str::<FeatureSpec>(&text).unwrap(), spec);
+        assert_eq!(serde_json::from_str::<FeatureSpec>(r#"{"kind":"fbank96"}"#).unwrap(), FeatureSpec::Fbank96);
+        let other = FeatureSpec::Wavlm { dims: 1024, layer: Some(3), fingerprint: "ab".into() };
+        let s = [0.1f32, 0.2];
+        assert_ne!(cache_key(&spec, &s), cache_key(&other, &s));
+        assert_ne!(cache_key(&spec, &s), cache_key(&spec, &[0.1, 0.3]));
+    }
+}
