@@ -263,6 +263,11 @@ pub struct FeatureArgs {
     /// state, after the final layer norm of WavLM Large, as in the paper).
     #[arg(long, value_name = "N", requires = "features")]
     pub layer: Option<usize>,
+    /// Bring each file's waveform to zero mean and unit variance before WavLM (default: what
+    /// the checkpoint's configuration says, else true, as WavLM Large expects; the reference
+    /// implementation does not).
+    #[arg(long, value_name = "BOOL", requires = "features")]
+    pub normalize_waveform: Option<bool>,
 }
 
 /// See [`PrepareArgs::unknown_style`].

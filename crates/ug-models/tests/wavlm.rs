@@ -188,3 +188,33 @@ fn random_large_sized_model_has_the_spec_geometry() {
     assert_eq!(f.len(), 199 * 1024);
     assert!(f.iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn half_precision_checkpoints_load() {
+    let device = ug_models::default_device();
+    let (config, dict, io) = load("large_like");
+    let dir = tempfile::tempdir().unwrap();
+    for (dtype, bits, bound) in [
+        (safetensors::Dtype::F16, (|v: f32| half::f16::from_f32(v).to_bits()) as fn(f32) -> u16, 0.02),
+        (safetensors::Dtype::BF16, |v: f32| half::bf16::from_f32(v).to_bits(), 0.2),
+    ] {
+        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = dict
+            .iter()
+            .map(|(k, e)| (k.clone(), e.values.iter().flat_map(|&v| bits(v).to_le_bytes()).collect(), e.shape.clone()))
+            .collect();
+        let views: Vec<(String, safetensors::tensor::TensorView)> = bytes
+            .iter()
+            .map(|(k, b, s)| (k.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).unwrap()))
+            .collect();
+        let folder = dir.path().join(format!("{dtype:?}"));
+        std::fs::create_dir_all(&folder).unwrap();
+        std::fs::write(folder.join("model.safetensors"), safetensors::serialize(views, None).unwrap()).unwrap();
+        std::fs::copy(golden("large_like.config.json"), folder.join("config.json")).unwrap();
+        let model = WavLm::open(&folder, &device).unwrap();
+        assert_eq!(model.config(), &config);
+        // Rounding the weights to 11 (f16) or 8 (bf16) significant bits moves the output a little.
+        let worst = check(&model, &io);
+        println!("{dtype:?} weights: max |error| {worst:.2e}");
+        assert!(worst < bound, "{dtype:?}: {worst}");
+    }
+}

@@ -47,6 +47,10 @@ pub enum FeatureSpec {
         layer: Option<usize>,
         /// SHA-256 (first 16 bytes, hex) of the checkpoint's files.
         fingerprint: String,
+        /// Whether each file's waveform is brought to zero mean and unit variance first, as
+        /// WavLM Large expects.
+        #[serde(default)]
+        normalize: bool,
     },
 }
 
@@ -63,9 +67,10 @@ impl FeatureSpec {
     pub fn describe(&self) -> String {
         match self {
             FeatureSpec::Fbank96 => "fbank96".into(),
-            FeatureSpec::Wavlm { dims, layer, fingerprint } => format!(
-                "wavlm ({dims}-d, {}, checkpoint {fingerprint})",
-                layer.map_or("last hidden state".to_string(), |l| format!("hidden state {l}"))
+            FeatureSpec::Wavlm { dims, layer, fingerprint, normalize } => format!(
+                "wavlm ({dims}-d, {}, {}normalised waveform, checkpoint {fingerprint})",
+                layer.map_or("last hidden state".to_string(), |l| format!("hidden state {l}")),
+                if *normalize { "" } else { "un" }
             ),
         }
     }
@@ -97,13 +102,49 @@ pub struct WavLmFeatures {
     model: WavLm,
     layer: Option<usize>,
     fingerprint: String,
+    normalize: bool,
     /// Where the checkpoint was read from.
     pub path: PathBuf,
 }
 
+/// Whether a checkpoint asks for waveform normalisation: `normalize` in the `cfg` of Microsoft's
+/// `.pt`, `do_normalize` in a hub folder's `preprocessor_config.json`; None when it does not say.
+pub fn checkpoint_normalizes(path: &Path) -> Option<bool> {
+    #[derive(Deserialize)]
+    struct Cfg {
+        normalize: Option<bool>,
+    }
+    #[derive(Deserialize)]
+    struct Pre {
+        do_normalize: Option<bool>,
+    }
+    let dir = if path.is_dir() { Some(path.to_path_buf()) } else { path.parent().map(Path::to_path_buf) };
+    if let Some(pre) = dir.map(|d| d.join("preprocessor_config.json")).filter(|p| p.is_file()) {
+        let text = std::fs::read_to_string(pre).ok()?;
+        return serde_json::from_str::<Pre>(&text).ok()?.do_normalize;
+    }
+    if path.is_file() && path.extension().is_none_or(|e| e != "safetensors") {
+        use ug_models::burn::store::pytorch_reader::PytorchReader;
+        return PytorchReader::load_config::<Cfg, _>(path, Some("cfg")).ok()?.normalize;
+    }
+    None
+}
+
+/// Zero mean and unit variance (variance + 1e-7 under the root, as the Hugging Face feature
+/// extractor does).
+pub fn normalize_waveform(samples: &[f32]) -> Vec<f32> {
+    let n = samples.len().max(1) as f64;
+    let mean = samples.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
+    let var = samples.iter().map(|&x| (f64::from(x) - mean).powi(2)).sum::<f64>() / n;
+    let scale = 1.0 / (var + 1e-7).sqrt();
+    samples.iter().map(|&x| ((f64::from(x) - mean) * scale) as f32).collect()
+}
+
 impl WavLmFeatures {
-    /// Loads a checkpoint (see [`WavLm::open`]); `layer` picks a hidden state (default: the last).
-    pub fn open(path: &Path, layer: Option<usize>) -> Result<WavLmFeatures, String> {
+    /// Loads a checkpoint (see [`WavLm::open`]); `layer` picks a hidden state (default: the last);
+    /// `normalize` overrides whether waveforms are normalised (default: what the checkpoint's
+    /// configuration says, else yes, as WavLM Large expects).
+    pub fn open(path: &Path, layer: Option<usize>, normalize: Option<bool>) -> Result<WavLmFeatures, String> {
         let model = WavLm::open(path, &ug_models::default_device()).map_err(|e| format!("{}: {e}", path.display()))?;
         if let Some(l) = layer
             && l > model.config().layers
@@ -117,7 +158,8 @@ impl WavLmFeatures {
             h.update(&bytes);
         }
         let fingerprint = hex(&h.finalize()[..16]);
-        Ok(WavLmFeatures { model, layer, fingerprint, path: path.to_path_buf() })
+        let normalize = normalize.or_else(|| checkpoint_normalizes(path)).unwrap_or(true);
+        Ok(WavLmFeatures { model, layer, fingerprint, normalize, path: path.to_path_buf() })
     }
 
     /// The spec a run trained on these features records.
@@ -126,6 +168,7 @@ impl WavLmFeatures {
             dims: self.model.config().hidden,
             layer: self.layer,
             fingerprint: self.fingerprint.clone(),
+            normalize: self.normalize,
         }
     }
 
@@ -138,7 +181,11 @@ impl WavLmFeatures {
         if let Some(f) = read_cached(cache, &key, spec.dims()).filter(|f| f.len() == frames * spec.dims()) {
             return Ok((f, true));
         }
-        let f = self.model.features(samples, self.layer);
+        let f = if self.normalize {
+            self.model.features(&normalize_waveform(samples), self.layer)
+        } else {
+            self.model.features(samples, self.layer)
+        };
         std::fs::create_dir_all(cache).map_err(|e| format!("{}: {e}", cache.display()))?;
         let bytes = tensors_to_bytes(&[("features", vec![frames, spec.dims()], &f)], "{}")?;
         let path = cache.join(format!("{key}.safetensors"));
@@ -274,12 +321,24 @@ mod tests {
     }
 
     #[test]
+    fn normalised_waveforms_have_zero_mean_and_unit_variance() {
+        let x: Vec<f32> = (0..1000).map(|i| 0.3 + 0.05 * (i as f32 * 0.1).sin()).collect();
+        let y = normalize_waveform(&x);
+        let mean = y.iter().map(|&v| f64::from(v)).sum::<f64>() / 1000.0;
+        let var = y.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / 1000.0;
+        assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-4, "{mean} {var}");
+        assert!(normalize_waveform(&[0.0; 4]).iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
     fn specs_round_trip_and_key_on_everything() {
-        let spec = FeatureSpec::Wavlm { dims: 1024, layer: None, fingerprint: "ab".into() };
+        let spec = FeatureSpec::Wavlm { dims: 1024, layer: None, fingerprint: "ab".into(), normalize: true };
         let text = serde_json::to_string(&spec).unwrap();
         assert_eq!(serde_json::from_str::<FeatureSpec>(&text).unwrap(), spec);
         assert_eq!(serde_json::from_str::<FeatureSpec>(r#"{"kind":"fbank96"}"#).unwrap(), FeatureSpec::Fbank96);
-        let other = FeatureSpec::Wavlm { dims: 1024, layer: Some(3), fingerprint: "ab".into() };
+        let other = FeatureSpec::Wavlm { dims: 1024, layer: Some(3), fingerprint: "ab".into(), normalize: true };
+        let raw = FeatureSpec::Wavlm { dims: 1024, layer: None, fingerprint: "ab".into(), normalize: false };
+        assert_ne!(cache_key(&spec, &[0.1, 0.2]), cache_key(&raw, &[0.1, 0.2]));
         let s = [0.1f32, 0.2];
         assert_ne!(cache_key(&spec, &s), cache_key(&other, &s));
         assert_ne!(cache_key(&spec, &s), cache_key(&spec, &[0.1, 0.3]));

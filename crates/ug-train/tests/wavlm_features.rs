@@ -26,7 +26,7 @@ fn wavlm_features_train_and_generate() {
     let index = encode::LatentIndex::read(&latents).unwrap();
     let corpus = PathBuf::from(&index.corpus);
 
-    let wavlm = WavLmFeatures::open(&checkpoint(), None).unwrap();
+    let wavlm = WavLmFeatures::open(&checkpoint(), None, None).unwrap();
     let takes = ug_data::Corpus::open(&corpus).unwrap().index.takes.len();
     let first = featurise_corpus(&corpus, &wavlm, &|_, _| {}).unwrap();
     assert_eq!((first.computed, first.cached), (takes, 0));
@@ -76,8 +76,19 @@ fn wavlm_features_train_and_generate() {
     assert!(e.contains("--features wavlm:PATH"), "{e}");
 
     // A corpus featurised with another layer does not serve this run.
-    let layer1 = WavLmFeatures::open(&checkpoint(), Some(1)).unwrap();
+    let layer1 = WavLmFeatures::open(&checkpoint(), Some(1), None).unwrap();
     assert_ne!(layer1.spec(), wavlm.spec());
     assert!(matches!(layer1.spec(), FeatureSpec::Wavlm { layer: Some(1), .. }));
-    assert!(WavLmFeatures::open(&checkpoint(), Some(9)).is_err());
+    assert!(WavLmFeatures::open(&checkpoint(), Some(9), None).is_err());
+    // Waveform normalisation is on unless the checkpoint or the caller says otherwise, and it is
+    // part of the spec (so of the cache key).
+    let raw = WavLmFeatures::open(&checkpoint(), None, Some(false)).unwrap();
+    assert!(matches!(wavlm.spec(), FeatureSpec::Wavlm { normalize: true, .. }));
+    assert_ne!(raw.spec(), wavlm.spec());
+    let (unnormalised, _) = raw.features(&audio, &cache).unwrap();
+    assert_ne!(unnormalised, features);
+    // Microsoft's cfg says `normalize`; the fixture's is false.
+    let ms = checkpoint().parent().unwrap().join("base_like.microsoft.pt");
+    let ms = WavLmFeatures::open(&ms, None, None).unwrap();
+    assert!(matches!(ms.spec(), FeatureSpec::Wavlm { normalize: false, .. }), "{:?}", ms.spec());
 }

@@ -71,7 +71,8 @@ pub fn wavlm_features(args: &crate::cli::FeatureArgs) -> anyhow::Result<Option<u
         .strip_prefix("wavlm:")
         .filter(|p| !p.is_empty())
         .with_context(|| format!("--features {spec}: expected wavlm:PATH (or fbank96)"))?;
-    let features = ug_train::features::WavLmFeatures::open(Path::new(path), args.layer).map_err(anyhow::Error::msg)?;
+    let features = ug_train::features::WavLmFeatures::open(Path::new(path), args.layer, args.normalize_waveform)
+        .map_err(anyhow::Error::msg)?;
     Ok(Some(features))
 }
 
