@@ -815,6 +815,9 @@ pub struct QualityArgs {
     /// Bootstrap resamples for confidence intervals.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub bootstrap: usize,
+    /// For runs trained on WavLM features: the same checkpoint.
+    #[command(flatten)]
+    pub features: FeatureArgs,
 }
 
 #[derive(Debug, Args)]

@@ -35,6 +35,7 @@ use ug_models::vqvae::{Codebook, VqVae};
 
 use crate::diffusion::data::{standardise, window_features};
 use crate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
+use crate::features::FeatureSpec;
 use crate::reward::RewardTrainConfig;
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
 
@@ -110,10 +111,12 @@ pub struct ReinforceReport {
     pub seconds: f64,
 }
 
-/// The speech of one take with its style.
+/// The speech of one take with its style, and its WavLM features when the run uses them (from
+/// the corpus's cache, see [`crate::features`]).
 struct Take {
     audio: Vec<f32>,
     style: Style,
+    features: Option<std::sync::Arc<Vec<f32>>>,
 }
 
 fn takes(config: &DiffusionTrainConfig, split: Split) -> Result<Vec<Take>, RunError> {
@@ -128,7 +131,22 @@ fn takes(config: &DiffusionTrainConfig, split: Split) -> Result<Vec<Take>, RunEr
             .find(|c| c.name == t.name && c.skeleton == t.skeleton)
             .ok_or_else(|| other(format!("take {} is not in the corpus", t.name)))?;
         let audio = corpus.load_take(entry).map_err(other)?.audio;
-        out.push(Take { audio, style: Style::ALL.get(t.style).copied().unwrap_or(Style::Neutral) });
+        let features = match &config.features {
+            FeatureSpec::Fbank96 => None,
+            spec => {
+                let (_, cache) = crate::features::corpus_paths(Path::new(&index.corpus));
+                let f = crate::features::read_cached(&cache, &crate::features::cache_key(spec, &audio), spec.dims())
+                    .ok_or_else(|| {
+                        other(format!(
+                            "take {}: the corpus has no cached {} features; run `unigesture prepare --features` again",
+                            t.name,
+                            spec.describe()
+                        ))
+                    })?;
+                Some(std::sync::Arc::new(f))
+            }
+        };
+        out.push(Take { audio, style: Style::ALL.get(t.style).copied().unwrap_or(Style::Neutral), features });
     }
     Ok(out)
 }
@@ -236,7 +254,7 @@ fn validation_reward(run: &DiffusionRun, policy: &Denoiser, critic: &Critic, val
     let device = ug_models::default_device();
     let mut total = (0.0, 0usize);
     for (i, take) in val.iter().enumerate() {
-        let options = options(take.style, 7000 + i as u64, steps);
+        let options = options(take, 7000 + i as u64, steps);
         let Ok(traces) = run.rollout(policy, &take.audio, &options, &|_, _| {}) else { continue };
         let x = samples(&traces, c.x_dim, c.window, &device);
         let logp = log_policy(net, book, upper_of(x, run, upper)).into_data().try_to_vec::<f32>().unwrap_or_default();
@@ -250,9 +268,10 @@ fn validation_reward(run: &DiffusionRun, policy: &Denoiser, critic: &Critic, val
     total.0 / total.1.max(1) as f64
 }
 
-fn options(style: Style, seed: u64, steps: usize) -> GenerateOptions {
+fn options(take: &Take, seed: u64, steps: usize) -> GenerateOptions {
     GenerateOptions {
-        style,
+        style: take.style,
+        audio_features: take.features.clone(),
         seed,
         sampler: Sampler::Ddim { steps, eta: 0.0 },
         use_vq: false,
@@ -342,12 +361,8 @@ pub fn train_reinforce(
     for (update, &ti) in order.iter().enumerate() {
         let take = &train[ti];
         // 1. Rollout with the current policy.
-        let traces = run.rollout(
-            &policy.valid(),
-            &take.audio,
-            &options(take.style, rng.random(), config.sampler_steps),
-            &|_, _| {},
-        )?;
+        let traces =
+            run.rollout(&policy.valid(), &take.audio, &options(take, rng.random(), config.sampler_steps), &|_, _| {})?;
         let n = traces.len();
         // 2. Actions sampled from π on the rollout's samples.
         let inner = ug_models::default_device();

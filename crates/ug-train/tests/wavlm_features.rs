@@ -13,7 +13,10 @@ use common::Quiet;
 use ug_data::Style;
 use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
 use ug_train::features::{FeatureSpec, WavLmFeatures, corpus_features, corpus_paths, featurise_corpus};
+use ug_train::reinforce::{ReinforceConfig, train_reinforce};
 use ug_train::retarget::encode;
+use ug_train::reward::{RewardTrainConfig, train_reward};
+use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
 
 fn checkpoint() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../ug-models/tests/golden/wavlm/large_like.hub")
@@ -74,6 +77,23 @@ fn wavlm_features_train_and_generate() {
     assert_ne!(g.latent, h.latent);
     let e = model.generate(&audio, &options(None), &|_, _| {}).err().unwrap().to_string();
     assert!(e.contains("--features wavlm:PATH"), "{e}");
+
+    // REINFORCE fine-tunes a WavLM run: its rollouts take each take's cached features (the
+    // reward model keeps its own FBANK96 state).
+    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    (v.steps, v.checkpoint_every) = (40, 40);
+    train_vqvae(&run.join("vqvae"), &v, false, &Quiet).unwrap();
+    let codes = VqRun::open(&run.join("vqvae")).unwrap().codes();
+    let vq = run.join("vqvae");
+    let mut r = RewardTrainConfig::preset("tiny", latents.to_str().unwrap(), vq.to_str().unwrap(), codes).unwrap();
+    (r.steps, r.checkpoint_every) = (40, 40);
+    train_reward(&dir.path().join("reward"), &r, false, &Quiet).unwrap();
+    let mut rl = ReinforceConfig::paper(run.to_str().unwrap(), dir.path().join("reward").to_str().unwrap());
+    (rl.epochs, rl.sampler_steps, rl.checkpoint_every) = (1, 5, 100);
+    let rl_run = dir.path().join("rl");
+    let rl_report = train_reinforce(&rl_run, &rl, &Quiet).unwrap();
+    assert!(!rl_report.rewards.is_empty() && rl_report.validation.iter().all(|v| v.1.is_finite()), "{rl_report:?}");
+    assert_eq!(DiffusionRun::open(&rl_run).unwrap().config.features, wavlm.spec());
 
     // A corpus featurised with another layer does not serve this run.
     let layer1 = WavLmFeatures::open(&checkpoint(), Some(1), None).unwrap();

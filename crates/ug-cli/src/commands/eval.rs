@@ -400,6 +400,7 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         ),
         None => "per-dataset protocol (each skeleton decoded to itself and compared with its own mocap)".into(),
     };
+    let wavlm = super::wavlm_features(&args.features)?;
     let mut summary = String::from("# Quality tables\n\n");
     summary.push_str(&format!(
         "Corpus `{}`, test split, {protocol_text}; DDIM-{} with seed {}, metric protocol '{}'. The full model row needs the reinforcement-learning stage, which is not built yet; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
@@ -428,12 +429,24 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             let bar = ctx.progress(sec.gt.len(), &format!("{} / {row}", sec.skeleton));
             let mut seqs = Vec::new();
             for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
+                let audio_features = match (&run.config.features, &wavlm) {
+                    (ug_train::features::FeatureSpec::Fbank96, _) => None,
+                    (spec, Some(w)) if *spec == w.spec() => {
+                        let cache = args.out.join("features");
+                        Some(std::sync::Arc::new(w.features(samples, &cache).map_err(anyhow::Error::msg)?.0))
+                    }
+                    (spec, _) => anyhow::bail!(
+                        "row '{row}' was trained on {}: pass that checkpoint with --features wavlm:PATH",
+                        spec.describe()
+                    ),
+                };
                 let options = GenerateOptions {
                     skeleton: k,
                     style: *style,
                     seed: args.seed,
                     sampler: Sampler::Ddim { steps: args.steps, eta: 0.0 },
                     use_vq: *use_vq,
+                    audio_features,
                     ..GenerateOptions::default()
                 };
                 let generated = run.generate(samples, &options, &|_, _| {})?;
