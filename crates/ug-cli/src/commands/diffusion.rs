@@ -139,14 +139,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         Some(p) => Some(seed_gesture(&run, p)?),
         None => None,
     };
-    if let Some(w) = &wavlm {
-        anyhow::ensure!(
-            run.config.features == w.spec(),
-            "--features: the run was trained on {}, not on {}",
-            run.config.features.describe(),
-            w.spec().describe()
-        );
-    }
+    super::check_features(&run, wavlm.as_ref())?;
     let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
     let mut options = GenerateOptions {
         skeleton,

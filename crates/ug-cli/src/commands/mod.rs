@@ -76,6 +76,22 @@ pub fn wavlm_features(args: &crate::cli::FeatureArgs) -> anyhow::Result<Option<u
     Ok(Some(features))
 }
 
+/// Fails unless `wavlm` (if given) is the featuriser `run` was trained with.
+pub fn check_features(
+    run: &ug_train::diffusion::DiffusionRun,
+    wavlm: Option<&ug_train::features::WavLmFeatures>,
+) -> anyhow::Result<()> {
+    if let Some(w) = wavlm {
+        anyhow::ensure!(
+            run.config.features == w.spec(),
+            "--features: the run was trained on {}, not on {}",
+            run.config.features.describe(),
+            w.spec().describe()
+        );
+    }
+    Ok(())
+}
+
 impl Context {
     /// The requested profile, or when `required` the best-matching one for `skeleton`.
     pub fn choose_profile(

@@ -79,14 +79,7 @@ pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
     let (run, _demo) = super::diffusion::open_run(args.run.as_deref())?;
     let wavlm = super::wavlm_features(&args.features)?;
-    if let Some(w) = &wavlm {
-        anyhow::ensure!(
-            run.config.features == w.spec(),
-            "--features: the run was trained on {}, not on {}",
-            run.config.features.describe(),
-            w.spec().describe()
-        );
-    }
+    super::check_features(&run, wavlm.as_ref())?;
     // Features of uploads are cached in a folder that goes away with the server.
     let feature_cache = tempfile::tempdir()?;
     let initial = match &args.bvh {

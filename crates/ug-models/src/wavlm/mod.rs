@@ -73,21 +73,22 @@ struct Norm {
 }
 
 impl Norm {
+    /// (x − mean)/√(var + eps) over dimension 2 of a 3-d tensor.
+    fn standardised(&self, x: Tensor<3>) -> Tensor<3> {
+        let centred = x.clone() - x.mean_dim(2);
+        let var = centred.clone().powi_scalar(2).mean_dim(2);
+        centred / (var + self.eps).sqrt()
+    }
+
     /// Layer norm over the last dimension of `(B, T, C)`.
     fn last(&self, x: Tensor<3>) -> Tensor<3> {
-        let mean = x.clone().mean_dim(2);
-        let centred = x - mean;
-        let var = centred.clone().powi_scalar(2).mean_dim(2);
-        let y = centred / (var + self.eps).sqrt();
+        let y = self.standardised(x);
         y * self.weight.clone().unsqueeze_dims::<3>(&[0, 1]) + self.bias.clone().unsqueeze_dims::<3>(&[0, 1])
     }
 
     /// Per-channel norm over time of `(B, C, T)` (a group norm with one group per channel).
     fn over_time(&self, x: Tensor<3>) -> Tensor<3> {
-        let mean = x.clone().mean_dim(2);
-        let centred = x - mean;
-        let var = centred.clone().powi_scalar(2).mean_dim(2);
-        let y = centred / (var + self.eps).sqrt();
+        let y = self.standardised(x);
         y * self.weight.clone().unsqueeze_dims::<3>(&[0, 2]) + self.bias.clone().unsqueeze_dims::<3>(&[0, 2])
     }
 }
