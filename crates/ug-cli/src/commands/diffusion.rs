@@ -39,13 +39,7 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
         None => DiffusionTrainConfig::preset("tiny", 0, 0).context("preset")?,
     };
     let t = &args.training;
-    t.apply(
-        &mut config.steps,
-        &mut config.batch_size,
-        &mut config.learning_rate,
-        &mut config.checkpoint_every,
-        &mut config.seed,
-    );
+    t.apply(&mut config);
     super::set(&mut config.standardise_target, args.standardise_target);
     super::set(&mut config.pool_audio, args.pool_audio);
     let report = ctx.with_step_bar(|bar| train_diffusion(&args.run, &config, t.resume, bar))?;
@@ -312,13 +306,7 @@ pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result
         }
         None => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
     };
-    t.apply(
-        &mut config.steps,
-        &mut config.batch_size,
-        &mut config.learning_rate,
-        &mut config.checkpoint_every,
-        &mut config.seed,
-    );
+    t.apply(&mut config);
     let report = ctx.with_step_bar(|bar| train_vqvae(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report));
@@ -343,13 +331,7 @@ pub fn train_reward(args: &crate::cli::TrainRewardArgs, ctx: &Context) -> anyhow
         }
         _ => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
     };
-    t.apply(
-        &mut config.steps,
-        &mut config.batch_size,
-        &mut config.learning_rate,
-        &mut config.checkpoint_every,
-        &mut config.seed,
-    );
+    t.apply(&mut config);
     let report = ctx.with_step_bar(|bar| train(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report.training));

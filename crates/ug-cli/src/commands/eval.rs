@@ -108,13 +108,7 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
     if !t.resume {
         config.steps = default_steps;
     }
-    t.apply(
-        &mut config.steps,
-        &mut config.batch_size,
-        &mut config.learning_rate,
-        &mut config.checkpoint_every,
-        &mut config.seed,
-    );
+    t.apply(&mut config);
     if !ctx.quiet {
         println!(
             "FGD network: {} joints, {} training windows of {} frames ({} validation), {} steps of {}",

@@ -212,9 +212,35 @@ fn set<T: Copy>(value: &mut T, option: Option<T>) {
     }
 }
 
+/// The training values every stage's configuration shares (same names in each), which
+/// `--steps`, `--batch`, `--lr`, `--checkpoint-every` and `--seed` override.
+pub trait TrainingKnobs {
+    /// Steps, batch size, learning rate, checkpoint interval and seed.
+    fn knobs(&mut self) -> (&mut usize, &mut usize, &mut f64, &mut usize, &mut u64);
+}
+
+macro_rules! training_knobs {
+    ($($config:ty),*) => {$(
+        impl TrainingKnobs for $config {
+            fn knobs(&mut self) -> (&mut usize, &mut usize, &mut f64, &mut usize, &mut u64) {
+                (&mut self.steps, &mut self.batch_size, &mut self.learning_rate, &mut self.checkpoint_every, &mut self.seed)
+            }
+        }
+    )*};
+}
+
+training_knobs!(
+    ug_train::retarget::RetargetTrainConfig,
+    ug_train::diffusion::DiffusionTrainConfig,
+    ug_train::vqvae::VqTrainConfig,
+    ug_train::reward::RewardTrainConfig,
+    ug_eval::fgd::FgdConfig
+);
+
 impl crate::cli::TrainingArgs {
     /// Overrides a stage configuration's shared values with the options given.
-    fn apply(&self, steps: &mut usize, batch: &mut usize, lr: &mut f64, checkpoint_every: &mut usize, seed: &mut u64) {
+    fn apply(&self, config: &mut impl TrainingKnobs) {
+        let (steps, batch, lr, checkpoint_every, seed) = config.knobs();
         set(steps, self.steps);
         set(batch, self.batch);
         set(lr, self.lr);

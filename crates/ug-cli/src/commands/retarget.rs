@@ -39,13 +39,7 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
     let mut config = RetargetTrainConfig::preset(&args.preset, &corpus)
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
     let t = &args.training;
-    t.apply(
-        &mut config.steps,
-        &mut config.batch_size,
-        &mut config.learning_rate,
-        &mut config.checkpoint_every,
-        &mut config.seed,
-    );
+    t.apply(&mut config);
     let progress = Bar(ctx.training_bar());
     let report = train_retarget(&args.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
