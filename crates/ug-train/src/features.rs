@@ -213,6 +213,34 @@ pub fn read_cached(cache: &Path, key: &str, dims: usize) -> Option<Vec<f32>> {
     (shape.len() == 2 && shape[1] == dims).then_some(values)
 }
 
+/// The cached features of one take of a corpus (its 16 kHz `audio`), as `prepare --features`
+/// wrote them; a missing entry is an error saying how to make it.
+pub fn corpus_take_features(corpus: &Path, spec: &FeatureSpec, take: &str, audio: &[f32]) -> Result<Vec<f32>, String> {
+    let (_, cache) = corpus_paths(corpus);
+    read_cached(&cache, &cache_key(spec, audio), spec.dims()).ok_or_else(|| {
+        format!(
+            "take {take}: the corpus has no cached {} features; run `unigesture prepare --features` again",
+            spec.describe()
+        )
+    })
+}
+
+/// A window's speech features: cut from a file's precomputed 50 Hz `features` (`dims` wide)
+/// when given, else FBANK96 of the window's own samples.
+pub fn window_speech(
+    fb: &ug_audio::Fbank96,
+    audio: &[f32],
+    features: Option<(&[f32], usize)>,
+    start_sample: i64,
+    frames: usize,
+    pool: bool,
+) -> Vec<f32> {
+    match features {
+        Some((f, dims)) => window_from_frames(f, dims, start_sample, frames, pool),
+        None => crate::diffusion::data::window_features(fb, audio, start_sample, frames, pool),
+    }
+}
+
 /// A window's features from a file's 50 Hz features (see the module documentation):
 /// `frames × dims` for the window of `frames` latent frames starting at `start_sample`.
 pub fn window_from_frames(features: &[f32], dims: usize, start_sample: i64, frames: usize, pool: bool) -> Vec<f32> {

@@ -134,15 +134,8 @@ fn takes(config: &DiffusionTrainConfig, split: Split) -> Result<Vec<Take>, RunEr
         let features = match &config.features {
             FeatureSpec::Fbank96 => None,
             spec => {
-                let (_, cache) = crate::features::corpus_paths(Path::new(&index.corpus));
-                let f = crate::features::read_cached(&cache, &crate::features::cache_key(spec, &audio), spec.dims())
-                    .ok_or_else(|| {
-                        other(format!(
-                            "take {}: the corpus has no cached {} features; run `unigesture prepare --features` again",
-                            t.name,
-                            spec.describe()
-                        ))
-                    })?;
+                let f = crate::features::corpus_take_features(Path::new(&index.corpus), spec, &t.name, &audio)
+                    .map_err(other)?;
                 Some(std::sync::Arc::new(f))
             }
         };

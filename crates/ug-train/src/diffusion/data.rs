@@ -141,12 +141,12 @@ pub fn load(
         ));
     }
     // WavLM features come from the corpus's cache, made by `unigesture prepare --features`.
-    let cache = match features {
-        FeatureSpec::Fbank96 => None,
+    let wavlm = match features {
+        FeatureSpec::Fbank96 => false,
         FeatureSpec::Wavlm { .. } => {
             let have = crate::features::corpus_features(Path::new(&index.corpus))?;
             match have {
-                Some(h) if &h.spec == features => Some(crate::features::corpus_paths(Path::new(&index.corpus)).1),
+                Some(h) if &h.spec == features => true,
                 Some(h) => {
                     return Err(format!(
                         "the corpus has {} features, not the {} this run needs",
@@ -184,18 +184,11 @@ pub fn load(
                 .find(|c| c.name == t.name && c.skeleton == t.skeleton)
                 .ok_or_else(|| format!("take {} is not in the corpus", t.name))?;
             let audio = corpus.load_take(entry).map_err(|e| e.to_string())?.audio;
-            let take_features = match &cache {
-                None => None,
-                Some(dir) => Some(
-                    crate::features::read_cached(dir, &crate::features::cache_key(features, &audio), dims).ok_or_else(
-                        || {
-                            format!(
-                                "take {}: no cached WavLM features; run `unigesture prepare --features` again",
-                                t.name
-                            )
-                        },
-                    )?,
-                ),
+            let take_features = match wavlm {
+                false => None,
+                true => {
+                    Some(crate::features::corpus_take_features(Path::new(&index.corpus), features, &t.name, &audio)?)
+                }
             };
             let frames = t.frames;
             let mut out = Windows::default();
@@ -208,10 +201,8 @@ pub fn load(
                     }
                 }
                 let start = (s as f64 * SAMPLES_PER_FRAME).floor() as i64;
-                let a = match &take_features {
-                    Some(f) => crate::features::window_from_frames(f, dims, start, window, pool_audio),
-                    None => window_features(&fb, &audio, start, window, pool_audio),
-                };
+                let precomputed = take_features.as_deref().map(|f| (f, dims));
+                let a = crate::features::window_speech(&fb, &audio, precomputed, start, window, pool_audio);
                 out.push(w, a, t.style);
                 s += stride;
             }

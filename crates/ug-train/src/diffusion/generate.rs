@@ -13,8 +13,8 @@ use ug_data::Style;
 use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample_traced, splice};
 
 use super::DiffusionTrainConfig;
-use super::data::{SAMPLES_PER_FRAME, standardise, window_features};
-use crate::features::{FeatureSpec, window_from_frames};
+use super::data::{SAMPLES_PER_FRAME, standardise};
+use crate::features::{FeatureSpec, window_speech};
 use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError, RunMeta};
 use crate::vqvae::VqRun;
@@ -259,10 +259,8 @@ impl DiffusionRun {
             // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
             let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
                 - (seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
-            let mut features = match &precomputed {
-                Some((f, dims)) => window_from_frames(f, *dims, start, window, self.config.pool_audio),
-                None => window_features(&fb, audio, start, window, self.config.pool_audio),
-            };
+            let cut = precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
+            let mut features = window_speech(&fb, audio, cut, start, window, self.config.pool_audio);
             standardise(&mut features, &self.audio_mean, &self.audio_std);
             let a = Tensor::<3>::from_data(
                 TensorData::new(features.clone(), [1, window, self.audio_mean.len()]),

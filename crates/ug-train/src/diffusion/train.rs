@@ -104,10 +104,9 @@ fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
     run.write_tensors("x0_mean.safetensors", &x0, "average gesture and target scale")
 }
 
-/// The validation loss (fixed noise and steps, as logged during training) of `model` on the
-/// held-out windows of the run's latents.
-pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Result<f64, RunError> {
-    let data = load(
+/// The training and validation windows a configuration describes.
+fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
+    load(
         Path::new(&config.latents),
         config.model.window,
         config.stride,
@@ -115,7 +114,13 @@ pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Resul
         config.pool_audio,
         &config.features,
     )
-    .map_err(other)?;
+    .map_err(other)
+}
+
+/// The validation loss (fixed noise and steps, as logged during training) of `model` on the
+/// held-out windows of the run's latents.
+pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Result<f64, RunError> {
+    let data = data_of(config)?;
     Ok(validation(model, &data, config, &CosineSchedule::new()))
 }
 
@@ -129,15 +134,7 @@ pub fn train_diffusion(
     let run = RunDir::new(run_path)?;
     let config = run.session_config(config, resume, |c: &mut DiffusionTrainConfig| &mut c.steps)?;
     config.validate().map_err(other)?;
-    let data = load(
-        Path::new(&config.latents),
-        config.model.window,
-        config.stride,
-        config.standardise_target,
-        config.pool_audio,
-        &config.features,
-    )
-    .map_err(other)?;
+    let data = data_of(&config)?;
     if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {
         return Err(other(format!(
             "the latents give x0 width {} and audio width {}, the model expects {} and {}",
