@@ -299,6 +299,11 @@ pub struct SynthArgs {
     /// Shortest and longest take in seconds, as MIN..MAX.
     #[arg(long, default_value = "15..40", value_name = "MIN..MAX")]
     pub take_seconds: String,
+    /// Render the same takes (speech, style, gesture rules, name) on every profile, so that
+    /// each take's BVHs are one motion on several skeletons: the ground truth `eval-retarget`
+    /// measures cross-skeleton retargeting against. For evaluation; train on unpaired takes.
+    #[arg(long)]
+    pub paired: bool,
 }
 
 /// See [`SynthArgs::speech`].
@@ -341,9 +346,10 @@ pub struct TrainFgdArgs {
     /// The corpus skeleton (default: its first).
     #[arg(long, value_name = "PROFILE")]
     pub skeleton: Option<String>,
-    /// Joints of corpus takes: `virtual` is the layout `generate` writes (33 joints for ZEGGS, as
-    /// in the reference's metrics); `skeleton` the profile's joints.
-    #[arg(long, value_enum, default_value_t = EvalLayoutArg::Virtual)]
+    /// Joints of corpus takes: `skeleton` the profile's own joints (the whole body; the default),
+    /// `virtual` the layout `generate` writes (33 joints for ZEGGS, as in the reference's
+    /// metrics). A network of the skeleton's joints also reads `generate`'s virtual-layout files.
+    #[arg(long, value_enum, default_value_t = EvalLayoutArg::Skeleton)]
     pub layout: EvalLayoutArg,
     /// The run directory.
     #[arg(long, value_name = "RUN")]
@@ -358,6 +364,10 @@ pub struct TrainFgdArgs {
     /// reference's linear layers (Q50).
     #[arg(long, default_value_t = 0.2)]
     pub slope: f64,
+    /// Standardise each joint coordinate with the training set's statistics before the network
+    /// (default); `false` reads raw centimetres as the reference does.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub standardise: bool,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -601,6 +611,19 @@ pub struct TrainRetargetArgs {
     /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// Weight of the latent alignment term, which matches the mean and spread of every latent
+    /// channel across skeletons so that one skeleton's latent decodes correctly on another
+    /// (default 1; 0 trains with the paper's four terms alone).
+    #[arg(long, value_name = "W")]
+    pub align_weight: Option<f64>,
+    /// Weight of the cross-skeleton end-effector position term: hands, head and feet of the
+    /// retargeted motion where the source's are, measured along each chain and divided by the
+    /// chain's length (default 1).
+    #[arg(long, value_name = "W")]
+    pub ee_position_weight: Option<f64>,
+    /// Weight of the latent consistency (cycle) term (default: the paper's 1).
+    #[arg(long, value_name = "W")]
+    pub cycle_weight: Option<f64>,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -669,6 +692,10 @@ pub struct EncodeArgs {
     /// Output folder (default: RUN/latents).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Encode only this skeleton's takes (repeat for several; default: every skeleton of the
+    /// run), e.g. for a single-skeleton diffusion model to compare with the unified one.
+    #[arg(long = "skeleton", value_name = "PROFILE")]
+    pub skeletons: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -809,11 +836,23 @@ pub struct QualityArgs {
     /// DDIM steps (a divisor of 1000).
     #[arg(long, default_value_t = 50)]
     pub steps: usize,
+    /// Score the main run once per sampler instead, as a comma-separated list of `ddpm` (all
+    /// 1000 steps) and `ddimK` (K dividing 1000), e.g. `ddpm,ddim100,ddim50,ddim25,ddim10,ddim5`.
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub samplers: Vec<String>,
+    /// Which takes of the corpus are generated and scored: test, val, train or all (`all` for a
+    /// corpus made only for evaluation, such as `synth --paired` with another seed).
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Joints the metrics and the FGD networks read: the skeleton's own (default) or the
+    /// virtual-joint layout of `generate`.
+    #[arg(long, value_enum, default_value_t = EvalLayoutArg::Skeleton)]
+    pub layout: EvalLayoutArg,
     /// Seed of generation (the paper's protocol: 123456).
     #[arg(long, default_value_t = 123456)]
     pub seed: u64,
-    /// Bootstrap resamples for confidence intervals.
-    #[arg(long, default_value_t = 0, value_name = "N")]
+    /// Bootstrap resamples for the 95% confidence intervals (0: none).
+    #[arg(long, default_value_t = 200, value_name = "N")]
     pub bootstrap: usize,
     /// For runs trained on WavLM features: the same checkpoint.
     #[command(flatten)]

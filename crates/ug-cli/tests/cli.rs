@@ -365,9 +365,51 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     assert_eq!(index["channels"], 56);
     assert_eq!(index["upper"], serde_json::json!([16, 48]));
     let out = run(&["eval-retarget", "--corpus", s(&corpus), "--run", s(&run_dir), "--split", "all", "--json"]);
-    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = &eval["rows"];
     assert_eq!(rows.as_array().unwrap().len(), 4, "{rows}");
     assert!(rows[0]["network"].as_f64().unwrap().is_finite());
+    // One skeleton's latents only, for single-skeleton diffusion.
+    let only = dir.path().join("zeggs-latents");
+    let out = run(&["encode", "--corpus", s(&corpus), "--run", s(&run_dir), "--skeleton", "zeggs", "--out", s(&only)]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(only.join("latents.json")).unwrap()).unwrap();
+    assert!(index["takes"].as_array().unwrap().iter().all(|t| t["skeleton"] == "zeggs"), "{index}");
+    let bad = run(&["encode", "--corpus", s(&corpus), "--run", s(&run_dir), "--skeleton", "beat", "--out", s(&only)]);
+    assert!(text(&bad).1.contains("no skeleton 'beat'"), "{}", text(&bad).1);
+    // Paired takes (the same speech and rules on both skeletons, the same names) give the
+    // cross-skeleton rows, per body part, beside the classical baseline.
+    let paired = dir.path().join("paired");
+    let synth_args =
+        ["synth", "--profile", "zeggs", "--profile", "trinity", "--minutes", "0.2", "--take-seconds", "4..5"];
+    let out =
+        run(&[&synth_args[..], &["--speech", "procedural", "--seed", "4", "--paired", "--out", s(&paired)]].concat());
+    assert!(out.status.success() && text(&out).0.contains("the same takes on every profile"), "{}", text(&out).1);
+    for take in ["000_Happy_synth", "001_Sad_synth"] {
+        let wav = |p: &str| std::fs::read(paired.join(p).join(format!("{take}.wav"))).unwrap();
+        assert_eq!(wav("zeggs"), wav("trinity"), "{take}: paired takes share their speech");
+        assert!(paired.join("trinity").join(format!("{take}.bvh")).is_file());
+    }
+    let pcorpus = dir.path().join("pcorpus");
+    let (pz, pt) = (format!("zeggs={}", s(&paired.join("zeggs"))), format!("trinity={}", s(&paired.join("trinity"))));
+    assert!(run(&["-q", "prepare", "--skeleton", &pz, "--skeleton", &pt, "--out", s(&pcorpus)]).status.success());
+    let out = run(&["eval-retarget", "--corpus", s(&pcorpus), "--run", s(&run_dir), "--split", "all", "--json"]);
+    let eval: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cross: Vec<&serde_json::Value> =
+        eval["rows"].as_array().unwrap().iter().filter(|r| r["kind"] == "cross").collect();
+    assert_eq!(cross.len(), 2, "{eval}");
+    for r in cross {
+        assert!(r["classical"].as_f64().unwrap() < 10.0, "the rules' own retargeting is close: {r}");
+        for part in ["all", "legs", "feet", "spine", "arms", "head"] {
+            assert!(r["network_parts"][part].as_f64().unwrap().is_finite(), "{part}: {r}");
+        }
+    }
+    let (table, _) = text(&run(&["eval-retarget", "--corpus", s(&pcorpus), "--run", s(&run_dir), "--split", "all"]));
+    assert!(
+        table.contains("cross") && table.contains("% of the target's height") && table.contains("skeleton probe"),
+        "{table}"
+    );
 
     // Train a tiny denoiser on the latents and generate from a WAV.
     let diffusion = dir.path().join("diffusion");

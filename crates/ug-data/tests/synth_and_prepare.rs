@@ -23,6 +23,7 @@ fn synth_into(dir: &Path, seed: u64) -> SynthOptions {
         seed,
         speech: SpeechSource::Procedural,
         take_seconds: (4.0, 8.0),
+        paired: false,
     };
     synth_corpus(&options, &Silent).unwrap();
     options
@@ -240,6 +241,7 @@ fn espeak_speech_when_installed() {
         seed: 2,
         speech: SpeechSource::Espeak,
         take_seconds: (5.0, 6.0),
+        paired: false,
     };
     let manifest = synth_corpus(&options, &Silent).unwrap();
     assert!(manifest.takes.iter().all(|t| t.speech == SpeechSource::Espeak));

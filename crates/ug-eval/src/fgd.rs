@@ -69,7 +69,22 @@ pub struct FgdConfig {
     pub skeleton: String,
     /// The joints of corpus takes.
     pub layout: Layout,
+    /// Standardise each joint coordinate with the training set's mean and standard deviation
+    /// before the network (off in networks made before the option, and in the reference, which
+    /// reads raw centimetres): without it the network spends its 32 features on the large,
+    /// slow coordinates and barely sees legs that stand wrong or a lower body that stopped.
+    #[serde(default)]
+    pub standardise: bool,
+    /// Per-coordinate mean of the training set (`3·joints`, empty until fitted).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub input_mean: Vec<f64>,
+    /// Per-coordinate standard deviation, at least [`MIN_INPUT_STD`] cm.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub input_std: Vec<f64>,
 }
+
+/// Smallest standard deviation a standardised coordinate is divided by, in cm.
+pub const MIN_INPUT_STD: f64 = 0.5;
 
 impl FgdConfig {
     /// The reference's settings for `joints` joints (steps are set from the data: 100 epochs).
@@ -89,12 +104,54 @@ impl FgdConfig {
             seed: 0,
             source: String::new(),
             skeleton: String::new(),
-            layout: Layout::Virtual,
+            layout: Layout::Skeleton,
+            standardise: true,
+            input_mean: Vec::new(),
+            input_std: Vec::new(),
         }
+    }
+
+    /// With [`FgdConfig::standardise`], fits the per-coordinate statistics on `train` (every
+    /// frame of every sequence); otherwise clears them.
+    pub fn fit_input(&mut self, train: &[Positions]) {
+        self.input_mean.clear();
+        self.input_std.clear();
+        let Some(d) = train.first().map(|p| 3 * p.joints()) else { return };
+        if !self.standardise || d == 0 {
+            return;
+        }
+        let (mut sum, mut sq, mut n) = (vec![0.0; d], vec![0.0; d], 0.0);
+        for p in train.iter().filter(|p| 3 * p.joints() == d) {
+            for row in p.data.chunks_exact(d) {
+                for (k, v) in row.iter().enumerate() {
+                    sum[k] += v;
+                    sq[k] += v * v;
+                }
+                n += 1.0;
+            }
+        }
+        let n = f64::max(n, 1.0);
+        self.input_mean = sum.iter().map(|s| s / n).collect();
+        self.input_std =
+            sq.iter().zip(&self.input_mean).map(|(q, m)| (q / n - m * m).max(0.0).sqrt().max(MIN_INPUT_STD)).collect();
+    }
+
+    /// A window's values as the network reads them (standardised when fitted).
+    fn input(&self, values: &[f64]) -> Vec<f32> {
+        let d = self.input_mean.len();
+        if d == 0 {
+            return values.iter().map(|&v| v as f32).collect();
+        }
+        values.iter().enumerate().map(|(i, v)| ((v - self.input_mean[i % d]) / self.input_std[i % d]) as f32).collect()
     }
 
     /// Checks sizes.
     pub fn validate(&self) -> Result<(), String> {
+        if !self.input_mean.is_empty()
+            && (self.input_mean.len() != 3 * self.joints || self.input_std.len() != 3 * self.joints)
+        {
+            return Err("the input statistics do not match the joint count".into());
+        }
         if self.window < 16 {
             return Err(format!("window {} is too short (at least 16 frames)", self.window));
         }
@@ -239,7 +296,7 @@ impl FgdData {
                 .flat_map(|p| {
                     window_starts(p.frames(), config.window, config.train_stride).into_iter().map(move |s| {
                         let w = 3 * p.joints();
-                        p.data[s * w..(s + config.window) * w].iter().map(|&v| v as f32).collect()
+                        config.input(&p.data[s * w..(s + config.window) * w])
                     })
                 })
                 .collect()
@@ -419,14 +476,25 @@ impl FgdRun {
     }
 
     /// The 32-d features of a sequence's windows (stride `eval_stride`; none for a sequence no
-    /// longer than the window, Q57).
+    /// longer than the window, Q57). A sequence with more joints than the network's, all of its
+    /// joints among them by name (a `generate` file in the virtual-joint layout for a network of
+    /// the skeleton's own joints), is read at the network's joints.
     pub fn features(&self, p: &Positions) -> Result<Vec<Vec<f64>>, String> {
+        let names = &self.config.joint_names;
+        let selected;
+        let p = if p.names != *names && !names.is_empty() && names.iter().all(|n| p.find(n).is_some()) {
+            let joints: Vec<usize> = names.iter().filter_map(|n| p.find(n)).collect();
+            selected = crate::load::select_joints(p, &joints);
+            &selected
+        } else {
+            p
+        };
         self.check(p)?;
         let c = &self.config;
         let w = 3 * p.joints();
         let windows: Vec<Vec<f32>> = window_starts(p.frames(), c.window, c.eval_stride)
             .into_iter()
-            .map(|s| p.data[s * w..(s + c.window) * w].iter().map(|&v| v as f32).collect())
+            .map(|s| c.input(&p.data[s * w..(s + c.window) * w]))
             .collect();
         let mut out = Vec::with_capacity(windows.len());
         for chunk in (0..windows.len()).collect::<Vec<_>>().chunks(64) {

@@ -10,6 +10,7 @@
 //! | Hellinger distance of speed histograms | [`hellinger`] | lower |
 //! | Beat Align Score | [`beat`] | higher |
 //! | foot skating | [`skating`] | closer to the ground truth's |
+//! | lower-body posture (feet distance, hip height, knee angle) | [`posture`] | within the ground truth's range |
 //!
 //! [`suite`] computes all of them for a set of (prediction, ground truth) pairs with bootstrap
 //! confidence intervals; [`report`] prints the paper's tables and writes Markdown, CSV and JSON.
@@ -26,6 +27,7 @@ pub mod hellinger;
 pub mod kinetic;
 pub mod load;
 pub mod plot;
+pub mod posture;
 pub mod report;
 pub mod skating;
 pub mod smoothness;

@@ -19,6 +19,7 @@ pub fn corpus(root: &Path, minutes: f64, seed: u64) -> PathBuf {
         seed,
         speech: SpeechSource::Procedural,
         take_seconds: (8.0, 12.0),
+        paired: false,
     };
     synth_corpus(&options, &Silent).unwrap();
     let out = root.join("corpus");
@@ -61,6 +62,6 @@ pub fn latents(root: &Path, minutes: f64, seed: u64, steps: usize) -> PathBuf {
     let run = RetargetRun::open(&run_path).unwrap();
     let out = root.join("latents");
     let corpus = ug_data::Corpus::open(&corpus).unwrap();
-    encode::encode_corpus(&run, &run_path, &corpus, &out, &|_| {}).unwrap();
+    encode::encode_corpus(&run, &run_path, &corpus, &out, &[], &|_| {}).unwrap();
     out
 }

@@ -78,6 +78,7 @@ fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
         seed: 7,
         speech: SpeechSource::Procedural,
         take_seconds: (20.0, 40.0),
+        paired: false,
     };
     let t = Instant::now();
     synth_corpus(&synth, &Silent)?;
@@ -187,6 +188,7 @@ fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<
         seed: 3,
         speech: SpeechSource::Procedural,
         take_seconds: (20.0, 30.0),
+        paired: false,
     };
     synth_corpus(&synth, &Silent)?;
     let corpus = dir.path().join("corpus");

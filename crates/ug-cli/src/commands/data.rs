@@ -121,6 +121,7 @@ pub fn synth(args: &SynthArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         speech,
         take_seconds: parse_range(&args.take_seconds)?,
+        paired: args.paired,
     };
     let bar = Bar(ctx.progress(0, "generating"));
     let manifest = ug_data::synth::synth_corpus(&options, &bar);
@@ -136,7 +137,8 @@ pub fn synth(args: &SynthArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             .takes
             .first()
             .map_or("procedural", |t| if t.speech == SpeechSource::Espeak { "espeak-ng" } else { "procedural" });
-        println!("wrote {} ({source} speech, seed {})", args.out.display(), args.seed);
+        let paired = if manifest.paired { ", the same takes on every profile" } else { "" };
+        println!("wrote {} ({source} speech, seed {}{paired})", args.out.display(), args.seed);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use ug_data::representation::virtual_joint_motion;
+use ug_data::representation::{motion_from_edges, virtual_joint_motion};
 use ug_data::{Corpus, Split, Style};
 use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd as train_network};
 use ug_eval::load::{
@@ -87,12 +87,14 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
         };
         config.window = args.window;
         config.slope = args.slope;
+        config.standardise = args.standardise;
     }
     let (train, val) = fgd_sequences(&config, ctx)?;
     let first = train.first().context("no ground-truth sequences to train on")?;
     if !t.resume {
         config.joint_names = first.names.clone();
         config.joints = first.joints();
+        config.fit_input(&train);
     }
     for p in train.iter().chain(&val) {
         anyhow::ensure!(
@@ -278,12 +280,17 @@ fn quality_fgd(
     given: &BTreeMap<String, PathBuf>,
     out: &Path,
     steps: Option<usize>,
+    layout: Layout,
     ctx: &Context,
 ) -> anyhow::Result<FgdRun> {
     if let Some(p) = given.get(skeleton) {
         return Ok(FgdRun::open(p)?);
     }
-    let run = out.join(format!("fgd-{skeleton}"));
+    let name = match layout {
+        Layout::Skeleton => format!("fgd-{skeleton}"),
+        Layout::Virtual => format!("fgd-{skeleton}-virtual"),
+    };
+    let run = out.join(name);
     if run.join(ug_train::weights::WEIGHTS).is_file() {
         return Ok(FgdRun::open(&run)?);
     }
@@ -292,11 +299,15 @@ fn quality_fgd(
         if resume { ug_train::RunDir::open(&run)?.read_toml("config.toml")? } else { FgdConfig::paper(Vec::new()) };
     config.source = corpus_path.display().to_string();
     config.skeleton = skeleton.to_string();
+    config.layout = layout;
     let (train, val) = fgd_sequences(&config, ctx)?;
     let first =
         train.first().with_context(|| format!("skeleton '{skeleton}' has no training takes for the FGD network"))?;
     config.joint_names = first.names.clone();
     config.joints = first.joints();
+    if !resume {
+        config.fit_input(&train);
+    }
     let data = FgdData::from_sequences(&train, &val, &config);
     config.steps = steps.unwrap_or_else(|| (100 * data.train.len()).div_ceil(config.batch_size).max(1));
     if !ctx.quiet {
@@ -319,19 +330,22 @@ struct Section {
     notes: Vec<String>,
 }
 
-/// The test takes scored on `target`: its own takes' mocap and, with `retarget`, the other
-/// skeletons' takes retargeted onto it by that retargeting network (E_A → D_B).
+/// The takes of `split` (all takes when None) scored on `target`, as positions in `layout`: its
+/// own takes' mocap and, with `retarget`, the other skeletons' takes retargeted onto it by that
+/// retargeting network (E_A → D_B).
 fn section(
     corpus: &Corpus,
     target: &str,
     retarget: Option<&ug_train::retarget::RetargetRun>,
+    split: Option<Split>,
+    layout: Layout,
 ) -> anyhow::Result<Section> {
     let own = ug_eval::load::corpus_skeleton(corpus, target).map_err(anyhow::Error::msg)?;
     let mut out = Section { skeleton: target.to_string(), gt: Vec::new(), speech: Vec::new(), notes: Vec::new() };
-    for take in corpus.index.takes.iter().filter(|t| t.split == Split::Test) {
+    for take in corpus.index.takes.iter().filter(|t| split.is_none_or(|s| t.split == s)) {
         let data = corpus.load_take(take)?;
         let positions = if take.skeleton == target {
-            edge_positions(&data.motion, &own, Layout::Virtual)
+            edge_positions(&data.motion, &own, layout)
         } else {
             let Some(net) = retarget else { continue };
             let (Some(src), Some(dst)) = (net.skeleton_index(&take.skeleton), net.skeleton_index(target)) else {
@@ -342,7 +356,7 @@ fn section(
                 continue;
             };
             let sk = net.skeletons[dst].spec.skeleton().map_err(anyhow::Error::msg)?;
-            edge_positions(&net.retarget(src, dst, &data.motion), &sk, Layout::Virtual)
+            edge_positions(&net.retarget(src, dst, &data.motion), &sk, layout)
         }
         .map_err(|e| anyhow::anyhow!("take '{}': {e}", take.name))?;
         let onsets = ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&data.audio, 16_000.0));
@@ -352,8 +366,140 @@ fn section(
     Ok(out)
 }
 
+/// A sampler named as in `--samplers`: `ddpm` (all 1000 steps) or `ddimK` (K a divisor of 1000).
+fn parse_sampler(s: &str) -> anyhow::Result<Sampler> {
+    let t = s.trim().to_ascii_lowercase();
+    if t == "ddpm" || t == "ddpm1000" {
+        return Ok(Sampler::Ddpm);
+    }
+    let k: usize = t
+        .strip_prefix("ddim")
+        .map(|r| r.trim_start_matches(['-', ':']))
+        .and_then(|r| r.parse().ok())
+        .with_context(|| format!("--samplers: '{s}' is not ddpm or ddimK (for example ddim50)"))?;
+    anyhow::ensure!(k > 0 && 1000 % k == 0, "--samplers: DDIM steps {k} must divide 1000");
+    Ok(Sampler::Ddim { steps: k, eta: 0.0 })
+}
+
+fn sampler_name(s: &Sampler) -> String {
+    match s {
+        Sampler::Ddpm => "DDPM-1000".into(),
+        Sampler::Ddim { steps, .. } => format!("DDIM-{steps}"),
+    }
+}
+
+/// One row of `bench quality`: a run, with or without its VQ-VAE, sampled one way.
+struct QualityRow<'a> {
+    name: String,
+    run: &'a ug_train::diffusion::DiffusionRun,
+    use_vq: bool,
+    sampler: Sampler,
+}
+
+/// The rows: the main run's (with and without its VQ-VAE, or once per `--samplers` entry), then
+/// one per `--row`.
+fn quality_rows<'a>(
+    runs: &'a [(String, ug_train::diffusion::DiffusionRun)],
+    samplers: &[Sampler],
+    default: Sampler,
+) -> Vec<QualityRow<'a>> {
+    let mut rows = Vec::new();
+    for (i, (name, run)) in runs.iter().enumerate() {
+        let row = |name: String, use_vq: bool, sampler: Sampler| QualityRow { name, run, use_vq, sampler };
+        if i == 0 && !samplers.is_empty() {
+            let what = if run.vq.is_some() { "without RL" } else { "without RL and VQ-VAE" };
+            for s in samplers {
+                rows.push(row(format!("{name} ({what}, {})", sampler_name(s)), run.vq.is_some(), *s));
+            }
+            continue;
+        }
+        // A run with a VQ-VAE gives the "without RL" row and, with the VQ-VAE switched off, the
+        // "without RL and VQ-VAE" row; the main run's rows are named by them.
+        let label = |what: &str| if i == 0 { format!("{name} ({what})") } else { name.clone() };
+        if run.vq.is_some() {
+            rows.push(row(label("without RL"), true, default));
+            if i == 0 {
+                rows.push(row(label("without RL and VQ-VAE"), false, default));
+            }
+        } else {
+            rows.push(row(label("without RL and VQ-VAE"), false, default));
+        }
+    }
+    rows
+}
+
+fn split_arg(s: &str) -> anyhow::Result<Option<Split>> {
+    Ok(match s {
+        "all" => None,
+        "train" => Some(Split::Train),
+        "val" => Some(Split::Val),
+        "test" => Some(Split::Test),
+        other => anyhow::bail!("--split {other}: use test, val, train or all"),
+    })
+}
+
+fn layout_of(l: EvalLayoutArg) -> Layout {
+    match l {
+        EvalLayoutArg::Virtual => Layout::Virtual,
+        EvalLayoutArg::Skeleton => Layout::Skeleton,
+    }
+}
+
+/// Generates every take of a section with one row and returns the positions in `layout`,
+/// writing the BVH files into `folder`.
+fn generate_row(
+    row: &QualityRow,
+    sec: &Section,
+    args: &QualityArgs,
+    wavlm: Option<&ug_train::features::WavLmFeatures>,
+    folder: &Path,
+    ctx: &Context,
+) -> anyhow::Result<Option<Vec<Positions>>> {
+    let Some(k) = row.run.retarget.skeleton_index(&sec.skeleton) else { return Ok(None) };
+    let target = row.run.retarget.skeletons[k].spec.skeleton().map_err(anyhow::Error::msg)?;
+    std::fs::create_dir_all(folder).with_context(|| folder.display().to_string())?;
+    let bar = ctx.progress(sec.gt.len(), &format!("{} / {}", sec.skeleton, row.name));
+    let mut seqs = Vec::new();
+    for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
+        let audio_features = match (&row.run.config.features, wavlm) {
+            (ug_train::features::FeatureSpec::Fbank96, _) => None,
+            (spec, Some(w)) if *spec == w.spec() => {
+                let cache = args.out.join("features");
+                Some(std::sync::Arc::new(w.features(samples, &cache).map_err(anyhow::Error::msg)?.0))
+            }
+            (spec, _) => anyhow::bail!(
+                "row '{}' was trained on {}: pass that checkpoint with --features wavlm:PATH",
+                row.name,
+                spec.describe()
+            ),
+        };
+        let options = GenerateOptions {
+            skeleton: k,
+            style: *style,
+            seed: args.seed,
+            sampler: row.sampler,
+            use_vq: row.use_vq,
+            audio_features,
+            ..GenerateOptions::default()
+        };
+        let generated = row.run.generate(samples, &options, &|_, _| {})?;
+        let motion = match layout_of(args.layout) {
+            Layout::Virtual => virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?,
+            Layout::Skeleton => motion_from_edges(&generated.motion, &target, 1.0 / 30.0)?,
+        };
+        write_bvh(folder.join(format!("{}.bvh", g.name)), &motion, &WriteOptions::default())?;
+        seqs.push(positions_of_motion(&motion));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(Some(seqs))
+}
+
 pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.steps > 0 && 1000 % args.steps == 0, "--steps {} must divide 1000", args.steps);
+    let samplers = args.samplers.iter().map(|s| parse_sampler(s)).collect::<anyhow::Result<Vec<_>>>()?;
+    let split = split_arg(&args.split)?;
+    let layout = layout_of(args.layout);
     let corpus = Corpus::open(&args.corpus)?;
     let mut runs = Vec::new();
     let (main, _demo) = super::diffusion::open_run(args.run.as_deref())?;
@@ -363,101 +509,57 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         let (name, path) = named(r, |s| s.to_string());
         runs.push((name, ug_train::diffusion::DiffusionRun::open(Path::new(&path))?));
     }
-    // A run with a VQ-VAE gives the "without RL" row and, with the VQ-VAE switched off, the
-    // "without RL and VQ-VAE" row; the main run's rows are named by them.
-    let mut rows: Vec<(String, &ug_train::diffusion::DiffusionRun, bool)> = Vec::new();
-    for (i, (name, run)) in runs.iter().enumerate() {
-        let label = |what: &str| if i == 0 { format!("{name} ({what})") } else { name.clone() };
-        if run.vq.is_some() {
-            rows.push((label("without RL"), run, true));
-            if i == 0 {
-                rows.push((label("without RL and VQ-VAE"), run, false));
-            }
-        } else {
-            rows.push((label("without RL and VQ-VAE"), run, false));
-        }
-    }
+    let rows = quality_rows(&runs, &samplers, Sampler::Ddim { steps: args.steps, eta: 0.0 });
     let given: BTreeMap<String, PathBuf> =
         args.fgd.iter().map(|s| named(s, |_| String::new())).map(|(k, v)| (k, PathBuf::from(v))).collect();
     let sections = match &args.target {
-        Some(t) => vec![section(&corpus, t, Some(&runs[0].1.retarget))?],
+        Some(t) => vec![section(&corpus, t, Some(&runs[0].1.retarget), split, layout)?],
         None => corpus
             .index
             .skeletons
             .iter()
-            .map(|s| section(&corpus, &s.name, None))
+            .map(|s| section(&corpus, &s.name, None, split, layout))
             .collect::<anyhow::Result<Vec<_>>>()?,
     };
     let protocol_text = match &args.target {
         Some(t) => format!(
-            "every test take scored on '{t}': its own takes against their mocap, the other skeletons' takes against their mocap retargeted to '{t}' by the main run's retargeting network (the reference's protocol with --target zeggs)"
+            "every take scored on '{t}': its own takes against their mocap, the other skeletons' takes against their mocap retargeted to '{t}' by the main run's retargeting network (the reference's protocol with --target zeggs)"
         ),
         None => "per-dataset protocol (each skeleton decoded to itself and compared with its own mocap)".into(),
     };
     let wavlm = super::wavlm_features(&args.features)?;
     let mut summary = String::from("# Quality tables\n\n");
+    let sampling = if samplers.is_empty() { format!("DDIM-{}", args.steps) } else { "the sampler of each row".into() };
     summary.push_str(&format!(
-        "Corpus `{}`, test split, {protocol_text}; DDIM-{} with seed {}, metric protocol '{}'. The full model row needs the reinforcement-learning stage, which is not built yet; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
+        "Corpus `{}`, split {}, {protocol_text}; {sampling} with seed {}, metric protocol '{}', joints in the {:?} layout, {} bootstrap resamples. The full model row needs the reinforcement-learning stage; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
         args.corpus.display(),
-        args.steps,
+        args.split,
         args.seed,
-        protocol(args.protocol).name()
+        protocol(args.protocol).name(),
+        layout,
+        args.bootstrap
     ));
     for sec in sections {
         if sec.gt.is_empty() {
-            summary.push_str(&format!("## {}\n\nNo test takes.\n\n", sec.skeleton));
+            summary.push_str(&format!("## {}\n\nNo takes in split {}.\n\n", sec.skeleton, args.split));
             continue;
         }
-        let fgd = quality_fgd(&args.corpus, &sec.skeleton, &given, &args.out, args.fgd_steps, ctx)?;
+        let fgd = quality_fgd(&args.corpus, &sec.skeleton, &given, &args.out, args.fgd_steps, layout, ctx)?;
         let dir = args.out.join(&sec.skeleton);
         let mut methods = Vec::new();
         let mut notes = sec.notes.clone();
-        for (row, run, use_vq) in &rows {
-            let Some(k) = run.retarget.skeleton_index(&sec.skeleton) else {
-                notes.push(format!("'{row}' was not trained on '{}'", sec.skeleton));
-                continue;
-            };
-            let target = run.retarget.skeletons[k].spec.skeleton().map_err(anyhow::Error::msg)?;
-            let folder = dir.join(slug(row));
-            std::fs::create_dir_all(&folder).with_context(|| folder.display().to_string())?;
-            let bar = ctx.progress(sec.gt.len(), &format!("{} / {row}", sec.skeleton));
-            let mut seqs = Vec::new();
-            for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
-                let audio_features = match (&run.config.features, &wavlm) {
-                    (ug_train::features::FeatureSpec::Fbank96, _) => None,
-                    (spec, Some(w)) if *spec == w.spec() => {
-                        let cache = args.out.join("features");
-                        Some(std::sync::Arc::new(w.features(samples, &cache).map_err(anyhow::Error::msg)?.0))
-                    }
-                    (spec, _) => anyhow::bail!(
-                        "row '{row}' was trained on {}: pass that checkpoint with --features wavlm:PATH",
-                        spec.describe()
-                    ),
-                };
-                let options = GenerateOptions {
-                    skeleton: k,
-                    style: *style,
-                    seed: args.seed,
-                    sampler: Sampler::Ddim { steps: args.steps, eta: 0.0 },
-                    use_vq: *use_vq,
-                    audio_features,
-                    ..GenerateOptions::default()
-                };
-                let generated = run.generate(samples, &options, &|_, _| {})?;
-                let motion = virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?;
-                write_bvh(folder.join(format!("{}.bvh", g.name)), &motion, &WriteOptions::default())?;
-                seqs.push(positions_of_motion(&motion));
-                bar.inc(1);
+        for row in &rows {
+            match generate_row(row, &sec, args, wavlm.as_ref(), &dir.join(slug(&row.name)), ctx)? {
+                Some(sequences) => methods.push(Method { name: row.name.clone(), sequences }),
+                None => notes.push(format!("'{}' was not trained on '{}'", row.name, sec.skeleton)),
             }
-            bar.finish_and_clear();
-            methods.push(Method { name: row.clone(), sequences: seqs });
         }
         let options =
             SuiteOptions { protocol: protocol(args.protocol), fgd: Some(&fgd), bootstrap: args.bootstrap, seed: 0 };
         let mut result = evaluate(&sec.gt, &methods, &options).map_err(anyhow::Error::msg)?;
         result.notes.extend(notes);
         if !ctx.quiet {
-            println!("\n== {} ({} test takes) ==", sec.skeleton, sec.gt.len());
+            println!("\n== {} ({} takes) ==", sec.skeleton, sec.gt.len());
         }
         write_reports(&dir, &result, false, ctx.quiet)?;
         let md = report::markdown(&result);

@@ -10,7 +10,7 @@ use ug_data::{Corpus, Split};
 use ug_motion::ops::{apply_profile, resample, unify};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
 use ug_train::retarget::encode::encode_corpus;
-use ug_train::retarget::eval::evaluate;
+use ug_train::retarget::eval::{PARTS, PartErrors, RetargetEval, evaluate};
 use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
 
 use super::Context;
@@ -25,8 +25,8 @@ impl TrainProgress for Bar {
     fn step(&self, step: usize, l: &Losses) {
         self.0.set_position(step as u64);
         self.0.set_message(format!(
-            "rec {:.4} latent {:.4} ee {:.4} adv {:.3} disc {:.3}",
-            l.rec, l.latent, l.ee, l.adv, l.disc
+            "rec {:.4} latent {:.4} ee {:.4} adv {:.3} disc {:.3} align {:.4} ee_pos {:.4}",
+            l.rec, l.latent, l.ee, l.adv, l.disc, l.align, l.ee_pos
         ));
     }
     fn checkpoint(&self, step: usize, path: &Path) {
@@ -40,6 +40,19 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
     let t = &args.training;
     t.apply(&mut config);
+    if let Some(w) = args.align_weight {
+        config.weights.align = w;
+    }
+    if let Some(w) = args.ee_position_weight {
+        config.weights.ee_pos = w;
+    }
+    if let Some(w) = args.cycle_weight {
+        config.weights.latent = w;
+    }
+    anyhow::ensure!(
+        [config.weights.align, config.weights.ee_pos, config.weights.latent].iter().all(|w| w.is_finite() && *w >= 0.0),
+        "--align-weight, --ee-position-weight and --cycle-weight must be finite and not negative"
+    );
     let progress = Bar(ctx.training_bar());
     let report = train_retarget(&args.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
@@ -124,7 +137,8 @@ pub fn encode(args: &EncodeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let corpus = Corpus::open(&args.corpus)?;
     let out = args.out.clone().unwrap_or_else(|| args.run.join("latents"));
     let bar = ctx.progress(corpus.index.takes.len(), "encoding");
-    let index = encode_corpus(&run, &args.run, &corpus, &out, &|_| bar.inc(1)).map_err(anyhow::Error::msg)?;
+    let index =
+        encode_corpus(&run, &args.run, &corpus, &out, &args.skeletons, &|_| bar.inc(1)).map_err(anyhow::Error::msg)?;
     bar.finish_and_clear();
     if !ctx.quiet {
         let frames: usize = index.takes.iter().map(|t| t.frames).sum();
@@ -150,22 +164,63 @@ pub fn eval(args: &EvalRetargetArgs) -> anyhow::Result<ExitCode> {
         "test" => Some(Split::Test),
         other => anyhow::bail!("--split {other}: use test, val, train or all"),
     };
-    let rows = evaluate(&run, &corpus, split).map_err(anyhow::Error::msg)?;
+    let result = evaluate(&run, &corpus, split).map_err(anyhow::Error::msg)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&rows)?);
+        println!("{}", serde_json::to_string_pretty(&result)?);
         return Ok(ExitCode::SUCCESS);
     }
+    print_eval(&result, run.step, &args.split, run.skeletons.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_eval(result: &RetargetEval, step: usize, split: &str, skeletons: usize) {
     println!(
-        "retargeting error: mean over frames and joints of |P - P̂|² / h² (run step {}, split {})",
-        run.step, args.split
+        "retargeting error: RMS joint-position error in % of the target's height (run step {step}, split {split})"
     );
-    println!("{:<15} {:<10} {:<28} {:>5} {:>12} {:>12}", "kind", "source", "target", "takes", "network", "classical");
-    for r in rows {
-        let classical = r.classical.map_or("-".to_string(), |v| format!("{v:.3e}"));
+    let cell = |p: Option<&PartErrors>, part: &str| p.map_or("-".to_string(), |p| format!("{:.2}", p.get(part)));
+    print!("{:<15} {:<10} {:<28} {:>5}", "kind", "source", "target", "takes");
+    for part in std::iter::once("all").chain(PARTS) {
+        print!(" {part:>6}");
+    }
+    println!(" {:>9} {:>8}", "classical", "vs rec");
+    for r in &result.rows {
+        print!("{:<15} {:<10} {:<28} {:>5}", r.kind, r.source, r.target, r.takes);
+        for part in std::iter::once("all").chain(PARTS) {
+            print!(" {:>6}", cell(Some(&r.network_parts), part));
+        }
+        // Cross rows against the target skeleton's own reconstruction of the same takes.
+        let rec =
+            result.rows.iter().find(|x| x.kind == "reconstruction" && x.source == r.target && x.target == r.target);
+        let ratio = match (r.kind.as_str(), rec) {
+            ("cross", Some(rec)) => format!("{:.2}×", r.network / rec.network.max(1e-12)),
+            _ => "-".into(),
+        };
+        println!(" {:>9} {ratio:>8}", cell(r.classical_parts.as_ref(), "all"));
+    }
+    if result.rows.iter().all(|r| r.kind != "cross") {
         println!(
-            "{:<15} {:<10} {:<28} {:>5} {:>12.3e} {:>12}",
-            r.kind, r.source, r.target, r.takes, r.network, classical
+            "(no takes share a name across skeletons: make paired takes with `unigesture synth --paired` to measure cross-skeleton retargeting)"
         );
     }
-    Ok(ExitCode::SUCCESS)
+    for r in &result.rows {
+        if let Some(c) = &r.classical_parts
+            && r.kind == "cross"
+        {
+            let parts: Vec<String> = PARTS.iter().map(|p| format!("{p} {:.2}", c.get(p))).collect();
+            println!("classical {} → {}: {}", r.source, r.target, parts.join(", "));
+        }
+    }
+    if result.probe.is_empty() {
+        println!("skeleton probe: needs training and held-out takes of two or more skeletons");
+    }
+    for p in &result.probe {
+        println!(
+            "skeleton probe ({} channels): {:.1}% of {} held-out latent frames per skeleton told apart (fitted on {}; chance {:.0}%)",
+            p.channels,
+            p.accuracy * 100.0,
+            p.test_frames,
+            p.train_frames,
+            100.0 / skeletons.max(1) as f64
+        );
+    }
 }

@@ -18,18 +18,26 @@
 //!    0.5·S·sin(2π 0.7 f t + φ′); the first spine joint breathes, Rx(1°·sin(2π 0.25 t)); the head
 //!    nods by 6·A times the mean of both arms' activation; sad and old bend the spine (and the
 //!    head) forward.
-//! 5. **Root**: it stays over the origin at its rest height, bobbing 0.5 cm at the breathing
-//!    rate and swaying 0.5·S cm sideways; legs keep their rest pose.
+//! 5. **Knees**: both legs flex together by α(t) = K·(1 − cos(2π (f/2) t + φ″))/2 + 4·A
+//!    times the mean of both arms' activation, in degrees (each stroke is a small bounce): the
+//!    thigh turns forward by α, the knee bends by 2α and the ankle turns back by α, so the foot
+//!    stays flat and the ankle stays where it stood while the hips sink by
+//!    (L_thigh + L_shank)(1 − cos α) and move back by (L_thigh − L_shank)·sin α.
+//! 6. **Pelvis**: the root turns about the vertical towards the stroking arm by
+//!    6·A·(a_left − a_right) degrees, and each thigh turns back by the same angle, so the legs
+//!    keep their direction.
+//! 7. **Root**: over the origin at its rest height less the knees' sinking, bobbing 0.5 cm at
+//!    the breathing rate and swaying 0.5·S cm sideways.
 //!
-//! | style | A (amplitude) | D (s) | S (sway, °) | f (Hz) | bend (°) |
-//! |---|---|---|---|---|---|
-//! | Happy | 1.2 | 0.25 | 3.0 | 0.35 | 0 |
-//! | Sad | 0.45 | 0.55 | 1.0 | 0.15 | 8 |
-//! | Neutral | 1.0 | 0.32 | 1.5 | 0.25 | 0 |
-//! | Old | 0.4 | 0.6 | 1.5 | 0.12 | 10 |
-//! | Angry | 1.5 | 0.18 | 2.0 | 0.3 | 0 |
-//! | Relaxed | 0.8 | 0.45 | 2.5 | 0.2 | 0 |
-//! | Still | 0.1 | 0.4 | 0.3 | 0.2 | 0 |
+//! | style | A (amplitude) | D (s) | S (sway, °) | f (Hz) | bend (°) | K (knees, °) |
+//! |---|---|---|---|---|---|---|
+//! | Happy | 1.2 | 0.25 | 3.0 | 0.35 | 0 | 6 |
+//! | Sad | 0.45 | 0.55 | 1.0 | 0.15 | 8 | 3 |
+//! | Neutral | 1.0 | 0.32 | 1.5 | 0.25 | 0 | 4 |
+//! | Old | 0.4 | 0.6 | 1.5 | 0.12 | 10 | 8 |
+//! | Angry | 1.5 | 0.18 | 2.0 | 0.3 | 0 | 5 |
+//! | Relaxed | 0.8 | 0.45 | 2.5 | 0.2 | 0 | 5 |
+//! | Still | 0.1 | 0.4 | 0.3 | 0.2 | 0 | 1 |
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -53,20 +61,29 @@ pub struct StyleParams {
     pub idle_hz: f64,
     /// Forward bend of spine and head in degrees.
     pub bend: f64,
+    /// Largest slow knee flexion K in degrees.
+    pub knees: f64,
 }
 
 impl StyleParams {
     /// The constants of a style (the table in the module documentation).
     pub fn of(style: Style) -> StyleParams {
-        let p = |amplitude, stroke_s, sway, idle_hz, bend| StyleParams { amplitude, stroke_s, sway, idle_hz, bend };
+        let p = |amplitude, stroke_s, sway, idle_hz, bend, knees| StyleParams {
+            amplitude,
+            stroke_s,
+            sway,
+            idle_hz,
+            bend,
+            knees,
+        };
         match style {
-            Style::Happy => p(1.2, 0.25, 3.0, 0.35, 0.0),
-            Style::Sad => p(0.45, 0.55, 1.0, 0.15, 8.0),
-            Style::Neutral => p(1.0, 0.32, 1.5, 0.25, 0.0),
-            Style::Old => p(0.4, 0.6, 1.5, 0.12, 10.0),
-            Style::Angry => p(1.5, 0.18, 2.0, 0.3, 0.0),
-            Style::Relaxed => p(0.8, 0.45, 2.5, 0.2, 0.0),
-            Style::Still => p(0.1, 0.4, 0.3, 0.2, 0.0),
+            Style::Happy => p(1.2, 0.25, 3.0, 0.35, 0.0, 6.0),
+            Style::Sad => p(0.45, 0.55, 1.0, 0.15, 8.0, 3.0),
+            Style::Neutral => p(1.0, 0.32, 1.5, 0.25, 0.0, 4.0),
+            Style::Old => p(0.4, 0.6, 1.5, 0.12, 10.0, 8.0),
+            Style::Angry => p(1.5, 0.18, 2.0, 0.3, 0.0, 5.0),
+            Style::Relaxed => p(0.8, 0.45, 2.5, 0.2, 0.0, 5.0),
+            Style::Still => p(0.1, 0.4, 0.3, 0.2, 0.0, 1.0),
         }
     }
 }
@@ -76,10 +93,13 @@ struct Rig {
     spine: Vec<usize>,
     head: usize,
     arms: [[usize; 3]; 2],
+    /// Hip joint, knee and ankle of each leg.
+    legs: [[usize; 3]; 2],
 }
 
 fn rig(skeleton: &Skeleton, profile: &Profile) -> Result<Rig, ProfileError> {
     let [_, _, head, left_hand, right_hand] = profile.end_effector_indices(skeleton)?;
+    let [_, _, left_ankle, right_ankle] = profile.contact_indices(skeleton)?;
     let mut spine = Vec::new();
     let mut j = skeleton.parent(head);
     while let Some(p) = j {
@@ -95,7 +115,11 @@ fn rig(skeleton: &Skeleton, profile: &Profile) -> Result<Rig, ProfileError> {
         let upper = skeleton.parent(fore).unwrap_or(fore);
         [upper, fore, hand]
     };
-    Ok(Rig { spine, head, arms: [arm(left_hand), arm(right_hand)] })
+    let leg = |ankle: usize| {
+        let knee = skeleton.parent(ankle).unwrap_or(ankle);
+        [skeleton.parent(knee).unwrap_or(knee), knee, ankle]
+    };
+    Ok(Rig { spine, head, arms: [arm(left_hand), arm(right_hand)], legs: [leg(left_ankle), leg(right_ankle)] })
 }
 
 /// RMS energy per motion frame, normalised by its 95th percentile and clipped to [0, 1.5].
@@ -167,10 +191,13 @@ pub fn gesture_for_audio(
     let phases: Vec<(f64, f64)> =
         rig.spine.iter().map(|_| (rng.random::<f64>() * 6.3, rng.random::<f64>() * 6.3)).collect();
     let sway_phase = rng.random::<f64>() * 6.3;
+    let knee_phase = rng.random::<f64>() * 6.3;
     let energy = energy_envelope(audio, frames);
     let act = arm_activation(audio, &energy, &params, &mut rng);
     let n = skeleton.len();
     let hip = skeleton.joint(0).offset;
+    let [_, knee, ankle] = rig.legs[0];
+    let (thigh, shank) = (skeleton.joint(knee).offset.norm(), skeleton.joint(ankle).offset.norm());
     let mut rotations = Vec::with_capacity(frames * n);
     let mut root = Vec::with_capacity(frames);
     let tau = std::f64::consts::TAU;
@@ -194,10 +221,21 @@ pub fn gesture_for_audio(
             pose[fore] = Axis::Y.rotation(sign * (20.0 + 50.0 * a));
             pose[hand] = Axis::Z.rotation(sign * 10.0 * a);
         }
+        let slow = 0.5 * (1.0 - (tau * 0.5 * params.idle_hz * t + knee_phase).cos());
+        let alpha = params.knees * slow + 4.0 * params.amplitude * 0.5 * (left + right);
+        let yaw = 6.0 * params.amplitude * (left - right);
+        pose[0] = Axis::Y.rotation(yaw);
+        for [up, knee, ankle] in rig.legs {
+            pose[up] = Axis::Y.rotation(-yaw) * Axis::X.rotation(-alpha);
+            pose[knee] = Axis::X.rotation(2.0 * alpha);
+            pose[ankle] = Axis::X.rotation(-alpha);
+        }
         rotations.extend(pose);
         let bob = 0.5 * (tau * 0.25 * t).cos();
         let sway = 0.5 * params.sway * (tau * params.idle_hz * t + sway_phase).sin();
-        root.push(Vec3::new(sway, hip.y + bob, 0.0));
+        let a = alpha.to_radians();
+        let sink = (thigh + shank) * (1.0 - a.cos());
+        root.push(Vec3::new(sway, hip.y + bob - sink, -(thigh - shank) * a.sin()));
     }
     let mut translations = vec![None; n];
     translations[0] = Some(root);

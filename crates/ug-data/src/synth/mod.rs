@@ -12,6 +12,12 @@
 //! OUT/<profile>/<take>.wav       16 kHz mono PCM16
 //! OUT/<profile>/<take>.bvh       30 fps, the profile's rest skeleton and Euler order
 //! ```
+//!
+//! With [`SynthOptions::paired`], every profile gets the same takes: one plan of names, styles,
+//! durations, voices and seeds, so each take's speech and gesture rules are identical on every
+//! skeleton and its BVHs are the same motion retargeted by the rules (the same joint rotations
+//! on each rig). Paired takes give cross-skeleton retargeting a ground truth; the voice
+//! alternates between takes instead of between profiles.
 
 pub mod gesture;
 pub mod speech;
@@ -58,6 +64,8 @@ pub struct SynthOptions {
     pub speech: SpeechSource,
     /// Shortest and longest take, in seconds.
     pub take_seconds: (f64, f64),
+    /// The same takes (speech, style, seed and name) on every profile.
+    pub paired: bool,
 }
 
 /// One generated take.
@@ -90,6 +98,9 @@ pub struct SynthManifest {
     pub minutes: f64,
     /// The takes, by profile then index.
     pub takes: Vec<SynthTake>,
+    /// Whether every profile has the same takes under the same names.
+    #[serde(default)]
+    pub paired: bool,
 }
 
 /// Why generation failed.
@@ -139,6 +150,9 @@ pub fn take_name(profile: &Profile, index: usize, style: Style) -> String {
 
 /// Plans the takes of every profile (names, styles, durations, seeds) without generating them.
 pub fn plan(options: &SynthOptions) -> Vec<SynthTake> {
+    if options.paired {
+        return plan_paired(options);
+    }
     let mut takes = Vec::new();
     for (p, profile) in options.profiles.iter().enumerate() {
         let styles = styles_for(profile);
@@ -168,6 +182,45 @@ pub fn plan(options: &SynthOptions) -> Vec<SynthTake> {
         }
     }
     takes
+}
+
+/// The paired plan: one sequence of takes, named by the first profile whose style rule reads
+/// the style from the name (so that every profile's rule finds the style it can), repeated on
+/// every profile.
+fn plan_paired(options: &SynthOptions) -> Vec<SynthTake> {
+    let Some(first) = options.profiles.first() else { return Vec::new() };
+    let namer = options.profiles.iter().find(|p| matches!(p.style, StyleRule::NameField { .. })).unwrap_or(first);
+    let styles = styles_for(namer);
+    let total = options.minutes * 60.0;
+    let (lo, hi) = options.take_seconds;
+    let mut one = Vec::new();
+    let (mut used, mut i) = (0.0, 0);
+    while used + lo.min(total) <= total + 1e-9 && total > 0.0 {
+        let seed = take_seed(options.seed, "paired", i);
+        let mut seconds: f64 = ChaCha8Rng::seed_from_u64(seed).random_range(lo..=hi.max(lo));
+        if total - used - seconds < lo {
+            seconds = total - used;
+        }
+        let style = styles[i % styles.len()];
+        one.push((take_name(namer, i, style), style, (seconds * 100.0).round() / 100.0, seed, [200.0, 115.0][i % 2]));
+        used += seconds;
+        i += 1;
+    }
+    options
+        .profiles
+        .iter()
+        .flat_map(|p| {
+            one.iter().map(|(name, style, seconds, seed, f0)| SynthTake {
+                profile: p.name.clone(),
+                name: name.clone(),
+                style: *style,
+                seconds: *seconds,
+                speech: options.speech,
+                seed: *seed,
+                f0: *f0,
+            })
+        })
+        .collect()
 }
 
 /// Generates the corpus into `options.out`.
@@ -201,7 +254,7 @@ pub fn synth_corpus(options: &SynthOptions, progress: &dyn Progress) -> Result<S
         progress.done(&take.name);
         r
     })?;
-    let manifest = SynthManifest { seed: options.seed, minutes: options.minutes, takes };
+    let manifest = SynthManifest { seed: options.seed, minutes: options.minutes, takes, paired: options.paired };
     let json = serde_json::to_string_pretty(&manifest).map_err(|e| SynthError::Other(e.to_string()))?;
     let path = options.out.join("synth.json");
     write_atomic(&path, |w| w.write_all(json.as_bytes()))

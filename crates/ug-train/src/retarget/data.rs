@@ -47,12 +47,32 @@ pub fn normalise(motion: &mut [f32], mean: &[f32], std: &[f32]) {
     }
 }
 
+/// Raises standard deviations below `floor`: `quaternion` for the rotation channels, `root` (cm)
+/// for the last three (root position). A channel that varies by a few hundred-thousandths in the
+/// training takes would otherwise scale any larger variation of new motion (another style, another
+/// dataset) by tens of thousands and wreck the encoder's input.
+pub fn floor_std(std: &mut [f32], quaternion: f64, root: f64) {
+    let c = std.len();
+    for (i, s) in std.iter_mut().enumerate() {
+        let floor = if i + 3 >= c { root } else { quaternion };
+        *s = s.max(floor as f32);
+    }
+}
+
 /// Loads the windows of every skeleton from the takes of `split` (all takes when a skeleton has
-/// none in that split).
-pub fn load_windows(corpus: &Corpus, window: usize, stride: usize, split: Split) -> Result<Vec<SkeletonData>, String> {
+/// none in that split), normalised with the corpus statistics after [`floor_std`] with `floors`
+/// (quaternion, root).
+pub fn load_windows(
+    corpus: &Corpus,
+    window: usize,
+    stride: usize,
+    split: Split,
+    floors: (f64, f64),
+) -> Result<Vec<SkeletonData>, String> {
     let mut out = Vec::new();
     for (entry, spec) in corpus.index.skeletons.iter().zip(corpus_specs(corpus)) {
-        let stats = corpus.load_stats(entry).map_err(|e| e.to_string())?;
+        let mut stats = corpus.load_stats(entry).map_err(|e| e.to_string())?;
+        floor_std(&mut stats.std, floors.0, floors.1);
         let mut takes: Vec<_> =
             corpus.index.takes.iter().filter(|t| t.skeleton == entry.name && t.split == split).collect();
         if takes.is_empty() {

@@ -70,19 +70,29 @@ impl LatentIndex {
     }
 }
 
-/// Encodes every take of `corpus` whose skeleton the run knows into `out`.
+/// Encodes every take of `corpus` whose skeleton the run knows into `out` (only the takes of
+/// `skeletons` when that is not empty: latents for a single-skeleton diffusion model).
 pub fn encode_corpus(
     run: &RetargetRun,
     run_path: &Path,
     corpus: &Corpus,
     out: &Path,
+    skeletons: &[String],
     on_take: &(dyn Fn(&str) + Sync),
 ) -> Result<LatentIndex, String> {
+    for s in skeletons {
+        if run.skeleton_index(s).is_none() {
+            return Err(format!("the run has no skeleton '{s}' (it has {})", run.skeleton_names()));
+        }
+    }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let node = run.latent_channels() / 7;
     let mut takes = Vec::new();
     for t in &corpus.index.takes {
         let Some(k) = run.skeleton_index(&t.skeleton) else { continue };
+        if !skeletons.is_empty() && !skeletons.iter().any(|s| s.eq_ignore_ascii_case(&t.skeleton)) {
+            continue;
+        }
         let data = corpus.load_take(t).map_err(|e| e.to_string())?;
         let c = data.channels;
         let frames = data.frames() / 4 * 4;

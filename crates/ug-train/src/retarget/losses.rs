@@ -1,5 +1,19 @@
 //! The retargeting losses (SPEC §4.7): reconstruction, latent consistency, end-effector velocity
-//! and the LSGAN terms, over all (source, destination) skeleton pairs.
+//! and the LSGAN terms, over all (source, destination) skeleton pairs, plus two terms that make
+//! the skeletons' latents one space:
+//!
+//! - **Latent alignment** (`align`): for every pair of skeletons, the squared difference of the
+//!   per-channel mean and standard deviation of their batches' latents (over windows and
+//!   frames), each divided by the channel's pooled variance (held constant in the gradient), and
+//!   averaged over channels. The batches are unpaired draws of the same kind of motion, so their
+//!   latent distributions should agree; without this term nothing ties them together, each
+//!   encoder moves its skeleton's latents by its own offset injection, and another skeleton's
+//!   decoder reads them as a different pose (a lunge where the source stood).
+//! - **End-effector position** (`ee_pos`): for cross pairs, 100 × the MSE between the source's
+//!   and the retargeted motion's end effectors, each measured from the joint where its chain
+//!   leaves the body (the root for the feet, the chest for the head and hands) and divided by
+//!   that chain's length. Chain-length normalisation keeps the term true for skeletons of other
+//!   proportions: the same joint rotations give the same normalised vector.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
@@ -18,12 +32,24 @@ pub struct LossWeights {
     pub ee: f64,
     /// Adversarial (generator side).
     pub adv: f64,
+    /// Latent distribution alignment across skeletons (0 in runs made before the term existed).
+    #[serde(default)]
+    pub align: f64,
+    /// Chain-normalised end-effector positions of cross pairs (0 in older runs).
+    #[serde(default)]
+    pub ee_pos: f64,
 }
 
 impl LossWeights {
-    /// The paper's weights.
+    /// The paper's four weights alone (1, 1, 2, 0.25), without the alignment terms.
     pub fn paper() -> LossWeights {
-        LossWeights { rec: 1.0, latent: 1.0, ee: 2.0, adv: 0.25 }
+        LossWeights { rec: 1.0, latent: 1.0, ee: 2.0, adv: 0.25, align: 0.0, ee_pos: 0.0 }
+    }
+
+    /// The presets' weights: the paper's four, plus latent alignment 1 and end-effector
+    /// position 1, which make the latents of different skeletons one space.
+    pub fn shared_latent() -> LossWeights {
+        LossWeights { align: 1.0, ee_pos: 1.0, ..LossWeights::paper() }
     }
 }
 
@@ -42,15 +68,19 @@ pub struct Losses {
     pub adv: f64,
     /// Σ discriminator.
     pub disc: f64,
+    /// Σ latent alignment over skeleton pairs.
+    pub align: f64,
+    /// Σ end-effector position over cross pairs.
+    pub ee_pos: f64,
 }
 
 impl Losses {
     /// Column names, in [`Losses::values`] order.
-    pub const NAMES: [&'static str; 6] = ["total", "rec", "latent", "ee", "adv", "disc"];
+    pub const NAMES: [&'static str; 8] = ["total", "rec", "latent", "ee", "adv", "disc", "align", "ee_pos"];
 
     /// The values in [`Losses::NAMES`] order.
     pub fn values(&self) -> Vec<f64> {
-        vec![self.total, self.rec, self.latent, self.ee, self.adv, self.disc]
+        vec![self.total, self.rec, self.latent, self.ee, self.adv, self.disc, self.align, self.ee_pos]
     }
 }
 
@@ -70,6 +100,11 @@ pub struct SkeletonCtx {
     pub effectors: Tensor<1, Int>,
     /// Discriminator node order: joints 1…J−1, then the root.
     pub disc_order: Tensor<1, Int>,
+    /// Where each end effector's chain leaves the body (the nearest ancestor with more than one
+    /// child, else the root).
+    pub chain_starts: Tensor<1, Int>,
+    /// `(1, 1, 5, 1)` length of each end effector's chain (cm).
+    pub chain_lengths: Tensor<4>,
     /// Channels.
     pub channels: usize,
 }
@@ -81,14 +116,19 @@ impl SkeletonCtx {
         let col = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [c]), device).reshape([1, c, 1]);
         let ints = |v: Vec<i64>| Tensor::<1, Int>::from_data(TensorData::new(v.clone(), [v.len()]), device);
         let j = spec.parents.len() as i64;
+        let effectors = spec.end_effectors()?;
+        let (starts, lengths) = effector_chains(&spec.parents, &spec.offsets, &effectors);
+        let lengths: Vec<f32> = lengths.iter().map(|&l| l.max(1e-3) as f32).collect();
         Ok(SkeletonCtx {
             static_input: SkeletonSpec::static_input(&spec.offsets, device),
             mean: col(mean),
             std: col(std),
             fk: TensorFk::new(&spec.parents, &spec.offsets),
             height: spec.height,
-            effectors: ints(spec.end_effectors()?.iter().map(|&e| e as i64).collect()),
+            effectors: ints(effectors.iter().map(|&e| e as i64).collect()),
             disc_order: ints((1..j).chain([0]).collect()),
+            chain_starts: ints(starts.iter().map(|&s| s as i64).collect()),
+            chain_lengths: Tensor::<1>::from_data(TensorData::new(lengths, [5]), device).reshape([1, 1, 5, 1]),
             channels: c,
         })
     }
@@ -103,6 +143,53 @@ impl SkeletonCtx {
         let [b, t, j, _] = local.dims();
         local.select(2, self.disc_order.clone()).reshape([b, t, 3 * j]).swap_dims(1, 2)
     }
+}
+
+/// For each end effector, the joint where its chain starts (the nearest proper ancestor with
+/// more than one child, or the root) and the summed bone length from there to the effector.
+pub fn effector_chains(parents: &[i64], offsets: &[[f64; 3]], effectors: &[usize; 5]) -> ([usize; 5], [f64; 5]) {
+    let parent = |j: usize| usize::try_from(parents[j]).ok();
+    let children = |j: usize| parents.iter().filter(|&&p| p == j as i64).count();
+    let mut starts = [0; 5];
+    let mut lengths = [0.0; 5];
+    for (k, &e) in effectors.iter().enumerate() {
+        let mut j = e;
+        while let Some(p) = parent(j) {
+            lengths[k] += offsets[j].iter().map(|x| x * x).sum::<f64>().sqrt();
+            j = p;
+            if children(j) > 1 || parent(j).is_none() {
+                break;
+            }
+        }
+        starts[k] = j;
+    }
+    (starts, lengths)
+}
+
+/// End effectors measured from their chain starts, over chain lengths: `(B, T, 5, 3)`.
+fn effector_reach(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
+    let ends = global.clone().select(2, ctx.effectors.clone());
+    let starts = global.select(2, ctx.chain_starts.clone());
+    (ends - starts) / ctx.chain_lengths.clone()
+}
+
+/// Latent alignment of two skeletons' batches `(B, L, T)`: squared differences of per-channel
+/// means and standard deviations, over the pooled variance (constant in the gradient), averaged
+/// over channels.
+fn alignment(a: &Tensor<3>, b: &Tensor<3>) -> Tensor<1> {
+    let moments = |z: &Tensor<3>| {
+        let [n, l, t] = z.dims();
+        let flat = z.clone().swap_dims(1, 2).reshape([n * t, l]);
+        let mean = flat.clone().mean_dim(0);
+        let var = (flat - mean.clone()).square().mean_dim(0);
+        (mean, var)
+    };
+    let (ma, va) = moments(a);
+    let (mb, vb) = moments(b);
+    let pooled =
+        ((va.clone() + vb.clone()) * 0.5 + (ma.clone() - mb.clone()).square() * 0.25).detach().add_scalar(1e-8);
+    let (sa, sb) = (va.add_scalar(1e-8).sqrt(), vb.add_scalar(1e-8).sqrt());
+    (((ma - mb).square() + (sa - sb).square()) / pooled).mean()
 }
 
 fn mse(a: Tensor<3>, b: Tensor<3>) -> Tensor<1> {
@@ -176,20 +263,26 @@ pub fn generator_step(
         (0..n).map(|k| model.skeletons[k].encoder.forward(batch[k].clone(), &statics[k])).collect();
     let zero = || Tensor::<1>::zeros([1], &batch[0].device());
     let (mut rec, mut latent, mut ee, mut adv) = (zero(), zero(), zero(), zero());
+    let (mut align, mut ee_pos) = (zero(), zero());
     let mut fakes = vec![Vec::new(); n];
     for src in 0..n {
+        for other in src + 1..n {
+            align = align + alignment(&latents[src], &latents[other]);
+        }
         let v_ref = effector_velocity(&ctx[src], real_fk[src].global.clone());
+        let reach_ref = effector_reach(&ctx[src], real_fk[src].global.clone());
         for dst in 0..n {
             // D_src(latent_src) is both the reconstruction and the identity pair's "fake".
             let fake = model.skeletons[dst].decoder.forward(latents[src].clone(), &statics[dst]);
             let fake_latent = model.skeletons[dst].encoder.forward(fake.clone(), &statics[dst]);
             latent = latent + (latents[src].clone() - fake_latent).abs().mean();
             let fake_fk = ctx[dst].fk.forward(ctx[dst].denormalise(fake.clone()));
-            ee = ee + effector_loss(v_ref.clone(), effector_velocity(&ctx[dst], fake_fk.global));
+            ee = ee + effector_loss(v_ref.clone(), effector_velocity(&ctx[dst], fake_fk.global.clone()));
             if src == dst {
                 rec = rec
                     + reconstruction(&ctx[src], &batch[src], fake, &real_fk[src].root_relative, fake_fk.root_relative);
             } else {
+                ee_pos = ee_pos + mse4(reach_ref.clone(), effector_reach(&ctx[dst], fake_fk.global)) * 100.0;
                 let d_in = ctx[dst].disc_input(fake_fk.local);
                 let pred = discs.skeletons[dst].forward(d_in.clone());
                 adv = adv + (pred - 1.0).square().mean();
@@ -200,7 +293,9 @@ pub fn generator_step(
     let total = rec.clone() * weights.rec
         + latent.clone() * weights.latent
         + ee.clone() * weights.ee
-        + adv.clone() * weights.adv;
+        + adv.clone() * weights.adv
+        + align.clone() * weights.align
+        + ee_pos.clone() * weights.ee_pos;
     let scalar = |t: Tensor<1>| f64::from(t.into_scalar::<f32>());
     let losses = Losses {
         total: scalar(total.clone()),
@@ -209,6 +304,8 @@ pub fn generator_step(
         ee: scalar(ee),
         adv: scalar(adv),
         disc: 0.0,
+        align: scalar(align),
+        ee_pos: scalar(ee_pos),
     };
     let real = (0..n).map(|k| ctx[k].disc_input(real_fk[k].local.clone()).detach()).collect();
     GeneratorStep { total, losses, real, fakes }
@@ -224,4 +321,37 @@ pub fn discriminator_loss(discs: &Discriminators, real: &[Tensor<3>], fakes: &[T
         total = total + (real_term + fake_term) * 0.5;
     }
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn latents(values: Vec<f32>, shape: [usize; 3]) -> Tensor<3> {
+        Tensor::<1>::from_data(TensorData::new(values, [shape.iter().product::<usize>()]), &ug_models::default_device())
+            .reshape(shape)
+    }
+
+    #[test]
+    fn alignment_is_zero_for_equal_distributions_and_counts_pooled_deviations() {
+        // Two batches of one channel over 4 frames: the same values in another order give 0.
+        let a = latents(vec![0.0, 1.0, 2.0, 3.0], [1, 1, 4]);
+        let b = latents(vec![3.0, 1.0, 0.0, 2.0], [1, 1, 4]);
+        assert!(alignment(&a, &b).into_scalar::<f32>().abs() < 1e-6);
+        // Shifted by 1: (Δμ)² / pooled variance, pooled = 1.25 + 0.25 = 1.5 → 1/1.5; the same
+        // spread adds nothing.
+        let c = latents(vec![1.0, 2.0, 3.0, 4.0], [1, 1, 4]);
+        let v = alignment(&a, &c).into_scalar::<f32>();
+        assert!((f64::from(v) - 1.0 / 1.5).abs() < 1e-4, "{v}");
+    }
+
+    #[test]
+    fn effector_chains_start_where_the_limbs_leave_the_body() {
+        // Root 0 → spine 1 → chest 2 with two arms (3 → 4, 5 → 6) and a head 7; legs 8 → 9, 10 → 11.
+        let parents = [-1, 0, 1, 2, 3, 2, 5, 2, 0, 8, 0, 10];
+        let offsets: Vec<[f64; 3]> = (0..12).map(|j| [0.0, if j == 0 { 0.0 } else { 2.0 }, 0.0]).collect();
+        let (starts, lengths) = effector_chains(&parents, &offsets, &[9, 11, 7, 4, 6]);
+        assert_eq!(starts, [0, 0, 2, 2, 2]);
+        assert_eq!(lengths, [4.0, 4.0, 2.0, 4.0, 4.0]);
+    }
 }

@@ -46,6 +46,13 @@ pub struct RetargetTrainConfig {
     pub pool_size: usize,
     /// The corpus trained on.
     pub corpus: String,
+    /// Smallest standard deviation of a quaternion channel's normalisation (0 in runs made before
+    /// the floor existed: SPEC §2.7's statistics as they are).
+    #[serde(default)]
+    pub quaternion_std_floor: f64,
+    /// Smallest standard deviation of a root-position channel, in cm (0 in older runs).
+    #[serde(default)]
+    pub root_std_floor: f64,
 }
 
 impl RetargetTrainConfig {
@@ -61,12 +68,14 @@ impl RetargetTrainConfig {
             checkpoint_every: if tiny { 50 } else { 500 },
             keep_checkpoints: 3,
             seed: 0,
-            weights: LossWeights::paper(),
+            weights: LossWeights::shared_latent(),
             window: 64,
             stride: 32,
             reverse_probability: 0.5,
             pool_size: 50,
             corpus: corpus.to_string(),
+            quaternion_std_floor: 0.02,
+            root_std_floor: 1.0,
         })
     }
 

@@ -154,7 +154,8 @@ pub fn train_retarget(
     let config = run.session_config(config, resume, |c: &mut RetargetTrainConfig| &mut c.steps)?;
     config.validate().map_err(other)?;
     let corpus = Corpus::open(&config.corpus).map_err(other)?;
-    let data = load_windows(&corpus, config.window, config.stride, Split::Train).map_err(other)?;
+    let floors = (config.quaternion_std_floor, config.root_std_floor);
+    let data = load_windows(&corpus, config.window, config.stride, Split::Train, floors).map_err(other)?;
     if !resume {
         describe_run(&run, &config, &data)?;
     }
