@@ -189,6 +189,8 @@ fn bench_quality_writes_the_tables() {
         "10",
         "--steps",
         "10",
+        "--bootstrap",
+        "20",
         "--out",
         s(&out),
         "-q",
@@ -217,8 +219,10 @@ fn bench_quality_writes_the_tables() {
         s(&corpus),
         "--fgd",
         &given,
-        "--steps",
-        "10",
+        "--samplers",
+        "ddim10,ddim5",
+        "--bootstrap",
+        "0",
         "--target",
         "zeggs",
         "--out",
@@ -228,6 +232,17 @@ fn bench_quality_writes_the_tables() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(cross.join("zeggs/eval.json")).unwrap()).unwrap();
     assert_eq!(v["sequences"], 4, "two test takes per skeleton, all on zeggs");
-    assert_eq!(v["joints"], 33);
+    assert_eq!(v["joints"], 27, "the skeleton's own joints by default");
+    let names: Vec<&str> = v["methods"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["demo model (without RL and VQ-VAE, DDIM-10)", "demo model (without RL and VQ-VAE, DDIM-5)"]);
     assert!(!cross.join("trinity").exists());
+    let bad = Command::new(env!("CARGO_BIN_EXE_unigesture"))
+        .args(["bench", "quality", "--corpus", s(&corpus), "--samplers", "ddim7", "--out", s(&cross)])
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("must divide 1000"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
 }

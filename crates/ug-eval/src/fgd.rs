@@ -476,13 +476,15 @@ impl FgdRun {
     }
 
     /// The 32-d features of a sequence's windows (stride `eval_stride`; none for a sequence no
-    /// longer than the window, Q57). A sequence with more joints than the network's, all of its
-    /// joints among them by name (a `generate` file in the virtual-joint layout for a network of
-    /// the skeleton's own joints), is read at the network's joints.
+    /// longer than the window, Q57). A sequence in the virtual-joint layout of `generate` (the
+    /// network's joints plus `_virtual` ones) is read at the network's joints.
     pub fn features(&self, p: &Positions) -> Result<Vec<Vec<f64>>, String> {
         let names = &self.config.joint_names;
         let selected;
-        let p = if p.names != *names && !names.is_empty() && names.iter().all(|n| p.find(n).is_some()) {
+        // Only the virtual joints may be left out: another skeleton that shares joint names is
+        // still another skeleton.
+        let virtual_only = p.names.iter().all(|n| n.ends_with("_virtual") || names.contains(n));
+        let p = if p.names != *names && !names.is_empty() && virtual_only && names.iter().all(|n| p.find(n).is_some()) {
             let joints: Vec<usize> = names.iter().filter_map(|n| p.find(n)).collect();
             selected = crate::load::select_joints(p, &joints);
             &selected
