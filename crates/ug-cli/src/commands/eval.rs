@@ -81,10 +81,7 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
         }
     };
     if !t.resume {
-        config.layout = match args.layout {
-            EvalLayoutArg::Virtual => Layout::Virtual,
-            EvalLayoutArg::Skeleton => Layout::Skeleton,
-        };
+        config.layout = layout_of(args.layout);
         config.window = args.window;
         config.slope = args.slope;
         config.standardise = args.standardise;
@@ -428,7 +425,7 @@ fn quality_rows<'a>(
     rows
 }
 
-fn split_arg(s: &str) -> anyhow::Result<Option<Split>> {
+pub(crate) fn split_arg(s: &str) -> anyhow::Result<Option<Split>> {
     Ok(match s {
         "all" => None,
         "train" => Some(Split::Train),

@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use indicatif::ProgressBar;
+use ug_data::Corpus;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
-use ug_data::{Corpus, Split};
 use ug_motion::ops::{apply_profile, resample, unify};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
 use ug_train::retarget::encode::encode_corpus;
@@ -157,13 +157,7 @@ pub fn encode(args: &EncodeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
 pub fn eval(args: &EvalRetargetArgs) -> anyhow::Result<ExitCode> {
     let run = RetargetRun::open(&args.run)?;
     let corpus = Corpus::open(&args.corpus)?;
-    let split = match args.split.as_str() {
-        "all" => None,
-        "train" => Some(Split::Train),
-        "val" => Some(Split::Val),
-        "test" => Some(Split::Test),
-        other => anyhow::bail!("--split {other}: use test, val, train or all"),
-    };
+    let split = super::eval::split_arg(&args.split)?;
     let result = evaluate(&run, &corpus, split).map_err(anyhow::Error::msg)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
