@@ -399,6 +399,10 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     let cross: Vec<&serde_json::Value> =
         eval["rows"].as_array().unwrap().iter().filter(|r| r["kind"] == "cross").collect();
     assert_eq!(cross.len(), 2, "{eval}");
+    // The probe compares the same performances on both skeletons.
+    let probe = eval["probe"].as_array().unwrap();
+    assert_eq!(probe.len(), 4, "{eval}");
+    assert!(probe.iter().all(|p| p["basis"].as_str().unwrap().starts_with("paired")), "{eval}");
     for r in cross {
         assert!(r["classical"].as_f64().unwrap() < 10.0, "the rules' own retargeting is close: {r}");
         for part in ["all", "legs", "feet", "spine", "arms", "head"] {

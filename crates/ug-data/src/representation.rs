@@ -62,17 +62,71 @@ fn root_of(frame: &[f32]) -> Vec3 {
     Vec3::new(f64::from(frame[n - 3]), f64::from(frame[n - 2]), f64::from(frame[n - 1]))
 }
 
-/// A motion on `skeleton` from `frames × channels` representation rows: each joint takes the
-/// rotation its first child edge carries (branch copies agree for data made from a BVH; for
-/// decoder output see [`virtual_joint_motion`]), leaves keep the identity, the root gets the
-/// root position.
+/// A motion on `skeleton` from `frames × channels` representation rows, as close to the rows'
+/// per-edge FK ([`positions_from_edges`]) as one rotation per joint allows.
+///
+/// A branching joint appears once per child edge, and decoder output gives each copy its own
+/// value. Each joint's global rotation is the average of the per-edge global rotations that
+/// place its children (sign-aligned quaternions weighted by the child offset's length), and its
+/// local rotation follows from its parent's: every joint below a branch then turns exactly as in
+/// the per-edge FK, and only the children of a branching joint are placed with the average (a
+/// few millimetres where the copies differ by a degree or two). Taking one copy for all
+/// children instead would turn the legs with the spine's copy of the hips: feet centimetres off.
+/// For rows made from a BVH the copies agree and the rotations come back exactly. Leaves keep
+/// the identity, the root gets the root position.
 pub fn motion_from_edges(
     rows: &[f32],
     skeleton: &ug_motion::Skeleton,
     frame_time: f64,
 ) -> Result<Motion, ug_motion::MotionError> {
-    let edge_of: Vec<Option<usize>> = skeleton.children().iter().map(|kids| kids.first().map(|&k| k - 1)).collect();
-    motion_of_edges(rows, channels(skeleton.len()), skeleton.clone(), &edge_of, frame_time)
+    let n = skeleton.len();
+    let c = channels(n);
+    let children = skeleton.children();
+    let mut rotations = Vec::with_capacity(rows.len() / c * n);
+    let mut root = Vec::new();
+    for frame in rows.chunks_exact(c) {
+        // placing[k]: the global rotation that places joint k's offset in the per-edge FK.
+        let mut placing = vec![Quat::identity(); n];
+        for k in 1..n {
+            placing[k] = placing[skeleton.parent(k).unwrap_or(0)] * quat_of(frame, k - 1);
+        }
+        let mut global = vec![Quat::identity(); n];
+        for j in 0..n {
+            let parent = skeleton.parent(j).map_or_else(Quat::identity, |p| global[p]);
+            global[j] = if children[j].is_empty() {
+                parent
+            } else {
+                weighted_mean(children[j].iter().map(|&k| (placing[k], skeleton.joint(k).offset.norm())))
+            };
+            rotations.push(parent.inverse() * global[j]);
+        }
+        root.push(root_of(frame));
+    }
+    let mut translations = vec![None; n];
+    translations[0] = Some(root);
+    Motion::new(skeleton.clone(), vec![ug_motion::RotationOrder::Xyz; n], frame_time, rotations, translations)
+}
+
+/// The normalised weighted sum of quaternions, each sign-aligned with the first (equal weights
+/// where all are zero).
+fn weighted_mean(items: impl Iterator<Item = (Quat, f64)>) -> Quat {
+    let items: Vec<(Quat, f64)> = items.collect();
+    let Some(&(first, _)) = items.first() else { return Quat::identity() };
+    if items.len() == 1 {
+        return first;
+    }
+    let total: f64 = items.iter().map(|(_, w)| w).sum();
+    let reference = quat_to_wxyz(&first);
+    let mut sum = [0.0; 4];
+    for (q, w) in &items {
+        let w = if total > 0.0 { *w } else { 1.0 };
+        let v = quat_to_wxyz(q);
+        let sign = if v.iter().zip(&reference).map(|(a, b)| a * b).sum::<f64>() < 0.0 { -w } else { w };
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += sign * x;
+        }
+    }
+    quat_from_wxyz(sum).unwrap_or(first)
 }
 
 /// A motion on `written` whose joint j takes the rotation of edge `edge_of[j]` of each

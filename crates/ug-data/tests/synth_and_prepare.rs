@@ -256,14 +256,20 @@ fn espeak_speech_when_installed() {
     assert_eq!(report.index.takes.len(), manifest.takes.len());
 }
 
-#[test]
-fn virtual_joint_layout_reproduces_edge_fk_and_spec_order() {
+/// Two seconds of the rules' Happy motion on the ZEGGS rest skeleton: profile, skeleton, motion.
+fn zeggs_gesture() -> (ug_motion::Profile, ug_motion::Skeleton, ug_motion::Motion) {
     let profile = ProfileSet::builtin().resolve("zeggs").unwrap();
     let rest = profile.rest_skeleton().unwrap();
     let voice = ug_data::synth::speech::Voice::new(200.0, Style::Happy);
     let audio = ug_data::synth::speech::procedural_speech(2.0, voice, 3);
     let m =
         gesture::gesture_for_audio(&audio, Style::Happy, &rest, &profile, ug_motion::RotationOrder::Zyx, 3).unwrap();
+    (profile, rest, m)
+}
+
+#[test]
+fn virtual_joint_layout_reproduces_edge_fk_and_spec_order() {
+    let (_, rest, m) = zeggs_gesture();
     let mut rows = ug_data::representation::edge_frames(&m);
     // Make the branch copies of Spine3 disagree, as decoder output can.
     let c = channels(rest.len());
@@ -327,4 +333,64 @@ fn virtual_joint_layout_reproduces_edge_fk_and_spec_order() {
             .unwrap();
     let (fa, fb) = (plain.fk(), m.fk());
     assert!((fa.position(20, 26) - fb.position(20, 26)).norm() < 1e-3);
+}
+
+/// Decoder output gives each branch copy of a joint its own rotation. The skeleton layout
+/// averages the copies at the branching joint and lets every joint below turn as in the per-edge
+/// FK: the bone vectors below the branch's children match it exactly, and each child moves by at
+/// most its offset times the copies' disagreement. Taking the first copy for every child (the
+/// spine's copy of the hips for the legs) moves the feet by centimetres.
+#[test]
+fn skeleton_layout_follows_edge_fk_when_branch_copies_disagree() {
+    use ug_data::representation::{edge_frames, motion_from_edges};
+    let (profile, rest, m) = zeggs_gesture();
+    let mut rows = edge_frames(&m);
+    let c = channels(rest.len());
+    let n = rest.len();
+    // Every copy of the root's rotation (one per child: the legs and the spine) turned its own way by 3°.
+    let root_children: Vec<usize> = (1..n).filter(|&k| rest.parent(k) == Some(0)).collect();
+    assert!(root_children.len() >= 3, "{root_children:?}");
+    let axes = [ug_motion::Axis::X, ug_motion::Axis::Z, ug_motion::Axis::Y];
+    for frame in rows.chunks_exact_mut(c) {
+        for (i, &k) in root_children.iter().enumerate() {
+            let e = k - 1;
+            let wxyz = [frame[4 * e], frame[4 * e + 1], frame[4 * e + 2], frame[4 * e + 3]].map(f64::from);
+            let q = ug_motion::rotation::quat_from_wxyz(wxyz).unwrap();
+            let turned = ug_motion::rotation::quat_to_wxyz(&(q * axes[i % 3].rotation(3.0)));
+            frame[4 * e..4 * e + 4].copy_from_slice(&turned.map(|x| x as f32));
+        }
+    }
+    let motion = motion_from_edges(&rows, &rest, 1.0 / 30.0).unwrap();
+    let fk = motion.fk();
+    let max_child_offset = root_children.iter().map(|&k| rest.joint(k).offset.norm()).fold(0.0, f64::max);
+    for f in [0, 30, 59] {
+        let expected = positions_from_edges(&rows[f * c..(f + 1) * c], &rest);
+        for j in 1..n {
+            let p = rest.parent(j).unwrap();
+            let moved = (fk.position(f, j) - expected[j]).norm();
+            // 3° and an equal weight of the other copies: at most ~2·sin(1.5°)·offset + noise.
+            assert!(moved < 0.06 * max_child_offset + 1e-3, "frame {f} {}: {moved} cm", rest.name(j));
+            if p != 0 {
+                let bone = fk.position(f, j) - fk.position(f, p);
+                let truth = expected[j] - expected[p];
+                assert!((bone - truth).norm() < 1e-3, "frame {f} {}: bone {bone:?} vs {truth:?}", rest.name(j));
+            }
+        }
+    }
+    // The first-copy rule this replaces moves the feet by more.
+    let feet = profile.end_effector_indices(&rest).unwrap();
+    let expected = positions_from_edges(&rows[..c], &rest);
+    let first_copy = {
+        let mut r = rows[..c].to_vec();
+        for &k in &root_children[1..] {
+            let (src, dst) = (4 * (root_children[0] - 1), 4 * (k - 1));
+            let q: Vec<f32> = r[src..src + 4].to_vec();
+            r[dst..dst + 4].copy_from_slice(&q);
+        }
+        positions_from_edges(&r, &rest)
+    };
+    let off =
+        |p: &[ug_motion::Vec3]| (p[feet[0]] - expected[feet[0]]).norm().max((p[feet[1]] - expected[feet[1]]).norm());
+    let ours = off(&(0..n).map(|j| fk.position(0, j)).collect::<Vec<_>>());
+    assert!(off(&first_copy) > 3.0 * ours.max(0.1), "first copy {} cm, averaged {ours} cm", off(&first_copy));
 }

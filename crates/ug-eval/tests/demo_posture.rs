@@ -2,12 +2,16 @@
 //! skeleton: for new synthetic speech, the lower-body posture of generated motion (feet distance,
 //! hip height, knee angle, foot skating; `ug_eval::posture`) lies within the range of the
 //! synthetic mocap's for the same speech, widened by `posture::TOLERANCE`. A lunge (feet far
-//! apart, the hips low, knees bent) fails it, as does a frozen crouch or sliding feet.
+//! apart, the hips low, knees bent) fails it, as does a frozen crouch or sliding feet. The
+//! retargeting network's reconstruction of the same mocap is held to the same range, which
+//! tells a decoder at fault from a diffusion model at fault. Motion is measured as written with
+//! `--layout skeleton`, one rotation per joint.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
 use ug_data::Style;
+use ug_data::representation::edge_frames;
 use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, espeak_available, espeak_speech, procedural_speech};
 use ug_eval::load::{Layout, edge_positions, positions_of_motion};
@@ -21,7 +25,6 @@ fn demo() -> PathBuf {
 }
 
 #[test]
-#[ignore = "the shipped demo stands 6 cm too narrow (feet 13 cm apart against the mocap's 19 on ZEGGS, 14.5 against 20 on Trinity); hip height, knees and skating pass; run with --ignored"]
 fn generated_lower_body_stands_like_the_mocap_on_every_skeleton() {
     if !demo().join("weights.safetensors").is_file() {
         eprintln!("skipping: {} has no demo model (run scripts/train_demo.sh)", demo().display());
@@ -35,7 +38,7 @@ fn generated_lower_body_stands_like_the_mocap_on_every_skeleton() {
         let k = run.retarget.skeleton_index(name).unwrap();
         let spec = &run.retarget.skeletons[k].spec;
         let skeleton = spec.skeleton().unwrap();
-        let (mut truth, mut generated) = (Vec::new(), Vec::new());
+        let (mut truth, mut generated, mut reconstructed) = (Vec::new(), Vec::new(), Vec::new());
         for (clip, &style) in styles.iter().enumerate() {
             let voice = Voice::new(110.0 + 30.0 * clip as f64, style);
             let seed = 900 + clip as u64;
@@ -44,11 +47,16 @@ fn generated_lower_body_stands_like_the_mocap_on_every_skeleton() {
             } else {
                 procedural_speech(10.0, voice, seed)
             };
-            let mocap = positions_of_motion(
-                &gesture_for_audio(&audio, style, &skeleton, &spec.profile, RotationOrder::Zyx, seed).unwrap(),
-            );
+            let take = gesture_for_audio(&audio, style, &skeleton, &spec.profile, RotationOrder::Zyx, seed).unwrap();
+            let mocap = positions_of_motion(&take);
             let legs = LegJoints::of(&spec.profile, &skeleton, &mocap).unwrap();
             truth.push(lower_body(&mocap, &legs));
+            // The retargeting network alone: the mocap encoded and decoded on its own skeleton.
+            let mut edges = edge_frames(&take);
+            let c = spec.channels();
+            edges.truncate(edges.len() / c / 4 * 4 * c);
+            let p = edge_positions(&run.retarget.retarget(k, k, &edges), &skeleton, Layout::Skeleton).unwrap();
+            reconstructed.push(lower_body(&p, &LegJoints::of(&spec.profile, &skeleton, &p).unwrap()));
             let options = GenerateOptions {
                 skeleton: k,
                 style,
@@ -62,12 +70,14 @@ fn generated_lower_body_stands_like_the_mocap_on_every_skeleton() {
         }
         let range = accepted_range(&truth);
         let show = |b: &LowerBody| b.values().map(|v| format!("{v:.2}")).join(" / ");
-        for (t, g) in truth.iter().zip(&generated) {
-            println!("{name}: mocap {} | generated {}", show(t), show(g));
+        for ((t, g), r) in truth.iter().zip(&generated).zip(&reconstructed) {
+            println!("{name}: mocap {} | reconstructed {} | generated {}", show(t), show(r), show(g));
         }
-        for (clip, g) in generated.iter().enumerate() {
-            for line in outside(g, &range) {
-                failures.push(format!("{name} clip {clip}: {line}"));
+        for (kind, set) in [("generated", &generated), ("reconstructed", &reconstructed)] {
+            for (clip, g) in set.iter().enumerate() {
+                for line in outside(g, &range) {
+                    failures.push(format!("{name} clip {clip} {kind}: {line}"));
+                }
             }
         }
     }

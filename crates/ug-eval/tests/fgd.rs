@@ -3,18 +3,9 @@
 //! set against itself is 0 while a distorted set is far.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
-
 use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, seeded_net, train_fgd, window_starts};
 use ug_eval::{Positions, frechet};
-use ug_train::Progress;
-
-struct Quiet;
-impl Progress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
-    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
-}
+use ug_train::Silent;
 
 fn seq(seed: f64, frames: usize) -> Positions {
     let names: Vec<String> = ["Hips", "LeftHand", "RightHand"].map(String::from).to_vec();
@@ -67,7 +58,7 @@ fn training_lowers_the_loss_and_weights_round_trip() {
     let config = tiny(60);
     let data = FgdData::from_sequences(&train, &val, &config);
     assert_eq!(data.train.len(), 4 * window_starts(200, 24, 4).len());
-    let report = train_fgd(&run, &config, false, &data, &Quiet).unwrap();
+    let report = train_fgd(&run, &config, false, &data, &Silent).unwrap();
     let untrained = report.untrained_val.unwrap();
     let last = report.losses.iter().rev().find_map(|(_, v)| v.get(1).copied().filter(|x| x.is_finite())).unwrap();
     println!("FGD validation loss {untrained:.3} → {last:.3}");
@@ -110,10 +101,10 @@ fn resume_continues_exactly() {
     let train: Vec<Positions> = (0..3).map(|i| seq(i as f64, 150)).collect();
     let config = tiny(20);
     let data = FgdData::from_sequences(&train, &[], &config);
-    let whole = train_fgd(&dir.path().join("a"), &config, false, &data, &Quiet).unwrap();
+    let whole = train_fgd(&dir.path().join("a"), &config, false, &data, &Silent).unwrap();
     let half = FgdConfig { steps: 10, ..config.clone() };
-    train_fgd(&dir.path().join("b"), &half, false, &data, &Quiet).unwrap();
-    let rest = train_fgd(&dir.path().join("b"), &config, true, &data, &Quiet).unwrap();
+    train_fgd(&dir.path().join("b"), &half, false, &data, &Silent).unwrap();
+    let rest = train_fgd(&dir.path().join("b"), &config, true, &data, &Silent).unwrap();
     assert_eq!(rest.started_at, 10);
     let loss = |r: &ug_eval::fgd::FgdReport| -> Vec<f64> { r.losses.iter().map(|(_, v)| v[0]).collect() };
     assert_eq!(loss(&whole), loss(&rest));

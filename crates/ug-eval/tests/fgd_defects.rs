@@ -14,8 +14,6 @@
 //! measures are what notice it.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
-
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use ug_data::Style;
@@ -25,14 +23,7 @@ use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd};
 use ug_eval::load::{Layout, positions_of_motion};
 use ug_eval::{Positions, frechet};
 use ug_motion::{Axis, Motion, Profile, ProfileSet, RotationOrder};
-use ug_train::Progress;
-
-struct Quiet;
-impl Progress for Quiet {
-    fn start(&self, _: usize, _: usize) {}
-    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
-    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
-}
+use ug_train::Silent;
 
 fn profile() -> Profile {
     ProfileSet::builtin().get("zeggs").cloned().unwrap()
@@ -143,7 +134,7 @@ fn planted_defects_raise_fgd_far_above_the_spread_of_the_truth() {
     (config.steps, config.checkpoint_every, config.seed) = (200, 200, 1);
     let data = FgdData::from_sequences(&train, &[], &config);
     let dir = tempfile::tempdir().unwrap();
-    train_fgd(&dir.path().join("fgd"), &config, false, &data, &Quiet).unwrap();
+    train_fgd(&dir.path().join("fgd"), &config, false, &data, &Silent).unwrap();
     let run = FgdRun::open(&dir.path().join("fgd")).unwrap();
     let feats = |ps: &[Positions]| -> Vec<Vec<f64>> { ps.iter().flat_map(|p| run.features(p).unwrap()).collect() };
     let truth = feats(&positions(&a));

@@ -14,4 +14,4 @@ pub mod vqvae;
 pub mod weights;
 
 pub use init::seeded;
-pub use run::{LossLog, Progress, RunDir, RunError, RunMeta, Schedule, Stepper, TrainReport, run_steps};
+pub use run::{LossLog, Progress, RunDir, RunError, RunMeta, Schedule, Silent, Stepper, TrainReport, run_steps};

@@ -350,6 +350,16 @@ pub trait Progress {
     fn checkpoint(&self, step: usize, path: &Path, val: f64);
 }
 
+/// A [`Progress`] that reports nothing, for library callers and tests.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Silent;
+
+impl Progress for Silent {
+    fn start(&self, _: usize, _: usize) {}
+    fn step(&self, _: usize, _: f64, _: Option<f64>) {}
+    fn checkpoint(&self, _: usize, _: &Path, _: f64) {}
+}
+
 /// How [`run_steps`] logs and checkpoints.
 pub struct Schedule<'a> {
     /// Total steps.

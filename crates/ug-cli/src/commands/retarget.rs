@@ -176,7 +176,7 @@ fn print_eval(result: &RetargetEval, step: usize, split: &str, skeletons: usize)
     for part in std::iter::once("all").chain(PARTS) {
         print!(" {part:>6}");
     }
-    println!(" {:>9} {:>8}", "classical", "vs rec");
+    println!(" {:>9} {:>8} {:>12}", "classical", "vs rec", "feet apart");
     for r in &result.rows {
         print!("{:<15} {:<10} {:<28} {:>5}", r.kind, r.source, r.target, r.takes);
         for part in std::iter::once("all").chain(PARTS) {
@@ -189,8 +189,10 @@ fn print_eval(result: &RetargetEval, step: usize, split: &str, skeletons: usize)
             ("cross", Some(rec)) => format!("{:.2}×", r.network / rec.network.max(1e-12)),
             _ => "-".into(),
         };
-        println!(" {:>9} {ratio:>8}", cell(r.classical_parts.as_ref(), "all"));
+        let apart = format!("{:.1}/{:.1}", r.feet_apart.output, r.feet_apart.truth);
+        println!(" {:>9} {ratio:>8} {apart:>12}", cell(r.classical_parts.as_ref(), "all"));
     }
+    println!("(feet apart: mean horizontal distance between the ankles in cm, output/truth)");
     if result.rows.iter().all(|r| r.kind != "cross") {
         println!(
             "(no takes share a name across skeletons: make paired takes with `unigesture synth --paired` to measure cross-skeleton retargeting)"
@@ -204,12 +206,15 @@ fn print_eval(result: &RetargetEval, step: usize, split: &str, skeletons: usize)
             println!("classical {} → {}: {}", r.source, r.target, parts.join(", "));
         }
     }
-    if result.probe.is_empty() {
-        println!("skeleton probe: needs training and held-out takes of two or more skeletons");
+    match result.probe.first() {
+        None => {
+            println!("skeleton probe: needs paired takes, or training and held-out takes, of two or more skeletons")
+        }
+        Some(p) => println!("skeleton probe on {}:", p.basis),
     }
     for p in &result.probe {
         println!(
-            "skeleton probe ({} channels): {:.1}% of {} held-out latent frames per skeleton told apart (fitted on {}; chance {:.0}%)",
+            "  {} channels: {:.1}% of {} held-out latent frames per skeleton told apart (fitted on {}; chance {:.0}%)",
             p.channels,
             p.accuracy * 100.0,
             p.test_frames,

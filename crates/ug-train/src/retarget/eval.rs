@@ -14,10 +14,13 @@
 //!   offsets.
 //!
 //! **Skeleton probe.** A latent that is shared cannot tell which skeleton it came from. A
-//! logistic regression (standardised features, ridge 1e-2, Newton's method) is fitted on the
-//! latent frames of the training split's takes, the same number from each skeleton, and scored
-//! on the other splits' frames, balanced the same way (chance: 1 / skeletons), for all
-//! channels and for the lower-body, upper-body and root channels alone.
+//! logistic regression (standardised features, ridge 1e-2, Newton's method) is fitted on latent
+//! frames, the same number from each skeleton, and scored on other takes' frames, balanced the
+//! same way (chance: 1 / skeletons), for all channels and for the lower-body, upper-body and root
+//! channels alone. With paired takes (the same performance on every skeleton) it fits on half of
+//! them and scores the other half, both ways, so that the frames differ by skeleton alone;
+//! without, it fits on the training split and scores the other splits, where the datasets' own
+//! differences also show (synthetic Trinity takes, like the real dataset, have one style).
 
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -82,6 +85,8 @@ pub struct EvalRow {
     pub classical: Option<f64>,
     /// Per body part.
     pub classical_parts: Option<PartErrors>,
+    /// Feet distance of the network's output against the truth's.
+    pub feet_apart: FeetApart,
 }
 
 /// The skeleton probe on one set of latent channels.
@@ -89,6 +94,9 @@ pub struct EvalRow {
 pub struct ProbeRow {
     /// "all", "lower", "upper" or "root".
     pub channels: String,
+    /// What the probe fitted on and scored: paired held-out takes in two folds, or the
+    /// training split against the others.
+    pub basis: String,
     /// Latent frames fitted on, per skeleton.
     pub train_frames: usize,
     /// Held-out latent frames scored, per skeleton.
@@ -107,25 +115,43 @@ pub struct RetargetEval {
 }
 
 /// Accumulates squared errors per body part.
+/// Accumulates squared errors per body part, and the horizontal distance between the ankles
+/// of both motions ([`BodyParts::ankles`]).
 #[derive(Default)]
 struct ErrorSum {
     sums: [f64; 6],
     counts: [f64; 6],
+    /// Σ feet distance of the evaluated motion and of the truth (cm), and frames.
+    apart: [f64; 3],
+}
+
+/// The horizontal (x, z) distance between two joints.
+fn horizontal(p: &[Vec3], [i, j]: [usize; 2]) -> f64 {
+    (p[i].x - p[j].x).hypot(p[i].z - p[j].z)
 }
 
 impl ErrorSum {
-    fn add(&mut self, a: &[f32], b: &[f32], skeleton: &Skeleton, parts: &[Vec<usize>]) {
+    fn add(&mut self, a: &[f32], b: &[f32], skeleton: &Skeleton, parts: &BodyParts) {
         let c = channels(skeleton.len());
         let frames = (a.len() / c).min(b.len() / c);
         for f in 0..frames {
             let pa = positions_from_edges(&a[f * c..(f + 1) * c], skeleton);
             let pb = positions_from_edges(&b[f * c..(f + 1) * c], skeleton);
             let d: Vec<f64> = pa.iter().zip(&pb).map(|(x, y)| (x - y).norm_squared()).collect();
-            for (k, joints) in parts.iter().enumerate() {
+            for (k, joints) in parts.joints.iter().enumerate() {
                 self.sums[k] += joints.iter().map(|&j| d[j]).sum::<f64>();
                 self.counts[k] += joints.len() as f64;
             }
+            self.apart[0] += horizontal(&pa, parts.ankles);
+            self.apart[1] += horizontal(&pb, parts.ankles);
+            self.apart[2] += 1.0;
         }
+    }
+
+    /// Mean feet distance (cm) of the evaluated motion and of the truth.
+    fn feet_apart(&self) -> FeetApart {
+        let n = self.apart[2].max(1.0);
+        FeetApart { output: self.apart[0] / n, truth: self.apart[1] / n }
     }
 
     fn result(&self, height: f64) -> PartErrors {
@@ -134,12 +160,30 @@ impl ErrorSum {
     }
 }
 
+/// The mean horizontal distance between the ankles (cm) of a row's output and of its truth: a
+/// stance too wide (a lunge) or too narrow shows here when the errors above are small.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct FeetApart {
+    /// The network's (or the baseline's) motion.
+    pub output: f64,
+    /// The ground truth.
+    pub truth: f64,
+}
+
+/// The joints each error is measured over, and the two ankles.
+pub struct BodyParts {
+    /// The whole body, then each of [`PARTS`].
+    pub joints: Vec<Vec<usize>>,
+    /// Left and right ankle (the profile's contact ankles).
+    pub ankles: [usize; 2],
+}
+
 /// Joint indices of the whole body and of each of [`PARTS`], from the profile's end effectors
 /// and contact joints: a joint belongs to the legs, head or arms when it lies on the chain from
 /// the branching joint (root or chest) to that end effector, or below the effector; joints on
 /// the way from the root to a branching joint are the spine; the feet are the contact joints
 /// and everything below them.
-pub fn body_parts(spec: &SkeletonSpec) -> Result<Vec<Vec<usize>>, String> {
+pub fn body_parts(spec: &SkeletonSpec) -> Result<BodyParts, String> {
     let skeleton = spec.skeleton()?;
     let [lf, rf, head, lh, rh] = spec.end_effectors()?;
     let contact = spec.profile.contact_indices(&skeleton).map_err(|e| e.to_string())?;
@@ -173,7 +217,8 @@ pub fn body_parts(spec: &SkeletonSpec) -> Result<Vec<Vec<usize>>, String> {
     let heads: Vec<usize> = (0..n).filter(|&j| in_part(j, &[head])).collect();
     let arms: Vec<usize> = (0..n).filter(|&j| in_part(j, &[lh, rh])).collect();
     let spine: Vec<usize> = (0..n).filter(|j| !legs.contains(j) && !heads.contains(j) && !arms.contains(j)).collect();
-    Ok(vec![(0..n).collect(), legs, feet, spine, arms, heads])
+    // Contact order: right toe, left toe, left ankle, right ankle.
+    Ok(BodyParts { joints: vec![(0..n).collect(), legs, feet, spine, arms, heads], ankles: [contact[2], contact[3]] })
 }
 
 /// Per-joint bone scale of the scaled copy: legs 1.10, arms 0.90, neck and head 1.05.
@@ -218,7 +263,7 @@ struct Take {
 }
 
 /// Evaluates a run on the takes of `split` of a corpus (all takes when the split is empty or
-/// None); the probe always fits on the training split and scores the others.
+/// None); the probe uses every take (see [`ProbeRow::basis`]).
 pub fn evaluate(run: &RetargetRun, corpus: &Corpus, split: Option<Split>) -> Result<RetargetEval, String> {
     let mut takes = Vec::new();
     for t in &corpus.index.takes {
@@ -277,6 +322,7 @@ fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String
                 network_parts,
                 classical: classical_parts.as_ref().map(|p| p.all),
                 classical_parts,
+                feet_apart: net.feet_apart(),
             });
         }
     }
@@ -318,6 +364,7 @@ fn scaled_copy_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, 
             network_parts,
             classical: Some(0.0),
             classical_parts: Some(PartErrors::default()),
+            feet_apart: err.feet_apart(),
         });
     }
     Ok(rows)
@@ -337,23 +384,72 @@ fn latent_frames(run: &RetargetRun, takes: &[&Take], limit: usize) -> Vec<Vec<f3
     all.into_iter().step_by(step).collect()
 }
 
+/// Names of the takes present on every one of `n` skeletons, sorted.
+fn paired_names(takes: &[Take], n: usize) -> Vec<String> {
+    let mut names: Vec<String> = takes.iter().filter(|t| t.skeleton == 0).map(|t| t.name.clone()).collect();
+    names.sort();
+    names.dedup();
+    names.retain(|name| (1..n).all(|k| takes.iter().any(|t| t.skeleton == k && &t.name == name)));
+    names
+}
+
+/// Per skeleton, the latent frames of the takes `keep` accepts.
+fn frames_by_skeleton(run: &RetargetRun, takes: &[Take], keep: &dyn Fn(&Take) -> bool) -> Vec<Vec<Vec<f32>>> {
+    (0..run.skeletons.len())
+        .map(|k| {
+            let mine: Vec<&Take> = takes.iter().filter(|t| t.skeleton == k && keep(t)).collect();
+            latent_frames(run, &mine, PROBE_FRAMES)
+        })
+        .collect()
+}
+
+/// The same number of frames from each skeleton, evenly spaced, restricted to `range`.
+fn balanced(sets: &[Vec<Vec<f32>>], per: usize, range: &std::ops::Range<usize>) -> Vec<(usize, Vec<f64>)> {
+    let mut out = Vec::new();
+    for (k, rows) in sets.iter().enumerate() {
+        let step = rows.len() as f64 / per as f64;
+        for i in 0..per {
+            let r = &rows[(i as f64 * step) as usize];
+            out.push((k, r[range.clone()].iter().map(|&v| f64::from(v)).collect()));
+        }
+    }
+    out
+}
+
+/// The probe's folds: `(fit, score)` frame sets per skeleton, and the basis they stand on.
+///
+/// With two or more takes paired on every skeleton (the same performance on each), the probe
+/// fits on half of the paired takes and scores the other half, both ways: the skeletons' frames
+/// then show the same motion, so only the skeleton can tell them apart. Otherwise it fits on the
+/// training split and scores the other splits, where the datasets' own differences (a
+/// single-style dataset beside a many-style one) add to what the skeleton shows.
+type Folds = Vec<(Vec<Vec<Vec<f32>>>, Vec<Vec<Vec<f32>>>)>;
+
+fn probe_folds(run: &RetargetRun, takes: &[Take]) -> (Folds, &'static str) {
+    let n = run.skeletons.len();
+    let paired = paired_names(takes, n);
+    if paired.len() >= 2 {
+        let half = |fold: usize| {
+            let names: Vec<&String> = paired.iter().skip(fold).step_by(2).collect();
+            frames_by_skeleton(run, takes, &|t: &Take| names.contains(&&t.name))
+        };
+        let (a, b) = (half(0), half(1));
+        return (vec![(a.clone(), b.clone()), (b, a)], "paired held-out takes, two folds by take");
+    }
+    let train = frames_by_skeleton(run, takes, &|t: &Take| t.split == Split::Train);
+    let test = frames_by_skeleton(run, takes, &|t: &Take| t.split != Split::Train);
+    (vec![(train, test)], "training split, scored on the other splits")
+}
+
 fn probe_rows(run: &RetargetRun, takes: &[Take]) -> Vec<ProbeRow> {
     let n = run.skeletons.len();
     if n < 2 {
         return Vec::new();
     }
-    let side = |train: bool| -> Vec<Vec<Vec<f32>>> {
-        (0..n)
-            .map(|k| {
-                let mine: Vec<&Take> =
-                    takes.iter().filter(|t| t.skeleton == k && (t.split == Split::Train) == train).collect();
-                latent_frames(run, &mine, PROBE_FRAMES)
-            })
-            .collect()
-    };
-    let (train, test) = (side(true), side(false));
-    let per_train = train.iter().map(Vec::len).min().unwrap_or(0);
-    let per_test = test.iter().map(Vec::len).min().unwrap_or(0);
+    let (folds, basis) = probe_folds(run, takes);
+    let smallest = |sets: &[Vec<Vec<f32>>]| sets.iter().map(Vec::len).min().unwrap_or(0);
+    let per_train = folds.iter().map(|(f, _)| smallest(f)).min().unwrap_or(0);
+    let per_test = folds.iter().map(|(_, s)| smallest(s)).min().unwrap_or(0);
     if per_train < 8 || per_test < 4 {
         return Vec::new();
     }
@@ -362,19 +458,20 @@ fn probe_rows(run: &RetargetRun, takes: &[Take]) -> Vec<ProbeRow> {
     let sets = [("all", 0..l), ("lower", 0..2 * c), ("upper", 2 * c..6 * c), ("root", 6 * c..l)];
     sets.into_iter()
         .map(|(name, range)| {
-            let pick = |sets: &[Vec<Vec<f32>>], per: usize| -> Vec<(usize, Vec<f64>)> {
-                let mut out = Vec::new();
-                for (k, rows) in sets.iter().enumerate() {
-                    let step = rows.len() as f64 / per as f64;
-                    for i in 0..per {
-                        let r = &rows[(i as f64 * step) as usize];
-                        out.push((k, r[range.clone()].iter().map(|&v| f64::from(v)).collect()));
-                    }
-                }
-                out
-            };
-            let accuracy = probe_accuracy(&pick(&train, per_train), &pick(&test, per_test), n);
-            ProbeRow { channels: name.into(), train_frames: per_train, test_frames: per_test, accuracy }
+            let accuracy = folds
+                .iter()
+                .map(|(fit, score)| {
+                    probe_accuracy(&balanced(fit, per_train, &range), &balanced(score, per_test, &range), n)
+                })
+                .sum::<f64>()
+                / folds.len() as f64;
+            ProbeRow {
+                channels: name.into(),
+                basis: basis.into(),
+                train_frames: per_train,
+                test_frames: per_test,
+                accuracy,
+            }
         })
         .collect()
 }
@@ -475,6 +572,15 @@ mod tests {
     }
 
     #[test]
+    fn paired_names_are_those_on_every_skeleton() {
+        let take =
+            |skeleton: usize, name: &str| Take { skeleton, name: name.into(), split: Split::Test, motion: vec![] };
+        let takes = [take(0, "b"), take(0, "a"), take(1, "a"), take(0, "c"), take(1, "b"), take(1, "d"), take(2, "a")];
+        assert_eq!(paired_names(&takes[..6], 2), vec!["a".to_string(), "b".to_string()]);
+        assert_eq!(paired_names(&takes, 3), vec!["a".to_string()]);
+    }
+
+    #[test]
     fn body_parts_cover_the_trinity_skeleton() {
         let profile = ug_motion::ProfileSet::builtin().get("trinity").cloned().unwrap();
         let skeleton = profile.rest_skeleton().unwrap();
@@ -485,7 +591,7 @@ mod tests {
             height: profile.height(&skeleton).unwrap(),
             profile,
         };
-        let parts = body_parts(&spec).unwrap();
+        let parts = body_parts(&spec).unwrap().joints;
         let name = |j: usize| skeleton.joints()[j].name.clone();
         let names = |k: usize| parts[k].iter().map(|&j| name(j)).collect::<Vec<_>>();
         assert_eq!(parts[0].len(), skeleton.len());
