@@ -63,14 +63,19 @@ pub fn corpus_skeleton(corpus: &Corpus, skeleton: &str) -> Result<ug_motion::Ske
     spec.skeleton()
 }
 
-/// The positions of `frames × channels` per-edge representation rows on `skeleton` at 30 fps.
-pub fn edge_positions(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<Positions, String> {
-    let motion = match layout {
+/// The motion of `frames × channels` per-edge representation rows on `skeleton` at 30 fps, in
+/// `layout`.
+pub fn edge_motion(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<ug_motion::Motion, String> {
+    match layout {
         Layout::Virtual => virtual_joint_motion(rows, skeleton, 1.0 / FPS),
         Layout::Skeleton => motion_from_edges(rows, skeleton, 1.0 / FPS),
     }
-    .map_err(|e| e.to_string())?;
-    Ok(positions_of_motion(&motion))
+    .map_err(|e| e.to_string())
+}
+
+/// The positions of `frames × channels` per-edge representation rows on `skeleton` at 30 fps.
+pub fn edge_positions(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<Positions, String> {
+    Ok(positions_of_motion(&edge_motion(rows, skeleton, layout)?))
 }
 
 /// The positions of a corpus's takes of one skeleton (optionally one split), with their names.

@@ -6,11 +6,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use ug_data::representation::{motion_from_edges, virtual_joint_motion};
 use ug_data::{Corpus, Split, Style};
 use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd as train_network};
 use ug_eval::load::{
-    Layout, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion, read_positions,
+    Layout, common_joints, corpus_positions, edge_motion, edge_positions, pair_by_stem, positions_of_motion,
+    read_positions,
 };
 use ug_eval::suite::{GroundTruth, Method, SuiteOptions, SuiteResult, evaluate};
 use ug_eval::{Positions, Protocol, report};
@@ -480,10 +480,7 @@ fn generate_row(
             ..GenerateOptions::default()
         };
         let generated = row.run.generate(samples, &options, &|_, _| {})?;
-        let motion = match layout_of(args.layout) {
-            Layout::Virtual => virtual_joint_motion(&generated.motion, &target, 1.0 / 30.0)?,
-            Layout::Skeleton => motion_from_edges(&generated.motion, &target, 1.0 / 30.0)?,
-        };
+        let motion = edge_motion(&generated.motion, &target, layout_of(args.layout)).map_err(anyhow::Error::msg)?;
         write_bvh(folder.join(format!("{}.bvh", g.name)), &motion, &WriteOptions::default())?;
         seqs.push(positions_of_motion(&motion));
         bar.inc(1);

@@ -80,17 +80,19 @@ pub fn encode_corpus(
     skeletons: &[String],
     on_take: &(dyn Fn(&str) + Sync),
 ) -> Result<LatentIndex, String> {
-    for s in skeletons {
-        if run.skeleton_index(s).is_none() {
-            return Err(format!("the run has no skeleton '{s}' (it has {})", run.skeleton_names()));
-        }
-    }
+    let only = skeletons
+        .iter()
+        .map(|s| {
+            run.skeleton_index(s)
+                .ok_or_else(|| format!("the run has no skeleton '{s}' (it has {})", run.skeleton_names()))
+        })
+        .collect::<Result<Vec<usize>, String>>()?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let node = run.latent_channels() / 7;
     let mut takes = Vec::new();
     for t in &corpus.index.takes {
         let Some(k) = run.skeleton_index(&t.skeleton) else { continue };
-        if !skeletons.is_empty() && !skeletons.iter().any(|s| s.eq_ignore_ascii_case(&t.skeleton)) {
+        if !only.is_empty() && !only.contains(&k) {
             continue;
         }
         let data = corpus.load_take(t).map_err(|e| e.to_string())?;
