@@ -3,7 +3,7 @@
 #   synth (zeggs + trinity, espeak-ng speech) → prepare → train retarget (tiny preset)
 #   → encode → train diffusion (small preset) → copy the inference files.
 # The build embeds models/demo/ into the `unigesture` binary (crates/ug-cli/src/demo.rs), so
-# rebuild after running this. Takes about an hour on a 2-core CPU; the sizes below can be
+# rebuild after running this. Takes about 80 minutes on a 2-core CPU; the sizes below can be
 # overridden from the environment, e.g. MINUTES=2 RETARGET_STEPS=200 DIFFUSION_STEPS=500 for a
 # quick trial.
 set -euo pipefail
@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 
 MINUTES=${MINUTES:-10}
 RETARGET_STEPS=${RETARGET_STEPS:-1000}
-DIFFUSION_STEPS=${DIFFUSION_STEPS:-2500}
+DIFFUSION_STEPS=${DIFFUSION_STEPS:-4500}
 RETARGET_PRESET=${RETARGET_PRESET:-tiny}
 WORK=${WORK:-target/demo-work}
 OUT=${OUT:-models/demo}
@@ -28,7 +28,7 @@ mkdir -p "$WORK"
 "$ug" eval-retarget --corpus "$WORK/corpus" --run "$WORK/retarget" || true
 "$ug" encode --corpus "$WORK/corpus" --run "$WORK/retarget" --out "$WORK/latents"
 "$ug" train diffusion --latents "$WORK/latents" --run "$WORK/diffusion" --preset small \
-    --steps "$DIFFUSION_STEPS" --batch 32 --checkpoint-every 500
+    --steps "$DIFFUSION_STEPS" --batch 32 --lr 5e-4 --checkpoint-every 500
 
 # Install only what inference reads; the diffusion run finds its retargeting run at ../retarget.
 rm -rf "$OUT"

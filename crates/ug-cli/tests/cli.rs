@@ -403,6 +403,12 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     let probe = eval["probe"].as_array().unwrap();
     assert_eq!(probe.len(), 4, "{eval}");
     assert!(probe.iter().all(|p| p["basis"].as_str().unwrap().starts_with("paired")), "{eval}");
+    // Latent agreement: one paired row, a cycle row for every ordered pair; a tiny run's latents
+    // are far from one code, but never further than unrelated values can be by much.
+    let agreement = eval["agreement"].as_array().unwrap();
+    assert_eq!(agreement.iter().filter(|r| r["kind"] == "paired").count(), 1, "{eval}");
+    assert_eq!(agreement.iter().filter(|r| r["kind"] == "cycle").count(), 4, "{eval}");
+    assert!(agreement.iter().all(|r| (0.0..3.0).contains(&r["rms_sd"].as_f64().unwrap())), "{eval}");
     for r in cross {
         assert!(r["classical"].as_f64().unwrap() < 10.0, "the rules' own retargeting is close: {r}");
         for part in ["all", "legs", "feet", "spine", "arms", "head"] {
@@ -411,7 +417,10 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     }
     let (table, _) = text(&run(&["eval-retarget", "--corpus", s(&pcorpus), "--run", s(&run_dir), "--split", "all"]));
     assert!(
-        table.contains("cross") && table.contains("% of the target's height") && table.contains("skeleton probe"),
+        table.contains("cross")
+            && table.contains("% of the target's height")
+            && table.contains("skeleton probe")
+            && table.contains("latent agreement"),
         "{table}"
     );
 

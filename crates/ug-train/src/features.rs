@@ -24,7 +24,8 @@ use ug_audio::{interpolate_frames, pool_frames};
 use ug_data::corpus::{tensors_from_bytes, tensors_to_bytes};
 use ug_models::wavlm::WavLm;
 
-use crate::diffusion::data::SAMPLES_PER_FRAME;
+/// Audio samples per latent frame (16000 / 7.5).
+pub const SAMPLES_PER_FRAME: f64 = 16_000.0 / 7.5;
 
 /// WavLM's hop and receptive field in samples (its front end is fixed: strides 5·2⁶, kernels
 /// 10, 3, 3, 3, 3, 2, 2).
@@ -225,8 +226,14 @@ pub fn corpus_take_features(corpus: &Path, spec: &FeatureSpec, take: &str, audio
     })
 }
 
+/// Onset columns a latent frame gets with `onset_audio`: one per motion frame it stands for
+/// (30 fps motion, 7.5 fps latents).
+pub const ONSET_COLUMNS: usize = 4;
+
 /// A window's speech features: cut from a file's precomputed 50 Hz `features` (`dims` wide)
-/// when given, else FBANK96 of the window's own samples.
+/// when given, else FBANK96 of the window's own samples; with `onset`, each latent frame's row
+/// ends with the [`ONSET_COLUMNS`] values of [`onset_columns`].
+#[allow(clippy::too_many_arguments)]
 pub fn window_speech(
     fb: &ug_audio::Fbank96,
     audio: &[f32],
@@ -234,10 +241,73 @@ pub fn window_speech(
     start_sample: i64,
     frames: usize,
     pool: bool,
+    onset: bool,
 ) -> Vec<f32> {
-    match features {
-        Some((f, dims)) => window_from_frames(f, dims, start_sample, frames, pool),
-        None => crate::diffusion::data::window_features(fb, audio, start_sample, frames, pool),
+    let (speech, dims) = match features {
+        Some((f, dims)) => (window_from_frames(f, dims, start_sample, frames, pool), dims),
+        None => (window_features(fb, audio, start_sample, frames, pool), ug_audio::fbank::DIMS),
+    };
+    if !onset {
+        return speech;
+    }
+    let strength = onset_columns(audio, start_sample, frames);
+    speech
+        .chunks_exact(dims)
+        .zip(strength.chunks_exact(ONSET_COLUMNS))
+        .flat_map(|(row, extra)| row.iter().chain(extra).copied())
+        .collect()
+}
+
+/// The onset strength (`ug_audio::onset::onset_envelope`, the detector behind the beat metrics)
+/// of the window of `frames` latent frames starting at `start_sample`, computed from the
+/// window's own samples (zero outside the file) and read at each of its 30 fps motion frames by
+/// linear interpolation: `frames × ONSET_COLUMNS`. Pooled or interpolated speech features give
+/// a latent frame the average of its 133 ms; these columns say where in it the syllables start,
+/// which is where the gestures' strokes start.
+pub fn onset_columns(audio: &[f32], start_sample: i64, frames: usize) -> Vec<f32> {
+    use ug_audio::onset::{HOP, onset_envelope};
+    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
+    let segment: Vec<f32> = (0..length as i64)
+        .map(|n| usize::try_from(start_sample + n).ok().and_then(|i| audio.get(i)).copied().unwrap_or(0.0))
+        .collect();
+    let envelope = onset_envelope(&segment, 16_000.0);
+    let last = envelope.len().saturating_sub(1);
+    (0..frames * ONSET_COLUMNS)
+        .map(|m| {
+            if envelope.is_empty() {
+                return 0.0;
+            }
+            let position = (m as f64 / 30.0 * 16_000.0 / HOP as f64).min(last as f64);
+            let i = position.floor() as usize;
+            let f = position - i as f64;
+            let next = envelope[(i + 1).min(last)];
+            (envelope[i] * (1.0 - f) + next * f) as f32
+        })
+        .collect()
+}
+
+/// FBANK96 of the 4.8 s of audio starting at latent frame `start` (zero-padded), interpolated to
+/// `frames` frames: `frames × 96`. Window i of generation uses the same function.
+/// With `pool`, frames are averaged over their spans ([`pool_frames`]) instead of interpolated.
+pub fn window_features(
+    fb: &ug_audio::Fbank96,
+    audio: &[f32],
+    start_sample: i64,
+    frames: usize,
+    pool: bool,
+) -> Vec<f32> {
+    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
+    let segment: Vec<f32> = (0..length as i64)
+        .map(|n| {
+            let i = start_sample + n;
+            if i >= 0 && (i as usize) < audio.len() { audio[i as usize] } else { 0.0 }
+        })
+        .collect();
+    let f = fb.compute(&segment);
+    if pool {
+        pool_frames(&f.data, f.frames, ug_audio::fbank::DIMS, frames)
+    } else {
+        interpolate_frames(&f.data, f.frames, ug_audio::fbank::DIMS, frames)
     }
 }
 
@@ -346,6 +416,53 @@ mod tests {
         // Before the start of the file the first frame repeats.
         let w = window_from_frames(&feats, dims, -12_800, 36, false);
         assert_eq!(w[0], 0.0);
+    }
+
+    /// 16 kHz silence with 0.1 s bursts of a 440 Hz tone starting at `onsets` (seconds).
+    fn bursts(seconds: f64, onsets: &[f64]) -> Vec<f32> {
+        (0..(seconds * 16_000.0) as usize)
+            .map(|n| {
+                let t = n as f64 / 16_000.0;
+                let on = onsets.iter().any(|&o| t >= o && t < o + 0.1);
+                if on { (0.5 * (std::f64::consts::TAU * 440.0 * t).sin()) as f32 } else { 0.0 }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn onset_columns_peak_at_the_motion_frames_where_sounds_start() {
+        // 36 latent frames (4.8 s, 144 motion frames) from sample 16,000 (1 s) of a file whose
+        // bursts start at 1.5, 2.7 and 4.1 s: window times 0.5, 1.7, 3.1 s = motion frames 15, 51, 93.
+        let audio = bursts(6.0, &[1.5, 2.7, 4.1]);
+        let c = onset_columns(&audio, 16_000, 36);
+        assert_eq!(c.len(), 36 * ONSET_COLUMNS);
+        let top = c.iter().copied().fold(0.0f32, f32::max);
+        assert!(top > 0.0);
+        let mut peaks: Vec<usize> =
+            (1..c.len() - 1).filter(|&m| c[m] >= c[m - 1] && c[m] > c[m + 1] && c[m] > 0.5 * top).collect();
+        peaks.dedup_by(|a, b| a.abs_diff(*b) <= 2);
+        assert_eq!(peaks.len(), 3, "{peaks:?}");
+        for (p, want) in peaks.iter().zip([15, 51, 93]) {
+            assert!(p.abs_diff(want) <= 2, "onset peak at motion frame {p}, sound starts at {want}");
+        }
+        // Outside the file the window reads silence.
+        assert!(onset_columns(&audio, 200_000, 36).iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn onset_audio_appends_the_columns_to_each_frame() {
+        let audio = bursts(6.0, &[1.5, 2.7]);
+        let fb = ug_audio::Fbank96::new();
+        let plain = window_speech(&fb, &audio, None, 8_000, 36, true, false);
+        let with = window_speech(&fb, &audio, None, 8_000, 36, true, true);
+        let onset = onset_columns(&audio, 8_000, 36);
+        let d = ug_audio::fbank::DIMS;
+        assert_eq!(with.len(), 36 * (d + ONSET_COLUMNS));
+        for j in 0..36 {
+            let row = &with[j * (d + ONSET_COLUMNS)..(j + 1) * (d + ONSET_COLUMNS)];
+            assert_eq!(&row[..d], &plain[j * d..(j + 1) * d]);
+            assert_eq!(&row[d..], &onset[j * ONSET_COLUMNS..(j + 1) * ONSET_COLUMNS]);
+        }
     }
 
     #[test]

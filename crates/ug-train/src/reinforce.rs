@@ -33,9 +33,10 @@ use ug_models::diffusion::{Denoiser, Sampler};
 use ug_models::reward::RewardModel;
 use ug_models::vqvae::{Codebook, VqVae};
 
-use crate::diffusion::data::{standardise, window_features};
+use crate::diffusion::data::standardise;
 use crate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
 use crate::features::FeatureSpec;
+use crate::features::window_features;
 use crate::reward::RewardTrainConfig;
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
 

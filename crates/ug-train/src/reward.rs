@@ -27,7 +27,8 @@ use ug_data::corpus::tensors_from_bytes;
 use ug_data::{Corpus, Split};
 use ug_models::reward::{RewardConfig, RewardModel};
 
-use crate::diffusion::data::{SAMPLES_PER_FRAME, standardise, window_features};
+use crate::diffusion::data::standardise;
+use crate::features::{SAMPLES_PER_FRAME, window_features};
 use crate::retarget::encode::LatentIndex;
 use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps};
 use crate::vqvae::VqRun;

@@ -101,6 +101,7 @@ fn generated_arm_speed_follows_the_audio_onsets() {
     let run = DiffusionRun::open(&demo()).unwrap();
     let scratch = tempfile::tempdir().unwrap();
     let (mut real, mut shuf, mut hits_real, mut hits_shuf) = (vec![], vec![], vec![], vec![]);
+    let (mut recon, mut rules) = (vec![], vec![]);
     for clip in 0..8 {
         let name = ["zeggs", "trinity"][clip % 2];
         let k = run.retarget.skeleton_index(name).unwrap();
@@ -125,7 +126,17 @@ fn generated_arm_speed_follows_the_audio_onsets() {
         let spec = &run.retarget.skeletons[k].spec;
         let truth_motion =
             gesture_for_audio(&audio, style, &spec.skeleton().unwrap(), &spec.profile, RotationOrder::Zyx, 1).unwrap();
-        let truth = hand_speed(&edge_frames(&truth_motion), &run, k);
+        let truth_rows = edge_frames(&truth_motion);
+        let truth = hand_speed(&truth_rows, &run, k);
+        // What the latent keeps: the true motion encoded and decoded on its own skeleton.
+        let c = spec.channels();
+        let usable = truth_rows.len() / c / 4 * 4 * c;
+        let decoded = hand_speed(&run.retarget.retarget(k, k, &truth_rows[..usable]), &run, k);
+        recon.push(onset_following(&decoded, &truth));
+        // What a perfect model could reach: another draw of the rules for the same speech.
+        let redraw =
+            gesture_for_audio(&audio, style, &spec.skeleton().unwrap(), &spec.profile, RotationOrder::Zyx, 2).unwrap();
+        rules.push(onset_following(&hand_speed(&edge_frames(&redraw), &run, k), &truth));
         let options = GenerateOptions {
             skeleton: k,
             style,
@@ -156,15 +167,20 @@ fn generated_arm_speed_follows_the_audio_onsets() {
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     println!(
-        "mean: correlation {:.3} vs {:.3} shuffled; peaks on strokes {:.2} vs {:.2}",
+        "mean: correlation {:.3} vs {:.3} shuffled (the true motion encoded and decoded: {:.3}; another draw of the rules: {:.3}); peaks on strokes {:.2} vs {:.2}",
         mean(&real),
         mean(&shuf),
+        mean(&recon),
+        mean(&rules),
         mean(&hits_real),
         mean(&hits_shuf)
     );
-    // Measured with the shipped model: correlation 0.239 vs 0.089, higher in all 8 clips; peaks
-    // on strokes 0.79 vs 0.68. The thresholds keep about a third of each margin in reserve.
+    // Measured with the shipped model: correlation 0.365 vs 0.118, higher in all 8 clips; peaks
+    // on strokes 0.82 vs 0.74 (the true motion encoded and decoded: 0.823, another draw of the
+    // rules: 0.868). The relative thresholds keep about a third of each margin in reserve; the
+    // absolute one holds the model near the 0.35 it was trained to reach.
     let wins = real.iter().zip(&shuf).filter(|(r, s)| r > s).count();
+    assert!(mean(&real) >= 0.34, "correlation {:.3} with the onset-driven hand speed", mean(&real));
     assert!(wins >= 7, "the real audio's motion follows its onsets better in only {wins} of 8 clips");
     assert!(mean(&real) > mean(&shuf) + 0.1, "correlation {:.3} vs {:.3} for shuffled audio", mean(&real), mean(&shuf));
     assert!(mean(&hits_real) > mean(&hits_shuf) + 0.05, "peaks {:.2} vs {:.2}", mean(&hits_real), mean(&hits_shuf));

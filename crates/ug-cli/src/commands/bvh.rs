@@ -4,14 +4,179 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::{Args, Subcommand, ValueEnum};
 use rayon::prelude::*;
 use serde::Serialize;
+use ug_motion::Units;
 use ug_motion::bvh::Channel;
 use ug_motion::ops::{self, RetargetOptions, UnifyReport};
 use ug_motion::{BvhFile, ChannelLayout, Motion, Profile, ReadOptions, WriteOptions, read_bvh, write_bvh};
 
 use super::{Context, Found, abbreviate, collect_bvh};
-use crate::cli::{BvhCommand, ConvertArgs, InfoArgs, Layout, PositionsArgs, RetargetArgs};
+
+#[derive(Debug, Subcommand)]
+pub enum BvhCommand {
+    /// Print joints, channels, frames, rate, duration, units, height and matching profile of BVH
+    /// files. Folders are searched for *.bvh; every failing file is reported and the exit status
+    /// is non-zero if any failed.
+    Info(InfoArgs),
+    /// Convert a BVH file (or a folder of them): keep a profile's joints, unify the rest pose,
+    /// resample, change units or channel layout.
+    Convert(ConvertArgs),
+    /// Retarget a motion onto another skeleton by joint names (the classical baseline): rest
+    /// poses are unified, local rotations copied with rest-pose alignment, and the root
+    /// translation scaled by the height ratio.
+    RetargetClassic(RetargetArgs),
+    /// Print world joint positions (cm) of chosen frames as JSON, computed by forward kinematics.
+    Positions(PositionsArgs),
+}
+
+/// Length unit of an input file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnitsIn {
+    /// Guess from the rest pose's size (under 10 units tall: metres; over 1000: millimetres).
+    Auto,
+    /// Millimetres.
+    Mm,
+    /// Centimetres.
+    Cm,
+    /// Metres.
+    M,
+    /// Inches.
+    In,
+}
+
+impl UnitsIn {
+    pub fn units(self) -> Option<Units> {
+        match self {
+            UnitsIn::Auto => None,
+            other => Some(UnitsOut::from(other).units()),
+        }
+    }
+}
+
+/// Length unit of an output file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnitsOut {
+    /// Millimetres.
+    Mm,
+    /// Centimetres.
+    Cm,
+    /// Metres.
+    M,
+    /// Inches.
+    In,
+}
+
+impl From<UnitsIn> for UnitsOut {
+    fn from(u: UnitsIn) -> Self {
+        match u {
+            UnitsIn::Mm => UnitsOut::Mm,
+            UnitsIn::M => UnitsOut::M,
+            UnitsIn::In => UnitsOut::In,
+            UnitsIn::Cm | UnitsIn::Auto => UnitsOut::Cm,
+        }
+    }
+}
+
+impl UnitsOut {
+    pub fn units(self) -> Units {
+        match self {
+            UnitsOut::Mm => Units::Millimeters,
+            UnitsOut::Cm => Units::Centimeters,
+            UnitsOut::M => Units::Meters,
+            UnitsOut::In => Units::Inches,
+        }
+    }
+}
+
+/// Channel layout of written files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Layout {
+    /// Keep each joint's Euler order from the input.
+    Preserve,
+    /// XYZ rotation channels everywhere, position channels on the root.
+    Standard,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// BVH files or folders to inspect.
+    #[arg(required = true, value_name = "PATH")]
+    pub paths: Vec<PathBuf>,
+    /// Print one JSON array instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// List every joint with its parent, channels and offset.
+    #[arg(long)]
+    pub joints: bool,
+    /// Length unit of the files.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units: UnitsIn,
+}
+
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// Input BVH file, or a folder (searched recursively for *.bvh).
+    pub input: PathBuf,
+    /// Output BVH file, or a folder when the input is a folder.
+    pub output: PathBuf,
+    /// Resample to this rate (integer ratios such as 60 → 30 keep every k-th frame).
+    #[arg(long, value_name = "FPS")]
+    pub fps: Option<f64>,
+    /// Keep only this profile's joints, in its order (a name such as zeggs, or a .toml path).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub profile: Option<String>,
+    /// Unify the rest pose: T-pose, facing +z, feet on y = 0, root re-centred. Uses --profile, or
+    /// the profile that matches the file.
+    #[arg(long)]
+    pub unify: bool,
+    /// Length unit of the input.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units_in: UnitsIn,
+    /// Length unit of the output.
+    #[arg(long, value_enum, default_value_t = UnitsOut::Cm)]
+    pub units_out: UnitsOut,
+    /// Channel layout of the output.
+    #[arg(long, value_enum, default_value_t = Layout::Preserve)]
+    pub layout: Layout,
+}
+
+#[derive(Debug, Args)]
+pub struct RetargetArgs {
+    /// The motion to retarget.
+    pub input: PathBuf,
+    /// The target skeleton: a BVH file whose rest pose is used, or a profile (name or .toml)
+    /// whose joints the input contains.
+    #[arg(long, value_name = "PROFILE_OR_BVH")]
+    pub to: String,
+    /// Where to write the result.
+    pub output: PathBuf,
+    /// Profile of the input (default: the one that matches it).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub source_profile: Option<String>,
+    /// Profile of the target BVH (default: the one that matches it).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub target_profile: Option<String>,
+    /// Length unit of the input files.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units_in: UnitsIn,
+    /// Length unit of the output.
+    #[arg(long, value_enum, default_value_t = UnitsOut::Cm)]
+    pub units_out: UnitsOut,
+}
+
+#[derive(Debug, Args)]
+pub struct PositionsArgs {
+    /// The BVH file.
+    pub file: PathBuf,
+    /// 0-based frames to print (default: the first, middle and last).
+    #[arg(long, value_delimiter = ',', value_name = "N,N,…")]
+    pub frames: Vec<usize>,
+    /// Length unit of the file.
+    #[arg(long, value_enum, default_value_t = UnitsIn::Auto)]
+    pub units: UnitsIn,
+}
 
 pub fn run(cmd: BvhCommand, ctx: &Context) -> anyhow::Result<ExitCode> {
     match cmd {

@@ -4,13 +4,78 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::{Args, ValueEnum};
 use indicatif::ProgressBar;
 use ug_data::prepare::{PrepareOptions, PrepareReport, Progress, UnknownStyle};
 use ug_data::synth::{SpeechSource, SynthOptions};
 use ug_data::{Split, prepare as run_prepare};
 
 use super::Context;
-use crate::cli::{PrepareArgs, SpeechArg, SynthArgs, UnknownStyleArg};
+use super::FeatureArgs;
+
+#[derive(Debug, Args)]
+pub struct PrepareArgs {
+    /// A skeleton standard and its folder, as PROFILE=DIR (a profile name or .toml path); BVH
+    /// and WAV files are paired by file stem. Repeat for each dataset.
+    #[arg(long = "skeleton", value_name = "PROFILE=DIR", required = true)]
+    pub skeletons: Vec<String>,
+    /// The corpus folder to write (created if needed; re-running reuses unchanged takes).
+    #[arg(long, value_name = "CORPUS")]
+    pub out: PathBuf,
+    /// What to do with takes whose style is not one of the seven (Happy, Sad, Neutral, Old,
+    /// Angry, Relaxed, Still): skip them (the paper's protocol) or keep them as Neutral.
+    #[arg(long, value_enum, default_value_t = UnknownStyleArg::Skip)]
+    pub unknown_style: UnknownStyleArg,
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
+
+/// See [`PrepareArgs::unknown_style`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnknownStyleArg {
+    /// Leave such takes out.
+    Skip,
+    /// Keep them with the Neutral style.
+    Neutral,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Skeleton profiles to generate for (each needs a [rest] skeleton); repeat for several.
+    #[arg(long = "profile", value_name = "NAME|FILE", required = true)]
+    pub profiles: Vec<String>,
+    /// Minutes of takes per profile.
+    #[arg(long, default_value_t = 10.0)]
+    pub minutes: f64,
+    /// Output folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed: the same seed gives the same files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Speech source: espeak-ng sentences when installed (auto), or the procedural generator.
+    #[arg(long, value_enum, default_value_t = SpeechArg::Auto)]
+    pub speech: SpeechArg,
+    /// Shortest and longest take in seconds, as MIN..MAX.
+    #[arg(long, default_value = "15..40", value_name = "MIN..MAX")]
+    pub take_seconds: String,
+    /// Render the same takes (speech, style, gesture rules, name) on every profile, so that
+    /// each take's BVHs are one motion on several skeletons: the ground truth `eval-retarget`
+    /// measures cross-skeleton retargeting against. For evaluation; train on unpaired takes.
+    #[arg(long)]
+    pub paired: bool,
+}
+
+/// See [`SynthArgs::speech`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SpeechArg {
+    /// espeak-ng when installed, else procedural.
+    Auto,
+    /// Procedural speech-like audio.
+    Procedural,
+    /// espeak-ng (fails when it is not installed).
+    Espeak,
+}
 
 /// A progress bar as the libraries' progress sink.
 pub struct Bar(pub ProgressBar);

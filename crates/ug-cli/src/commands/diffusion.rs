@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::{Args, ValueEnum};
 use ug_data::Style;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
 use ug_models::diffusion::Sampler;
@@ -13,7 +14,187 @@ use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, t
 use ug_train::retarget::encode::LatentIndex;
 
 use super::Context;
-use crate::cli::{GenerateArgs, OutputLayout, SamplerArg, TrainDiffusionArgs};
+use super::{FeatureArgs, OutputLayout, TrainingArgs};
+
+#[derive(Debug, Args)]
+pub struct TrainDiffusionArgs {
+    /// The latents folder written by `unigesture encode` (it names its corpus and retargeting run).
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Network sizes and defaults: `paper` (D 256, 8 layers, AdamW 3e-5, batch 256), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Standardise the target per block (latent, velocity, acceleration, foot features) before
+    /// diffusion (default: on for `small`, off for `paper` and `tiny`, which train on the raw
+    /// target as the paper does).
+    #[arg(long, value_name = "BOOL")]
+    pub standardise_target: Option<bool>,
+    /// Average the audio features over each latent frame's span instead of interpolating them
+    /// (default: on for `small`, off for `paper` and `tiny`).
+    #[arg(long, value_name = "BOOL")]
+    pub pool_audio: Option<bool>,
+    /// Give the network the speech's onset strength at each of a latent frame's four motion
+    /// frames beside the speech features, so strokes can start where the syllables do
+    /// (default: on for `small`, off for `paper`, the paper's conditioning, and `tiny`).
+    #[arg(long, value_name = "BOOL")]
+    pub onset_audio: Option<bool>,
+    /// Condition on the built-in FBANK96 features even when the corpus has WavLM features
+    /// (made by `unigesture prepare --features wavlm:PATH`, used by default).
+    #[arg(long)]
+    pub fbank96: bool,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+/// See [`GenerateArgs::sampler`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SamplerArg {
+    /// DDIM with --steps steps (fast; deterministic with --eta 0).
+    Ddim,
+    /// DDPM ancestral sampling over all 1000 steps (the paper's sampler).
+    Ddpm,
+}
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Speech to gesture to (WAV, any encoding and rate); repeat for several files.
+    #[arg(long, required = true, value_name = "WAV")]
+    pub audio: Vec<PathBuf>,
+    /// Output BVH file, or a folder when several --audio are given.
+    #[arg(long, value_name = "BVH|DIR")]
+    pub out: PathBuf,
+    /// A diffusion run made by `unigesture train diffusion` (default: the embedded demo model).
+    #[arg(long, value_name = "RUN")]
+    pub run: Option<PathBuf>,
+    /// Target skeleton (a profile the runs were trained on; default: the first).
+    #[arg(long, value_name = "PROFILE")]
+    pub skeleton: Option<String>,
+    /// Style: Happy, Sad, Neutral, Old, Angry, Relaxed or Still.
+    #[arg(long, default_value = "Neutral")]
+    pub style: String,
+    /// A second style to blend with: with --gamma G the motion is G·style + (1−G)·style-to
+    /// (G in (0, 1) interpolates, G > 1 extrapolates beyond --style).
+    #[arg(long, value_name = "STYLE")]
+    pub style_to: Option<String>,
+    /// The γ of --style-to (default 0.5).
+    #[arg(long, value_name = "G")]
+    pub gamma: Option<f64>,
+    /// Classifier-free guidance scale against the unconditional model (1 = off).
+    #[arg(long, value_name = "G")]
+    pub guidance: Option<f64>,
+    /// Seed of the sampling noise: the same seed gives the same file.
+    #[arg(long, default_value_t = 123456)]
+    pub seed: u64,
+    /// Sampler.
+    #[arg(long, value_enum, default_value_t = SamplerArg::Ddim)]
+    pub sampler: SamplerArg,
+    /// DDIM steps (a divisor of 1000).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// DDIM noise scale η (0 deterministic, 1 like DDPM).
+    #[arg(long, default_value_t = 0.0)]
+    pub eta: f64,
+    /// A BVH on one of the run's skeletons whose last 0.8 s seed the first window (default: the
+    /// average gesture).
+    #[arg(long, value_name = "BVH")]
+    pub seed_gesture: Option<PathBuf>,
+    /// Output layout (see `unigesture retarget --help`).
+    #[arg(long, value_enum, default_value_t = OutputLayout::Virtual)]
+    pub layout: OutputLayout,
+    /// A VQ-VAE run (`unigesture train vqvae`) that re-quantises the upper body into gesture
+    /// units (default: the diffusion run's own `vqvae/` folder, when it has one).
+    #[arg(long, value_name = "RUN")]
+    pub vq: Option<PathBuf>,
+    /// Keep the diffusion model's upper body as it is (no gesture units).
+    #[arg(long, conflicts_with_all = ["vq", "force_codes", "codes_out"])]
+    pub no_vq: bool,
+    /// Write the gesture units (one per 0.27 s) to this JSON file (with several --audio, one file
+    /// per input named after it in this folder).
+    #[arg(long, value_name = "JSON")]
+    pub codes_out: Option<PathBuf>,
+    #[command(flatten)]
+    pub features: FeatureArgs,
+    /// Where WavLM features of the speech are cached (default: ~/.cache/unigesture/wavlm).
+    #[arg(long, value_name = "DIR")]
+    pub feature_cache: Option<PathBuf>,
+    /// Post-process with the foot-contact IK (`unigesture ik`): feet stay put while in contact.
+    #[arg(long)]
+    pub ik: bool,
+    /// Hold gesture units fixed: a codes JSON (as --codes-out writes; null entries stay free),
+    /// `A:B=codes.json` (positions A to B−1 from that file) or `A:B=c1,c2,…`. Repeatable.
+    #[arg(long, value_name = "SPEC")]
+    pub force_codes: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainRewardArgs {
+    /// The latents folder written by `unigesture encode`.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The VQ-VAE run whose units the trajectories are made of.
+    #[arg(long, value_name = "RUN", required_unless_present = "resume")]
+    pub vq: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Sizes and defaults: `paper` (hidden 768, 12 heads, batch 128, Adam 5e-4), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainReinforceArgs {
+    /// The diffusion run to fine-tune; it needs a VQ-VAE in RUN/vqvae.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The reward run (`unigesture train reward`).
+    #[arg(long, value_name = "RUN")]
+    pub reward: PathBuf,
+    /// Where to write the fine-tuned diffusion run (its best validation-reward policy).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Passes over the training takes.
+    #[arg(long, default_value_t = 1)]
+    pub epochs: usize,
+    /// AdamW learning rate (the paper's 1e-6).
+    #[arg(long, default_value_t = 1e-6)]
+    pub lr: f64,
+    /// Gradient-norm clip.
+    #[arg(long, default_value_t = 0.1)]
+    pub max_grad_norm: f64,
+    /// DDIM steps of the rollouts (a divisor of 1000).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// Updates (takes) between validation rewards.
+    #[arg(long, default_value_t = 20)]
+    pub validate_every: usize,
+    /// Use the raw rewards instead of standardising them over each take's windows.
+    #[arg(long)]
+    pub no_normalise: bool,
+    /// Seed of the take order, rollouts and sampled units.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainVqArgs {
+    /// The latents folder written by `unigesture encode`.
+    #[arg(long, value_name = "DIR", required_unless_present = "resume")]
+    pub latents: Option<PathBuf>,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Sizes and defaults: `paper` (width 512, 512 codes, batch 128, Adam 1e-4), `small`, `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
 
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut config = match &args.latents {
@@ -42,6 +223,10 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     t.apply(&mut config);
     super::set(&mut config.standardise_target, args.standardise_target);
     super::set(&mut config.pool_audio, args.pool_audio);
+    if args.latents.is_some() {
+        super::set(&mut config.onset_audio, args.onset_audio);
+        config.model.audio_dim = config.audio_dims();
+    }
     let report = ctx.with_step_bar(|bar| train_diffusion(&args.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.run, &report));
@@ -295,7 +480,7 @@ fn parse_forced(specs: &[String]) -> anyhow::Result<Vec<(usize, usize)>> {
     Ok(out)
 }
 
-pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+pub fn train_vq(args: &TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     use ug_train::vqvae::{VqTrainConfig, train_vqvae};
     let t = &args.training;
     let mut config = match &args.latents {
@@ -320,7 +505,7 @@ pub fn train_vq(args: &crate::cli::TrainVqArgs, ctx: &Context) -> anyhow::Result
     Ok(ExitCode::SUCCESS)
 }
 
-pub fn train_reward(args: &crate::cli::TrainRewardArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+pub fn train_reward(args: &TrainRewardArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     use ug_train::reward::{RewardTrainConfig, train_reward as train};
     let t = &args.training;
     let mut config = match (&args.latents, &args.vq) {
@@ -358,7 +543,7 @@ impl ug_train::reinforce::ReinforceProgress for RlBar {
     }
 }
 
-pub fn train_reinforce(args: &crate::cli::TrainReinforceArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+pub fn train_reinforce(args: &TrainReinforceArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     use ug_train::reinforce::{ReinforceConfig, train_reinforce as train};
     anyhow::ensure!(args.steps > 0 && 1000 % args.steps == 0, "--steps {} must divide 1000", args.steps);
     let mut config = ReinforceConfig::paper(&args.run.display().to_string(), &args.reward.display().to_string());

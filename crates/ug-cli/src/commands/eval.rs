@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context as _;
+use clap::{Args, ValueEnum};
 use ug_data::{Corpus, Split, Style};
 use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd as train_network};
 use ug_eval::load::{
@@ -20,7 +21,155 @@ use ug_motion::{WriteOptions, write_bvh};
 use ug_train::diffusion::GenerateOptions;
 
 use super::Context;
-use crate::cli::{EvalArgs, EvalLayoutArg, ProtocolArg, QualityArgs, TrainFgdArgs};
+use super::{FeatureArgs, TrainingArgs};
+
+#[derive(Debug, Args)]
+pub struct TrainFgdArgs {
+    /// A prepared corpus: its training takes are the ground truth (validation on its val split).
+    #[arg(long, value_name = "CORPUS", conflicts_with = "bvh")]
+    pub corpus: Option<PathBuf>,
+    /// Instead of a corpus, a folder of ground-truth BVH files (every tenth file is held out for
+    /// validation).
+    #[arg(long, value_name = "DIR")]
+    pub bvh: Option<PathBuf>,
+    /// The corpus skeleton (default: its first).
+    #[arg(long, value_name = "PROFILE")]
+    pub skeleton: Option<String>,
+    /// Joints of corpus takes: `skeleton` the profile's own joints (the whole body; the default),
+    /// `virtual` the layout `generate` writes (33 joints for ZEGGS, as in the reference's
+    /// metrics). A network of the skeleton's joints also reads `generate`'s virtual-layout files.
+    #[arg(long, value_enum, default_value_t = EvalLayoutArg::Skeleton)]
+    pub layout: EvalLayoutArg,
+    /// The run directory.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Passes over the training windows (sets the steps unless --steps is given).
+    #[arg(long, default_value_t = 100.0)]
+    pub epochs: f64,
+    /// Frames per window (120 = 4 s, the reference's).
+    #[arg(long, default_value_t = 120)]
+    pub window: usize,
+    /// Slope of the fully connected layers' leaky ReLU: 0.2 (the paper); 1.0 reproduces the
+    /// reference's linear layers (Q50).
+    #[arg(long, default_value_t = 0.2)]
+    pub slope: f64,
+    /// Standardise each joint coordinate with the training set's statistics before the network
+    /// (default); `false` reads raw centimetres as the reference does.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    pub standardise: bool,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+/// See [`TrainFgdArgs::layout`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EvalLayoutArg {
+    /// The output layout of `generate` (zero-offset `_virtual` joints at branches).
+    Virtual,
+    /// The profile's joints.
+    Skeleton,
+}
+
+/// See [`EvalArgs::protocol`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ProtocolArg {
+    /// The paper's definitions with the reference's bugs fixed (30 fps scaling, both wrists,
+    /// onsets in motion frames, correct kinetic acceleration).
+    Paper,
+    /// The reference implementation's numbers, bugs included (×20 fps scaling, its histogram
+    /// columns, raw onset indices, the kinetic precedence bug), for comparison with the
+    /// published tables.
+    Compat,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Generated motion: a folder of BVH files, optionally named as NAME=DIR (the table's row).
+    /// Repeat for several methods.
+    #[arg(long, required = true, value_name = "[NAME=]DIR")]
+    pub pred: Vec<String>,
+    /// The ground-truth BVH folder; files are paired with the predictions by file stem.
+    #[arg(long, value_name = "DIR")]
+    pub gt: PathBuf,
+    /// The speech: WAV files named like the ground truth (for the Beat Align Score).
+    #[arg(long, value_name = "DIR")]
+    pub audio: Option<PathBuf>,
+    /// An FGD network made by `unigesture train fgd` (without it FGD is left out).
+    #[arg(long, value_name = "RUN")]
+    pub fgd: Option<PathBuf>,
+    /// Bootstrap resamples of the sequences for 95% confidence intervals (0: none).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub bootstrap: usize,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Metric definitions.
+    #[arg(long, value_enum, default_value_t = ProtocolArg::Paper)]
+    pub protocol: ProtocolArg,
+    /// Folder for eval.md, eval.csv, eval.json and speed_histogram.png.
+    #[arg(long, value_name = "DIR", default_value = "eval")]
+    pub out: PathBuf,
+    /// Print the JSON instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct QualityArgs {
+    /// The prepared corpus whose test split is generated and scored.
+    #[arg(long, value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// The diffusion run of the main row (default: the embedded demo model).
+    #[arg(long, value_name = "RUN")]
+    pub run: Option<PathBuf>,
+    /// More rows, such as the ablations: NAME=RUN (a diffusion run). Skeletons a run was not
+    /// trained on are left empty in its row.
+    #[arg(long = "row", value_name = "NAME=RUN")]
+    pub rows: Vec<String>,
+    /// An FGD network for a skeleton, as SKELETON=RUN; skeletons without one get a network
+    /// trained on the corpus's training split into OUT/fgd-SKELETON (resumed if present).
+    #[arg(long = "fgd", value_name = "SKELETON=RUN")]
+    pub fgd: Vec<String>,
+    /// Steps of those FGD networks (default: 100 epochs).
+    #[arg(long, value_name = "N")]
+    pub fgd_steps: Option<usize>,
+    /// Output folder: per skeleton the generated BVH files and eval.md/csv/json/png, and
+    /// quality.md with every table.
+    #[arg(long, value_name = "DIR", default_value = "quality")]
+    pub out: PathBuf,
+    /// Score every test take on this skeleton: other skeletons' takes are compared with their
+    /// mocap retargeted to it by the main run's retargeting network (`--target zeggs` is the
+    /// reference's protocol). Default: each skeleton on itself.
+    #[arg(long, value_name = "SKELETON")]
+    pub target: Option<String>,
+    /// Metric definitions.
+    #[arg(long, value_enum, default_value_t = ProtocolArg::Paper)]
+    pub protocol: ProtocolArg,
+    /// DDIM steps (a divisor of 1000).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// Score the main run once per sampler instead, as a comma-separated list of `ddpm` (all
+    /// 1000 steps) and `ddimK` (K dividing 1000), e.g. `ddpm,ddim100,ddim50,ddim25,ddim10,ddim5`.
+    #[arg(long, value_delimiter = ',', value_name = "LIST")]
+    pub samplers: Vec<String>,
+    /// Which takes of the corpus are generated and scored: test, val, train or all (`all` for a
+    /// corpus made only for evaluation, such as `synth --paired` with another seed).
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Joints the metrics and the FGD networks read: the skeleton's own (default) or the
+    /// virtual-joint layout of `generate`.
+    #[arg(long, value_enum, default_value_t = EvalLayoutArg::Skeleton)]
+    pub layout: EvalLayoutArg,
+    /// Seed of generation (the paper's protocol: 123456).
+    #[arg(long, default_value_t = 123456)]
+    pub seed: u64,
+    /// Bootstrap resamples for the 95% confidence intervals (0: none).
+    #[arg(long, default_value_t = 200, value_name = "N")]
+    pub bootstrap: usize,
+    /// For runs trained on WavLM features: the same checkpoint.
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
 
 fn protocol(p: ProtocolArg) -> Protocol {
     match p {

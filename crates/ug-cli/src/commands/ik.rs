@@ -1,16 +1,38 @@
 //! `unigesture ik` and `generate --ik`: the foot-contact IK post-processing, with the foot
 //! skating of the evaluation suite measured before and after.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::Args;
 use ug_eval::load::positions_of_motion;
 use ug_eval::skating::{Skating, foot_joints, foot_skating};
 use ug_motion::ops::{FootIkOptions, FootIkReport, foot_ik};
 use ug_motion::{Motion, Profile, ReadOptions, WriteOptions, read_bvh, write_bvh};
 
 use super::Context;
-use crate::cli::IkArgs;
+
+#[derive(Debug, Args)]
+pub struct IkArgs {
+    /// The BVH file to fix.
+    #[arg(value_name = "IN.bvh")]
+    pub input: PathBuf,
+    /// Where to write the result.
+    #[arg(value_name = "OUT.bvh")]
+    pub output: PathBuf,
+    /// Skeleton profile naming the foot joints (default: the best match).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub profile: Option<String>,
+    /// Reference height h in cm that normalises foot speeds (default: the skeleton's own height;
+    /// the reference implementation uses 181.409 for every skeleton).
+    #[arg(long, value_name = "CM")]
+    pub height: Option<f64>,
+    /// Also move the Hips onto their smoothed trajectory (Savitzky–Golay 41/2). This moves the
+    /// whole body, hands and head included, by the smoothing correction.
+    #[arg(long)]
+    pub smooth_root: bool,
+}
 
 /// Foot skating (cm/s) of a motion, as `unigesture eval` measures it.
 pub fn skating(m: &Motion) -> Skating {

@@ -1,25 +1,77 @@
 //! The subcommands. Each returns the process exit code; errors bubble up as `anyhow` chains and
 //! are printed on one line by `main`.
 
-mod bench;
-mod bvh;
-mod data;
-mod diffusion;
-mod eval;
-mod ik;
-mod profile;
-mod render;
-mod retarget;
-mod serve;
+pub mod bench;
+pub mod bvh;
+pub mod data;
+pub mod diffusion;
+pub mod eval;
+pub mod ik;
+pub mod profile;
+pub mod render;
+pub mod retarget;
+pub mod serve;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use ug_motion::{Profile, ProfileSet, Skeleton};
 
-use crate::cli::{Cli, Command};
+use crate::cli::{Cli, Command, TrainCommand};
+
+/// Speech features beyond the built-in FBANK96.
+#[derive(Debug, Args)]
+pub struct FeatureArgs {
+    /// WavLM speech features: `wavlm:PATH`, where PATH is a model-hub folder (config.json with
+    /// model.safetensors or pytorch_model.bin), such a weights file, or Microsoft's
+    /// WavLM-Large.pt. Default: the built-in FBANK96 featuriser.
+    #[arg(long, value_name = "wavlm:PATH")]
+    pub features: Option<String>,
+    /// The WavLM hidden state to use (0 = the transformer's input; default: the last hidden
+    /// state, after the final layer norm of WavLM Large, as in the paper).
+    #[arg(long, value_name = "N", requires = "features")]
+    pub layer: Option<usize>,
+    /// Bring each file's waveform to zero mean and unit variance before WavLM (default: what
+    /// the checkpoint's configuration says, else true, as WavLM Large expects; the reference
+    /// implementation does not).
+    #[arg(long, value_name = "BOOL", requires = "features")]
+    pub normalize_waveform: Option<bool>,
+}
+
+/// The options every training stage shares.
+#[derive(Debug, Args)]
+pub struct TrainingArgs {
+    /// Total steps (default: the preset's; with --resume, extends the run).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Windows per step (for the retargeting stage: per skeleton).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Steps between checkpoints (for the diffusion stage also the validation interval).
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Seed of initialisation, batches and noise.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue the run from its newest checkpoint with its saved configuration.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// See [`RetargetNetArgs::layout`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OutputLayout {
+    /// Exact decoder output with `_virtual` joints.
+    Virtual,
+    /// The profile's joints (a branching joint takes its first branch's rotation).
+    Skeleton,
+}
 
 /// What every command may need.
 pub struct Context {
@@ -40,12 +92,12 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bvh(c) => bvh::run(c, &ctx),
         Command::Prepare(args) => data::prepare(&args, &ctx),
         Command::Synth(args) => data::synth(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Reward(args)) => diffusion::train_reward(&args, &ctx),
-        Command::Train(crate::cli::TrainCommand::Reinforce(args)) => diffusion::train_reinforce(&args, &ctx),
+        Command::Train(TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
+        Command::Train(TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
+        Command::Train(TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
+        Command::Train(TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
+        Command::Train(TrainCommand::Reward(args)) => diffusion::train_reward(&args, &ctx),
+        Command::Train(TrainCommand::Reinforce(args)) => diffusion::train_reinforce(&args, &ctx),
         Command::Eval(args) => eval::eval(&args, &ctx),
         Command::Generate(args) => diffusion::generate(&args, &ctx),
         Command::Retarget(args) => retarget::retarget(&args, &ctx),
@@ -61,7 +113,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 
 /// The WavLM featuriser `--features wavlm:PATH [--layer N]` asks for (None for the built-in
 /// FBANK96, also spelt `--features fbank96`).
-pub fn wavlm_features(args: &crate::cli::FeatureArgs) -> anyhow::Result<Option<ug_train::features::WavLmFeatures>> {
+pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_train::features::WavLmFeatures>> {
     let Some(spec) = &args.features else { return Ok(None) };
     if spec == "fbank96" {
         anyhow::ensure!(args.layer.is_none(), "--layer needs --features wavlm:PATH");
@@ -237,7 +289,7 @@ training_knobs!(
     ug_eval::fgd::FgdConfig
 );
 
-impl crate::cli::TrainingArgs {
+impl TrainingArgs {
     /// Overrides a stage configuration's shared values with the options given.
     fn apply(&self, config: &mut impl TrainingKnobs) {
         let (steps, batch, lr, checkpoint_every, seed) = config.knobs();

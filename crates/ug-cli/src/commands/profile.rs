@@ -2,10 +2,21 @@
 
 use std::process::ExitCode;
 
+use clap::Subcommand;
 use ug_motion::profile::{BUILTIN_PROFILES, ProfileSource};
 
 use super::Context;
-use crate::cli::ProfileCommand;
+
+#[derive(Debug, Subcommand)]
+pub enum ProfileCommand {
+    /// List the known profiles and where they come from.
+    List,
+    /// Print a profile's TOML.
+    Show {
+        /// Profile name or .toml path.
+        name: String,
+    },
+}
 
 pub fn run(cmd: ProfileCommand, ctx: &Context) -> anyhow::Result<ExitCode> {
     match cmd {

@@ -6,13 +6,62 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
 
 use anyhow::Context as _;
+use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 use ug_motion::ops::resample;
 use ug_motion::{ReadOptions, read_bvh};
 
 use super::Context;
-use crate::cli::{RenderArgs, RenderFormat};
 use crate::render::{Figure, Layout, Renderer, rgba};
+
+/// What `render` writes, from the output's extension unless given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum RenderFormat {
+    /// One frame (see --frame).
+    Png,
+    /// An animated GIF.
+    Gif,
+    /// H.264 video with the audio (needs ffmpeg).
+    Mp4,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// BVH files; several are drawn side by side in one image (see --grid).
+    #[arg(value_name = "IN.bvh", required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Output file: .png (one frame), .gif or .mp4.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Speech to mux into an MP4 (ignored for PNG and GIF).
+    #[arg(long, value_name = "WAV")]
+    pub audio: Option<PathBuf>,
+    /// Columns of the grid when several files are given (default: all in one row up to 4).
+    #[arg(long, value_name = "COLUMNS")]
+    pub grid: Option<usize>,
+    /// Output format (default: from the extension of --out).
+    #[arg(long, value_enum)]
+    pub format: Option<RenderFormat>,
+    /// Size of each panel in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "480x480", value_name = "WxH")]
+    pub size: String,
+    /// Frames per second of GIF and MP4 output (motion is sampled at this rate).
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// The frame a PNG shows (default 0).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+    /// Camera heading in degrees around the vertical axis (0 looks at a character facing +z
+    /// from the front).
+    #[arg(long, default_value_t = 20.0, allow_hyphen_values = true)]
+    pub yaw: f64,
+    /// A title above each panel (default: the file name).
+    #[arg(long, value_name = "TEXT")]
+    pub label: Vec<String>,
+    /// Draw no titles.
+    #[arg(long)]
+    pub no_labels: bool,
+}
 
 /// The ffmpeg program: `UNIGESTURE_FFMPEG`, else `ffmpeg` on the PATH.
 pub fn ffmpeg_program() -> anyhow::Result<PathBuf> {

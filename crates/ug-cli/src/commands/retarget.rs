@@ -1,9 +1,10 @@
 //! `unigesture train retarget`, `retarget`, `encode`, `eval-retarget`.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::Args;
 use indicatif::ProgressBar;
 use ug_data::Corpus;
 use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
@@ -14,7 +15,89 @@ use ug_train::retarget::eval::{PARTS, PartErrors, RetargetEval, evaluate};
 use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
 
 use super::Context;
-use crate::cli::{EncodeArgs, EvalRetargetArgs, OutputLayout, RetargetNetArgs, TrainRetargetArgs};
+use super::{OutputLayout, TrainingArgs};
+
+#[derive(Debug, Args)]
+pub struct TrainRetargetArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS", required_unless_present = "resume")]
+    pub corpus: Option<PathBuf>,
+    /// The run directory (created; it records config, seed, statistics, checkpoints, losses).
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Weight of the latent alignment term, which matches the mean and spread of every latent
+    /// channel across skeletons so that one skeleton's latent decodes correctly on another
+    /// (default 1; 0 trains with the paper's four terms alone).
+    #[arg(long, value_name = "W")]
+    pub align_weight: Option<f64>,
+    /// Weight of the cross-skeleton end-effector position term: hands, head and feet of the
+    /// retargeted motion where the source's are, measured along each chain and divided by the
+    /// chain's length (default 1).
+    #[arg(long, value_name = "W")]
+    pub ee_position_weight: Option<f64>,
+    /// Weight of the latent consistency (cycle) term (default: the paper's 1).
+    #[arg(long, value_name = "W")]
+    pub cycle_weight: Option<f64>,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct RetargetNetArgs {
+    /// The motion to retarget (any skeleton the run was trained on).
+    pub input: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The target skeleton (a profile name the run was trained on).
+    #[arg(long, value_name = "PROFILE")]
+    pub to: String,
+    /// Where to write the result.
+    pub output: PathBuf,
+    /// The input's skeleton (default: the run's profile that matches it).
+    #[arg(long, value_name = "PROFILE")]
+    pub from: Option<String>,
+    /// Output layout: `virtual` writes the decoder's output exactly (SPEC §2.9: a zero-offset
+    /// joint before each child of a branching joint); `skeleton` writes the target's own joints.
+    #[arg(long, value_enum, default_value_t = OutputLayout::Virtual)]
+    pub layout: OutputLayout,
+}
+
+#[derive(Debug, Args)]
+pub struct EncodeArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Output folder (default: RUN/latents).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Encode only this skeleton's takes (repeat for several; default: every skeleton of the
+    /// run), e.g. for a single-skeleton diffusion model to compare with the unified one.
+    #[arg(long = "skeleton", value_name = "PROFILE")]
+    pub skeletons: Vec<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalRetargetArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS")]
+    pub corpus: PathBuf,
+    /// The retargeting run.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// Which takes: test, val, train or all.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
 
 struct Bar(ProgressBar);
 
@@ -221,5 +304,20 @@ fn print_eval(result: &RetargetEval, step: usize, split: &str, skeletons: usize)
             p.train_frames,
             100.0 / skeletons.max(1) as f64
         );
+    }
+    print_agreement(&result.agreement);
+}
+
+fn print_agreement(rows: &[ug_train::retarget::eval::AgreementRow]) {
+    if rows.is_empty() {
+        return;
+    }
+    println!("latent agreement (RMS difference in per-channel standard deviations; same code 0, unrelated 1.41):");
+    for r in rows {
+        let what = match r.kind.as_str() {
+            "paired" => format!("{} and {} latents of the same performance", r.source, r.target),
+            _ => format!("{} latent against itself decoded and re-encoded on {}", r.source, r.target),
+        };
+        println!("  {what}: {:.2} ({} takes)", r.rms_sd, r.takes);
     }
 }

@@ -12,10 +12,11 @@
 
 use std::collections::VecDeque;
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context as _;
+use clap::Args;
 use serde_json::json;
 use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
 use ug_data::Style;
@@ -24,7 +25,36 @@ use ug_motion::{WriteOptions, bvh::write_bvh_to};
 use ug_train::diffusion::{DiffusionRun, GenerateOptions};
 
 use super::Context;
-use crate::cli::{OutputLayout, ServeArgs};
+use super::{FeatureArgs, OutputLayout};
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// A diffusion run to generate with (default: the embedded demo model).
+    #[arg(long, value_name = "RUN")]
+    pub run: Option<PathBuf>,
+    /// Port to listen on (0 picks a free one and prints it).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    /// Address to bind. The default serves this machine only; anything else exposes the
+    /// generator to the network.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// Largest WAV upload accepted, in MB.
+    #[arg(long, default_value_t = 20.0, value_name = "MB")]
+    pub max_upload_mb: f64,
+    /// Longest speech accepted for generation, in seconds.
+    #[arg(long, default_value_t = 120.0, value_name = "S")]
+    pub max_seconds: f64,
+    /// A BVH file (and --audio) the page opens with.
+    #[arg(long, value_name = "BVH")]
+    pub bvh: Option<PathBuf>,
+    /// The speech of --bvh.
+    #[arg(long, value_name = "WAV", requires = "bvh")]
+    pub audio: Option<PathBuf>,
+    /// For a run trained on WavLM features: the same checkpoint.
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
 
 /// Results kept for download.
 const KEEP: usize = 16;

@@ -7,16 +7,12 @@ use std::path::Path;
 
 use rayon::prelude::*;
 use ug_audio::fbank::{self, Fbank96};
-use ug_audio::{interpolate_frames, pool_frames};
 use ug_data::corpus::tensors_from_bytes;
 use ug_data::{Corpus, Split};
 use ug_models::diffusion::x0_target;
 
-use crate::features::FeatureSpec;
+use crate::features::{FeatureSpec, SAMPLES_PER_FRAME};
 use crate::retarget::encode::LatentIndex;
-
-/// Audio samples per latent frame (16000 / 7.5).
-pub const SAMPLES_PER_FRAME: f64 = 16_000.0 / 7.5;
 
 /// A set of windows.
 #[derive(Clone, Debug, Default)]
@@ -98,35 +94,20 @@ pub fn standardise_window(w: &mut [f32], mean: &[f32], scale: &[f32]) {
     }
 }
 
-/// FBANK96 of the 4.8 s of audio starting at latent frame `start` (zero-padded), interpolated to
-/// `frames` frames: `frames × 96`. Window i of generation uses the same function.
-/// With `pool`, frames are averaged over their spans ([`pool_frames`]) instead of interpolated.
-pub fn window_features(fb: &Fbank96, audio: &[f32], start_sample: i64, frames: usize, pool: bool) -> Vec<f32> {
-    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
-    let segment: Vec<f32> = (0..length as i64)
-        .map(|n| {
-            let i = start_sample + n;
-            if i >= 0 && (i as usize) < audio.len() { audio[i as usize] } else { 0.0 }
-        })
-        .collect();
-    let f = fb.compute(&segment);
-    if pool {
-        pool_frames(&f.data, f.frames, fbank::DIMS, frames)
-    } else {
-        interpolate_frames(&f.data, f.frames, fbank::DIMS, frames)
-    }
-}
-
 /// Loads the windows of every take in a latents folder.
 /// With `standardise_target`, the targets are standardised per block (see
 /// [`super::DiffusionTrainConfig::standardise_target`]).
-/// With `pool_audio`, features are pooled rather than interpolated ([`window_features`]).
+/// With `pool_audio`, features are pooled rather than interpolated
+/// ([`crate::features::window_features`]); with
+/// `onset_audio`, each frame's features end with its onset columns
+/// ([`crate::features::onset_columns`]).
 pub fn load(
     latents_dir: &Path,
     window: usize,
     stride: usize,
     standardise_target: bool,
     pool_audio: bool,
+    onset_audio: bool,
     features: &FeatureSpec,
 ) -> Result<DiffusionData, String> {
     let index = LatentIndex::read(latents_dir)?;
@@ -202,7 +183,8 @@ pub fn load(
                 }
                 let start = (s as f64 * SAMPLES_PER_FRAME).floor() as i64;
                 let precomputed = take_features.as_deref().map(|f| (f, dims));
-                let a = crate::features::window_speech(&fb, &audio, precomputed, start, window, pool_audio);
+                let a =
+                    crate::features::window_speech(&fb, &audio, precomputed, start, window, pool_audio, onset_audio);
                 out.push(w, a, t.style);
                 s += stride;
             }
@@ -228,7 +210,8 @@ pub fn load(
     if train.is_empty() {
         return Err(format!("no take has {window} latent frames ({:.1} s) or more to train on", window as f64 / 7.5));
     }
-    let (audio_mean, audio_std) = column_stats(&train.audio, dims);
+    let columns = dims + if onset_audio { crate::features::ONSET_COLUMNS } else { 0 };
+    let (audio_mean, audio_std) = column_stats(&train.audio, columns);
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
         standardise(features, &audio_mean, &audio_std);
     }

@@ -13,7 +13,8 @@ use ug_data::Style;
 use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sampler, sample_traced, splice};
 
 use super::DiffusionTrainConfig;
-use super::data::{SAMPLES_PER_FRAME, standardise};
+use super::data::standardise;
+use crate::features::SAMPLES_PER_FRAME;
 use crate::features::{FeatureSpec, window_speech};
 use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError, RunMeta};
@@ -260,7 +261,8 @@ impl DiffusionRun {
             let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
                 - (seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
             let cut = precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
-            let mut features = window_speech(&fb, audio, cut, start, window, self.config.pool_audio);
+            let mut features =
+                window_speech(&fb, audio, cut, start, window, self.config.pool_audio, self.config.onset_audio);
             standardise(&mut features, &self.audio_mean, &self.audio_std);
             let a = Tensor::<3>::from_data(
                 TensorData::new(features.clone(), [1, window, self.audio_mean.len()]),

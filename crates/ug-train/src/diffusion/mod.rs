@@ -49,6 +49,12 @@ pub struct DiffusionTrainConfig {
     /// `paper`, on in `small`.
     #[serde(default)]
     pub pool_audio: bool,
+    /// Append the speech's onset strength at each of a latent frame's four motion frames to its
+    /// speech features ([`crate::features::onset_columns`]), so the network can place strokes
+    /// within the 133 ms a latent frame spans. Off in `paper` (the paper's conditioning) and
+    /// `tiny`, on in `small`.
+    #[serde(default)]
+    pub onset_audio: bool,
     /// The speech features the network is conditioned on (default: FBANK96).
     #[serde(default)]
     pub features: crate::features::FeatureSpec,
@@ -61,8 +67,12 @@ pub struct DiffusionTrainConfig {
 }
 
 impl DiffusionTrainConfig {
-    /// The defaults of a preset (`paper`: AdamW 3e-5, batch 256; `small`; `tiny` for tests).
-    pub fn preset(name: &str, x_dim: usize, audio_dim: usize) -> Option<DiffusionTrainConfig> {
+    /// The defaults of a preset (`paper`: AdamW 3e-5, batch 256; `small`; `tiny` for tests), for
+    /// speech features `speech_dims` wide (the network's audio input adds the onset columns
+    /// where the preset has them).
+    pub fn preset(name: &str, x_dim: usize, speech_dims: usize) -> Option<DiffusionTrainConfig> {
+        let onset_audio = name == "small";
+        let audio_dim = speech_dims + if onset_audio { crate::features::ONSET_COLUMNS } else { 0 };
         let model = DenoiserConfig::preset(name, x_dim, audio_dim)?;
         let (batch_size, learning_rate, steps, checkpoint_every) = match name {
             "paper" => (256, 3e-5, 1_000_000, 50_000),
@@ -82,11 +92,18 @@ impl DiffusionTrainConfig {
             condition_dropout: 0.1,
             standardise_target: name == "small",
             pool_audio: name == "small",
+            onset_audio,
             features: crate::features::FeatureSpec::Fbank96,
             corpus: String::new(),
             latents: String::new(),
             retarget_run: String::new(),
         })
+    }
+
+    /// The width of the network's audio input: the speech features and, with `onset_audio`,
+    /// the onset columns.
+    pub fn audio_dims(&self) -> usize {
+        self.features.dims() + if self.onset_audio { crate::features::ONSET_COLUMNS } else { 0 }
     }
 
     /// Checks the values.

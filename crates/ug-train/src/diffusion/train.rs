@@ -112,6 +112,7 @@ fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
         config.stride,
         config.standardise_target,
         config.pool_audio,
+        config.onset_audio,
         &config.features,
     )
     .map_err(other)

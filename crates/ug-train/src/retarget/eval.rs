@@ -112,6 +112,31 @@ pub struct RetargetEval {
     pub rows: Vec<EvalRow>,
     /// Skeleton probe rows (empty without training and held-out takes of two skeletons).
     pub probe: Vec<ProbeRow>,
+    /// Latent agreement rows (see [`AgreementRow`]).
+    pub agreement: Vec<AgreementRow>,
+}
+
+/// How alike two latents of the same motion are: the RMS over frames and channels of their
+/// difference, each channel in units of its standard deviation over the evaluated frames
+/// (0: the same code; two unrelated values of equal spread: √2 = 1.41).
+///
+/// - `paired`: A's take encoded by A against B's paired take (the same performance) encoded by
+///   B, the standard deviations pooled over both. A shared latent gives the same motion the
+///   same code on every skeleton.
+/// - `cycle`: A's latent z against E_B(D_B(z)), the source's standard deviations (what the
+///   latent consistency term trains): a code survives a decode and re-encode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AgreementRow {
+    /// "paired" or "cycle".
+    pub kind: String,
+    /// Source skeleton.
+    pub source: String,
+    /// The other skeleton (paired take, or the decoder and encoder of the cycle).
+    pub target: String,
+    /// Takes compared.
+    pub takes: usize,
+    /// RMS difference in standard deviations.
+    pub rms_sd: f64,
 }
 
 /// Accumulates squared errors per body part.
@@ -283,7 +308,82 @@ pub fn evaluate(run: &RetargetRun, corpus: &Corpus, split: Option<Split>) -> Res
     let mut rows = error_rows(run, &chosen)?;
     rows.extend(scaled_copy_rows(run, &chosen)?);
     let probe = probe_rows(run, &takes);
-    Ok(RetargetEval { rows, probe })
+    let agreement = agreement_rows(run, &chosen);
+    Ok(RetargetEval { rows, probe, agreement })
+}
+
+/// Each channel's standard deviation over `frames` (rows of equal length).
+fn channel_sd(frames: &[&[f32]]) -> Vec<f64> {
+    let l = frames.first().map_or(0, |f| f.len());
+    let n = frames.len().max(1) as f64;
+    (0..l)
+        .map(|c| {
+            let mean = frames.iter().map(|f| f64::from(f[c])).sum::<f64>() / n;
+            (frames.iter().map(|f| (f64::from(f[c]) - mean).powi(2)).sum::<f64>() / n).sqrt().max(1e-12)
+        })
+        .collect()
+}
+
+/// Accumulates squared differences of latent frames in units of per-channel standard deviations.
+#[derive(Default)]
+struct SdDistance {
+    sum: f64,
+    count: f64,
+}
+
+impl SdDistance {
+    /// Adds the frames both `a` and `b` (frames × `sd.len()`) have.
+    fn add(&mut self, a: &[f32], b: &[f32], sd: &[f64]) {
+        for (fa, fb) in a.chunks_exact(sd.len()).zip(b.chunks_exact(sd.len())) {
+            for ((x, y), s) in fa.iter().zip(fb).zip(sd) {
+                self.sum += ((f64::from(*x) - f64::from(*y)) / s).powi(2);
+                self.count += 1.0;
+            }
+        }
+    }
+
+    fn rms(&self) -> f64 {
+        (self.sum / self.count.max(1.0)).sqrt()
+    }
+}
+
+fn agreement_rows(run: &RetargetRun, takes: &[&Take]) -> Vec<AgreementRow> {
+    let l = run.latent_channels();
+    let latents: Vec<Vec<f32>> = takes.iter().map(|t| run.encode(t.skeleton, &t.motion)).collect();
+    let of = |k: usize| takes.iter().zip(&latents).filter(move |(t, _)| t.skeleton == k);
+    let frames_of = |k: usize| -> Vec<&[f32]> { of(k).flat_map(|(_, z)| z.chunks_exact(l)).collect() };
+    let n = run.skeletons.len();
+    let row = |kind: &str, a: usize, b: usize, sd: &[f64], compared: Vec<(&[f32], Vec<f32>)>| {
+        let mut d = SdDistance::default();
+        compared.iter().for_each(|(x, y)| d.add(x, y, sd));
+        (!compared.is_empty()).then(|| AgreementRow {
+            kind: kind.into(),
+            source: run.skeletons[a].spec.name.clone(),
+            target: run.skeletons[b].spec.name.clone(),
+            takes: compared.len(),
+            rms_sd: d.rms(),
+        })
+    };
+    let mut rows = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            let pooled = channel_sd(&[frames_of(a), frames_of(b)].concat());
+            let paired = of(a)
+                .filter_map(|(ta, za)| {
+                    of(b).find(|(tb, _)| tb.name == ta.name).map(|(_, zb)| (za.as_slice(), zb.clone()))
+                })
+                .collect();
+            rows.extend(row("paired", a, b, &pooled, paired));
+        }
+    }
+    for a in 0..n {
+        let sd = channel_sd(&frames_of(a));
+        for b in 0..n {
+            let cycled = of(a).map(|(_, z)| (z.as_slice(), run.encode(b, &run.decode(b, z, None)))).collect();
+            rows.extend(row("cycle", a, b, &sd, cycled));
+        }
+    }
+    rows
 }
 
 fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String> {
@@ -569,6 +669,24 @@ mod tests {
             let a = probe_accuracy(&train, &test, 2);
             assert!((a - expected).abs() < 0.03, "shift {d}: accuracy {a}, expected {expected}");
         }
+    }
+
+    #[test]
+    fn latent_agreement_counts_standard_deviations() {
+        // Two channels over 4 frames: sd 1 (values ±1) and sd 10 (±10).
+        let a: Vec<f32> = vec![1.0, 10.0, -1.0, -10.0, 1.0, 10.0, -1.0, -10.0];
+        let frames: Vec<&[f32]> = a.chunks_exact(2).collect();
+        let sd = channel_sd(&frames);
+        assert!((sd[0] - 1.0).abs() < 1e-12 && (sd[1] - 10.0).abs() < 1e-12, "{sd:?}");
+        let mut same = SdDistance::default();
+        same.add(&a, &a, &sd);
+        assert_eq!(same.rms(), 0.0);
+        // Each channel off by one of its standard deviations in every frame → 1; the longer
+        // input's extra frame is left out.
+        let b: Vec<f32> = a.iter().enumerate().map(|(i, v)| v + if i % 2 == 0 { 1.0 } else { -10.0 }).collect();
+        let mut off = SdDistance::default();
+        off.add(&a, &[b.as_slice(), &[5.0, 5.0]].concat(), &sd);
+        assert!((off.rms() - 1.0).abs() < 1e-12, "{}", off.rms());
     }
 
     #[test]
