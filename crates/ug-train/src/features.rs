@@ -230,10 +230,24 @@ pub fn corpus_take_features(corpus: &Path, spec: &FeatureSpec, take: &str, audio
 /// (30 fps motion, 7.5 fps latents).
 pub const ONSET_COLUMNS: usize = 4;
 
+/// The width of a window's conditioning rows: speech features `speech_dims` wide, and with
+/// `onset` the [`ONSET_COLUMNS`] after them.
+pub fn conditioning_dims(speech_dims: usize, onset: bool) -> usize {
+    speech_dims + if onset { ONSET_COLUMNS } else { 0 }
+}
+
+/// The `frames` latent frames' worth of samples of `audio` from `start_sample`, zero outside the
+/// file.
+fn window_samples(audio: &[f32], start_sample: i64, frames: usize) -> Vec<f32> {
+    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
+    (0..length as i64)
+        .map(|n| usize::try_from(start_sample + n).ok().and_then(|i| audio.get(i)).copied().unwrap_or(0.0))
+        .collect()
+}
+
 /// A window's speech features: cut from a file's precomputed 50 Hz `features` (`dims` wide)
 /// when given, else FBANK96 of the window's own samples; with `onset`, each latent frame's row
 /// ends with the [`ONSET_COLUMNS`] values of [`onset_columns`].
-#[allow(clippy::too_many_arguments)]
 pub fn window_speech(
     fb: &ug_audio::Fbank96,
     audio: &[f32],
@@ -266,17 +280,13 @@ pub fn window_speech(
 /// which is where the gestures' strokes start.
 pub fn onset_columns(audio: &[f32], start_sample: i64, frames: usize) -> Vec<f32> {
     use ug_audio::onset::{HOP, onset_envelope};
-    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
-    let segment: Vec<f32> = (0..length as i64)
-        .map(|n| usize::try_from(start_sample + n).ok().and_then(|i| audio.get(i)).copied().unwrap_or(0.0))
-        .collect();
-    let envelope = onset_envelope(&segment, 16_000.0);
-    let last = envelope.len().saturating_sub(1);
+    let envelope = onset_envelope(&window_samples(audio, start_sample, frames), 16_000.0);
+    if envelope.is_empty() {
+        return vec![0.0; frames * ONSET_COLUMNS];
+    }
+    let last = envelope.len() - 1;
     (0..frames * ONSET_COLUMNS)
         .map(|m| {
-            if envelope.is_empty() {
-                return 0.0;
-            }
             let position = (m as f64 / 30.0 * 16_000.0 / HOP as f64).min(last as f64);
             let i = position.floor() as usize;
             let f = position - i as f64;
@@ -296,14 +306,7 @@ pub fn window_features(
     frames: usize,
     pool: bool,
 ) -> Vec<f32> {
-    let length = (frames as f64 * SAMPLES_PER_FRAME).round() as usize;
-    let segment: Vec<f32> = (0..length as i64)
-        .map(|n| {
-            let i = start_sample + n;
-            if i >= 0 && (i as usize) < audio.len() { audio[i as usize] } else { 0.0 }
-        })
-        .collect();
-    let f = fb.compute(&segment);
+    let f = fb.compute(&window_samples(audio, start_sample, frames));
     if pool {
         pool_frames(&f.data, f.frames, ug_audio::fbank::DIMS, frames)
     } else {

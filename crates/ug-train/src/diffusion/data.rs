@@ -210,8 +210,7 @@ pub fn load(
     if train.is_empty() {
         return Err(format!("no take has {window} latent frames ({:.1} s) or more to train on", window as f64 / 7.5));
     }
-    let columns = dims + if onset_audio { crate::features::ONSET_COLUMNS } else { 0 };
-    let (audio_mean, audio_std) = column_stats(&train.audio, columns);
+    let (audio_mean, audio_std) = column_stats(&train.audio, crate::features::conditioning_dims(dims, onset_audio));
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
         standardise(features, &audio_mean, &audio_std);
     }
@@ -242,12 +241,12 @@ fn column_stats(blocks: &[Vec<f32>], dims: usize) -> (Vec<f32>, Vec<f32>) {
 }
 
 /// Mean and population standard deviation of each column of row-major blocks.
-fn column_stats_raw(blocks: &[Vec<f32>], dims: usize) -> (Vec<f32>, Vec<f32>) {
+pub(crate) fn column_stats_raw<B: AsRef<[f32]>>(blocks: &[B], dims: usize) -> (Vec<f32>, Vec<f32>) {
     let mut sum = vec![0.0f64; dims];
     let mut sq = vec![0.0f64; dims];
     let mut n = 0usize;
     for b in blocks {
-        for row in b.chunks_exact(dims) {
+        for row in b.as_ref().chunks_exact(dims) {
             for (d, v) in row.iter().enumerate() {
                 sum[d] += f64::from(*v);
                 sq[d] += f64::from(*v) * f64::from(*v);

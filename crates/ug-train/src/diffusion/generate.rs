@@ -14,8 +14,7 @@ use ug_models::diffusion::{Condition, CosineSchedule, Denoiser, Guidance, Sample
 
 use super::DiffusionTrainConfig;
 use super::data::standardise;
-use crate::features::SAMPLES_PER_FRAME;
-use crate::features::{FeatureSpec, window_speech};
+use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
 use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError, RunMeta};
 use crate::vqvae::VqRun;

@@ -72,7 +72,7 @@ impl DiffusionTrainConfig {
     /// where the preset has them).
     pub fn preset(name: &str, x_dim: usize, speech_dims: usize) -> Option<DiffusionTrainConfig> {
         let onset_audio = name == "small";
-        let audio_dim = speech_dims + if onset_audio { crate::features::ONSET_COLUMNS } else { 0 };
+        let audio_dim = crate::features::conditioning_dims(speech_dims, onset_audio);
         let model = DenoiserConfig::preset(name, x_dim, audio_dim)?;
         let (batch_size, learning_rate, steps, checkpoint_every) = match name {
             "paper" => (256, 3e-5, 1_000_000, 50_000),
@@ -103,7 +103,7 @@ impl DiffusionTrainConfig {
     /// The width of the network's audio input: the speech features and, with `onset_audio`,
     /// the onset columns.
     pub fn audio_dims(&self) -> usize {
-        self.features.dims() + if self.onset_audio { crate::features::ONSET_COLUMNS } else { 0 }
+        crate::features::conditioning_dims(self.features.dims(), self.onset_audio)
     }
 
     /// Checks the values.

@@ -312,16 +312,10 @@ pub fn evaluate(run: &RetargetRun, corpus: &Corpus, split: Option<Split>) -> Res
     Ok(RetargetEval { rows, probe, agreement })
 }
 
-/// Each channel's standard deviation over `frames` (rows of equal length).
-fn channel_sd(frames: &[&[f32]]) -> Vec<f64> {
-    let l = frames.first().map_or(0, |f| f.len());
-    let n = frames.len().max(1) as f64;
-    (0..l)
-        .map(|c| {
-            let mean = frames.iter().map(|f| f64::from(f[c])).sum::<f64>() / n;
-            (frames.iter().map(|f| (f64::from(f[c]) - mean).powi(2)).sum::<f64>() / n).sqrt().max(1e-12)
-        })
-        .collect()
+/// Each of `l` channels' standard deviation over the frames of `latents` (each frames × `l`).
+fn channel_sd(latents: &[&[f32]], l: usize) -> Vec<f64> {
+    let (_, sd) = crate::diffusion::data::column_stats_raw(latents, l);
+    sd.into_iter().map(|s| f64::from(s).max(1e-12)).collect()
 }
 
 /// Accumulates squared differences of latent frames in units of per-channel standard deviations.
@@ -351,7 +345,7 @@ fn agreement_rows(run: &RetargetRun, takes: &[&Take]) -> Vec<AgreementRow> {
     let l = run.latent_channels();
     let latents: Vec<Vec<f32>> = takes.iter().map(|t| run.encode(t.skeleton, &t.motion)).collect();
     let of = |k: usize| takes.iter().zip(&latents).filter(move |(t, _)| t.skeleton == k);
-    let frames_of = |k: usize| -> Vec<&[f32]> { of(k).flat_map(|(_, z)| z.chunks_exact(l)).collect() };
+    let latents_of = |k: usize| -> Vec<&[f32]> { of(k).map(|(_, z)| z.as_slice()).collect() };
     let n = run.skeletons.len();
     let row = |kind: &str, a: usize, b: usize, sd: &[f64], compared: Vec<(&[f32], Vec<f32>)>| {
         let mut d = SdDistance::default();
@@ -367,7 +361,7 @@ fn agreement_rows(run: &RetargetRun, takes: &[&Take]) -> Vec<AgreementRow> {
     let mut rows = Vec::new();
     for a in 0..n {
         for b in a + 1..n {
-            let pooled = channel_sd(&[frames_of(a), frames_of(b)].concat());
+            let pooled = channel_sd(&[latents_of(a), latents_of(b)].concat(), l);
             let paired = of(a)
                 .filter_map(|(ta, za)| {
                     of(b).find(|(tb, _)| tb.name == ta.name).map(|(_, zb)| (za.as_slice(), zb.clone()))
@@ -377,7 +371,7 @@ fn agreement_rows(run: &RetargetRun, takes: &[&Take]) -> Vec<AgreementRow> {
         }
     }
     for a in 0..n {
-        let sd = channel_sd(&frames_of(a));
+        let sd = channel_sd(&latents_of(a), l);
         for b in 0..n {
             let cycled = of(a).map(|(_, z)| (z.as_slice(), run.encode(b, &run.decode(b, z, None)))).collect();
             rows.extend(row("cycle", a, b, &sd, cycled));
@@ -675,8 +669,7 @@ mod tests {
     fn latent_agreement_counts_standard_deviations() {
         // Two channels over 4 frames: sd 1 (values ±1) and sd 10 (±10).
         let a: Vec<f32> = vec![1.0, 10.0, -1.0, -10.0, 1.0, 10.0, -1.0, -10.0];
-        let frames: Vec<&[f32]> = a.chunks_exact(2).collect();
-        let sd = channel_sd(&frames);
+        let sd = channel_sd(&[a.as_slice()], 2);
         assert!((sd[0] - 1.0).abs() < 1e-12 && (sd[1] - 10.0).abs() < 1e-12, "{sd:?}");
         let mut same = SdDistance::default();
         same.add(&a, &a, &sd);
