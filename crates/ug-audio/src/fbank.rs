@@ -184,7 +184,7 @@ impl Fbank96 {
         Fbank96 { window: hann_periodic(FRAME), filters, filter_bins, dct, fft }
     }
 
-    /// The power spectrum |X[b]|², b = 0…256, of frame `k` (windowed, zero-padded to 512).
+    /// The power spectrum |X\[b\]|², b = 0…256, of frame `k` (windowed, zero-padded to 512).
     pub fn power_spectrum<S: Sample>(&self, samples: &[S], k: usize) -> Vec<f64> {
         let mut input = vec![0.0; NFFT];
         for (n, x) in input.iter_mut().take(FRAME).enumerate() {

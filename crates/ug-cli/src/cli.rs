@@ -1,9 +1,14 @@
-//! The top-level command line: global options and the subcommand tree. Each subcommand's
-//! arguments live beside its code in `commands/`.
+//! The top-level command line: global options, the subcommand tree and the dispatch to the
+//! commands. Each subcommand's arguments live beside its code in `commands/`.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use ug_motion::ProfileSet;
+
+use crate::commands;
 
 use crate::commands::bench::BenchCommand;
 use crate::commands::bvh::BvhCommand;
@@ -96,4 +101,35 @@ pub enum TrainCommand {
     /// Train the FGD feature network (the autoencoder whose 32-d features FGD compares) on
     /// ground-truth motion.
     Fgd(TrainFgdArgs),
+}
+
+/// Loads the skeleton profiles and runs the subcommand.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let mut dirs: Vec<PathBuf> =
+        std::env::var_os("UNIGESTURE_PROFILES").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
+    dirs.retain(|d| !d.as_os_str().is_empty());
+    dirs.extend(cli.profile_dirs.iter().cloned());
+    let profiles = ProfileSet::with_dirs(&dirs).context("loading skeleton profiles")?;
+    let ctx = commands::Context { profiles, quiet: cli.quiet };
+    match cli.command {
+        Command::Bvh(c) => commands::bvh::run(c, &ctx),
+        Command::Prepare(args) => commands::data::prepare(&args, &ctx),
+        Command::Synth(args) => commands::data::synth(&args, &ctx),
+        Command::Train(TrainCommand::Retarget(args)) => commands::retarget::train(&args, &ctx),
+        Command::Train(TrainCommand::Diffusion(args)) => commands::diffusion::train(&args, &ctx),
+        Command::Train(TrainCommand::Fgd(args)) => commands::eval::train_fgd(&args, &ctx),
+        Command::Train(TrainCommand::Vqvae(args)) => commands::diffusion::train_vq(&args, &ctx),
+        Command::Train(TrainCommand::Reward(args)) => commands::diffusion::train_reward(&args, &ctx),
+        Command::Train(TrainCommand::Reinforce(args)) => commands::diffusion::train_reinforce(&args, &ctx),
+        Command::Eval(args) => commands::eval::eval(&args, &ctx),
+        Command::Generate(args) => commands::diffusion::generate(&args, &ctx),
+        Command::Retarget(args) => commands::retarget::retarget(&args, &ctx),
+        Command::Encode(args) => commands::retarget::encode(&args, &ctx),
+        Command::EvalRetarget(args) => commands::retarget::eval(&args),
+        Command::Ik(args) => commands::ik::run(&args, &ctx),
+        Command::Render(args) => commands::render::run(&args, &ctx),
+        Command::Serve(args) => commands::serve::run(&args, &ctx),
+        Command::Profile(c) => commands::profile::run(c, &ctx),
+        Command::Bench(c) => commands::bench::run(c, &ctx),
+    }
 }

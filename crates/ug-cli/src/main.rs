@@ -2,7 +2,6 @@
 
 mod cli;
 mod commands;
-mod demo;
 mod render;
 
 use std::process::ExitCode;
@@ -16,13 +15,39 @@ fn main() -> ExitCode {
         return ExitCode::FAILURE;
     }
     init_logging(cli.verbose, cli.quiet);
-    match commands::run(cli) {
+    match cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {}", one_line(&e));
+            if let Some(hint) = hint(&e) {
+                eprintln!("hint: {hint}");
+            }
             ExitCode::FAILURE
         }
     }
+}
+
+/// What to type to get past a failure the libraries report as a typed error: the libraries
+/// name the problem, the command line knows the flags.
+fn hint(e: &anyhow::Error) -> Option<&'static str> {
+    use ug_generate::GenerateError;
+    use ug_generate::features::FeatureError;
+    use ug_generate::run::RunError;
+    const FEATURES: &str = "make them with `unigesture prepare --features wavlm:PATH` on the corpus (the checkpoint the run was trained with)";
+    e.chain().find_map(|c| {
+        let run = c.downcast_ref::<RunError>().or(match c.downcast_ref::<GenerateError>() {
+            Some(GenerateError::Run(r)) => Some(r),
+            _ => None,
+        });
+        match (run, c.downcast_ref::<FeatureError>()) {
+            (Some(RunError::Features(FeatureError::Missing { .. })), _) | (_, Some(FeatureError::Missing { .. })) => {
+                Some(FEATURES)
+            }
+            (Some(RunError::UnwantedFeatures { .. }), _) => Some("leave out --features"),
+            (Some(RunError::NoVq), _) => Some("give the run a VQ-VAE (RUN/vqvae or --vq RUN) and leave out --no-vq"),
+            _ => None,
+        }
+    })
 }
 
 /// The error and its causes on one line, leaving out causes whose text the message already holds
@@ -70,4 +95,22 @@ fn init_threads(threads: Option<usize>) -> anyhow::Result<()> {
         std::env::set_var("RAYON_NUM_THREADS", n.to_string());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ug_generate::run::RunError;
+
+    #[test]
+    fn typed_errors_get_the_flag_that_fixes_them() {
+        let missing = ug_generate::features::FeatureError::Missing { what: "take a".into(), features: "WavLM".into() };
+        assert!(
+            hint(&anyhow::Error::from(RunError::from(missing))).is_some_and(|h| h.contains("--features wavlm:PATH"))
+        );
+        let wrapped = ug_generate::GenerateError::Run(RunError::NoVq);
+        assert!(hint(&anyhow::Error::from(wrapped)).is_some_and(|h| h.contains("--no-vq")));
+        assert_eq!(hint(&anyhow::anyhow!("something else")), None);
+        assert_eq!(hint(&anyhow::Error::from(RunError::Other("x".into()))), None);
+    }
 }

@@ -209,31 +209,34 @@ impl Renderer {
                     label = format!("{}~", &label[..max_chars.saturating_sub(1)]);
                 }
                 let x = x0 as f32 + (pw as f32 - 8.0 * label.len() as f32) / 2.0;
-                ug_train::plot::draw_text(&mut pixmap, &label, x, y0 as f32 + 7.0, 1, (60, 60, 60));
+                ug_plot::draw_text(&mut pixmap, &label, x, y0 as f32 + 7.0, 1, (60, 60, 60));
             }
         }
         Ok(pixmap)
     }
 
+    /// A soft shadow under the root, on the floor plane.
+    fn draw_shadow(&self, pixmap: &mut Pixmap, i: usize, pose: &[[f64; 3]]) {
+        let (cam, floor) = (&self.cameras[i], self.floors[i]);
+        let Some(root) = pose.first() else { return };
+        let (cx, cy, _) = cam.project([root[0], floor, root[2]]);
+        let r = (18.0 * cam.scale) as f32;
+        let mut pb = PathBuilder::new();
+        if let Some(oval) = Rect::from_xywh(cx as f32 - r, cy as f32 - r * 0.22, 2.0 * r, 0.44 * r) {
+            pb.push_oval(oval);
+        }
+        if let Some(path) = pb.finish() {
+            let mut paint = Paint::default();
+            paint.set_color_rgba8(0, 0, 0, 40);
+            paint.anti_alias = true;
+            pixmap.fill_path(&path, &paint, FillRule::Winding, Transform::identity(), None);
+        }
+    }
+
     fn draw_figure(&self, pixmap: &mut Pixmap, i: usize, pose: &[[f64; 3]]) {
         let figure = &self.figures[i];
         let cam = &self.cameras[i];
-        let floor = self.floors[i];
-        // A soft shadow under the root, on the floor plane.
-        if let Some(root) = pose.first() {
-            let (cx, cy, _) = cam.project([root[0], floor, root[2]]);
-            let r = (18.0 * cam.scale) as f32;
-            let mut pb = PathBuilder::new();
-            if let Some(oval) = Rect::from_xywh(cx as f32 - r, cy as f32 - r * 0.22, 2.0 * r, 0.44 * r) {
-                pb.push_oval(oval);
-            }
-            if let Some(path) = pb.finish() {
-                let mut paint = Paint::default();
-                paint.set_color_rgba8(0, 0, 0, 40);
-                paint.anti_alias = true;
-                pixmap.fill_path(&path, &paint, FillRule::Winding, Transform::identity(), None);
-            }
-        }
+        self.draw_shadow(pixmap, i, pose);
         let width = (3.2 * cam.scale).max(2.0) as f32;
         let mut bones: Vec<(f64, usize, usize)> = figure
             .bones

@@ -221,3 +221,25 @@ fn reorder_parents_first(joints: Vec<ug_motion::Joint>) -> Vec<ug_motion::Joint>
         .map(|&i| ug_motion::Joint { parent: joints[i].parent.map(|p| new_index[p]), ..joints[i].clone() })
         .collect()
 }
+
+/// The joints of motion made from per-edge rows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// The output layout of `generate` and `retarget` (SPEC §2.9): the profile's joints plus a
+    /// zero-offset `<child>_virtual` joint before each child of a branching joint (33 joints for
+    /// ZEGGS, the reference's metric layout): the decoder's output exactly.
+    #[default]
+    Virtual,
+    /// The profile's joints: a branching joint takes the bone-length-weighted average of its
+    /// copies, and its children absorb the difference ([`motion_from_edges`]).
+    Skeleton,
+}
+
+/// `frames × channels` per-edge rows of `skeleton` at 30 fps as a motion in `layout`.
+pub fn edge_motion(rows: &[f32], skeleton: &Skeleton, layout: Layout) -> Result<Motion, ug_motion::MotionError> {
+    match layout {
+        Layout::Virtual => virtual_joint_motion(rows, skeleton, 1.0 / 30.0),
+        Layout::Skeleton => motion_from_edges(rows, skeleton, 1.0 / 30.0),
+    }
+}

@@ -59,11 +59,15 @@ pub fn wrists(p: &Positions) -> Option<[usize; 2]> {
 }
 
 /// The un-normalised curve of one sequence that the protocol compares.
-pub fn curve(p: &Positions, protocol: Protocol) -> Result<Vec<f64>, String> {
+pub fn curve(p: &Positions, protocol: Protocol) -> Result<Vec<f64>, crate::EvalError> {
     let h = joint_histograms(p, protocol.speed_fps());
     match protocol {
         Protocol::Paper => {
-            let [l, r] = wrists(p).ok_or("no LeftHand/RightHand (or LeftWrist/RightWrist) joints for the histogram")?;
+            let [l, r] = wrists(p).ok_or_else(|| {
+                crate::EvalError::Input(
+                    "no LeftHand/RightHand (or LeftWrist/RightWrist) joints for the histogram".into(),
+                )
+            })?;
             Ok((0..BINS).map(|b| h[l][b] + h[r][b]).collect())
         }
         Protocol::Compat => compat_curve(&h),
@@ -71,10 +75,10 @@ pub fn curve(p: &Positions, protocol: Protocol) -> Result<Vec<f64>, String> {
 }
 
 /// The compat curve of a per-joint histogram table (`joints × BINS`).
-pub fn compat_curve(h: &[Vec<f64>]) -> Result<Vec<f64>, String> {
+pub fn compat_curve(h: &[Vec<f64>]) -> Result<Vec<f64>, crate::EvalError> {
     let kept = &h[2.min(h.len())..];
     if kept.len() < 5 {
-        return Err("the compat histogram needs at least 7 joints".into());
+        return Err(crate::EvalError::Input("the compat histogram needs at least 7 joints".into()));
     }
     let (a, c) = (&kept[kept.len() - 2], &kept[kept.len() - 5]);
     Ok((0..BINS)

@@ -4,7 +4,7 @@
 //! | metric | module | better |
 //! |---|---|---|
 //! | global CCA, CCA per sequence | [`cca`] | closer to 1 |
-//! | Fréchet gesture distance (FGD) | [`frechet`], feature network in [`fgd`] | lower |
+//! | Fréchet gesture distance (FGD) | [`frechet`], features of a trained network in [`fgd`] | lower |
 //! | diversity of kinetic features | [`kinetic`] | closer to the ground truth's |
 //! | average jerk and acceleration | [`smoothness`] | closer to the ground truth's |
 //! | Hellinger distance of speed histograms | [`hellinger`] | lower |
@@ -34,6 +34,15 @@ pub mod smoothness;
 pub mod suite;
 
 use serde::{Deserialize, Serialize};
+
+/// Why an evaluation could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The inputs do not fit together or cannot be read: the message names the file, the
+    /// sequence or the joints.
+    #[error("{0}")]
+    Input(String),
+}
 
 /// Which definitions the metrics follow.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -77,6 +86,13 @@ pub struct Positions {
     pub names: Vec<String>,
     /// Row-major `frames × joints × 3`.
     pub data: Vec<f64>,
+}
+
+impl AsRef<[f64]> for Positions {
+    /// The `frames × joints × 3` values.
+    fn as_ref(&self) -> &[f64] {
+        &self.data
+    }
 }
 
 impl Positions {

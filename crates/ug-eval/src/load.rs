@@ -4,8 +4,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
-use ug_data::representation::{motion_from_edges, virtual_joint_motion};
 use ug_data::{Corpus, Split};
 use ug_motion::{Motion, ReadOptions, read_bvh};
 
@@ -28,53 +26,51 @@ pub fn positions_of_motion(m: &Motion) -> Positions {
 }
 
 /// Reads a BVH file and returns its joint positions at 30 fps (resampled if needed).
-pub fn read_positions(path: &Path) -> Result<Positions, String> {
-    let file = read_bvh(path, &ReadOptions::default()).map_err(|e| e.to_string())?;
+pub fn read_positions(path: &Path) -> Result<Positions, crate::EvalError> {
+    let file = read_bvh(path, &ReadOptions::default()).map_err(|e| crate::EvalError::Input(e.to_string()))?;
     let mut m = file.motion;
     if (m.fps() - FPS).abs() > 1e-6 {
-        m = ug_motion::ops::resample(&m, FPS).map_err(|e| format!("{}: {e}", path.display()))?;
+        m = ug_motion::ops::resample(&m, FPS)
+            .map_err(|e| crate::EvalError::Input(format!("{}: {e}", path.display())))?;
     }
     if m.frames() < 4 {
-        return Err(format!("{}: {} frames; the metrics need at least 4", path.display(), m.frames()));
+        return Err(crate::EvalError::Input(format!(
+            "{}: {} frames; the metrics need at least 4",
+            path.display(),
+            m.frames()
+        )));
     }
     Ok(positions_of_motion(&m))
 }
 
-/// Which joints a corpus take's positions are given for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Layout {
-    /// The output layout of `generate` and `retarget` (SPEC §2.9): the profile's joints plus a
-    /// zero-offset `<child>_virtual` joint before each child of a branching joint (33 joints for
-    /// ZEGGS, the reference's metric layout).
-    #[default]
-    Virtual,
-    /// The profile's joints.
-    Skeleton,
-}
+pub use ug_data::representation::Layout;
 
 /// The skeleton of a corpus's skeleton entry.
-pub fn corpus_skeleton(corpus: &Corpus, skeleton: &str) -> Result<ug_motion::Skeleton, String> {
-    let specs = ug_train::retarget::data::corpus_specs(corpus);
+pub fn corpus_skeleton(corpus: &Corpus, skeleton: &str) -> Result<ug_motion::Skeleton, crate::EvalError> {
+    let specs = ug_models::retarget::corpus_specs(corpus);
     let spec = specs.iter().find(|s| s.name == skeleton).ok_or_else(|| {
         let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-        format!("the corpus has no skeleton '{skeleton}' (it has {})", names.join(", "))
+        crate::EvalError::Input(format!("the corpus has no skeleton '{skeleton}' (it has {})", names.join(", ")))
     })?;
-    spec.skeleton()
+    spec.skeleton().map_err(|e| crate::EvalError::Input(e.to_string()))
 }
 
 /// The motion of `frames × channels` per-edge representation rows on `skeleton` at 30 fps, in
 /// `layout`.
-pub fn edge_motion(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<ug_motion::Motion, String> {
-    match layout {
-        Layout::Virtual => virtual_joint_motion(rows, skeleton, 1.0 / FPS),
-        Layout::Skeleton => motion_from_edges(rows, skeleton, 1.0 / FPS),
-    }
-    .map_err(|e| e.to_string())
+pub fn edge_motion(
+    rows: &[f32],
+    skeleton: &ug_motion::Skeleton,
+    layout: Layout,
+) -> Result<ug_motion::Motion, crate::EvalError> {
+    ug_data::representation::edge_motion(rows, skeleton, layout).map_err(|e| crate::EvalError::Input(e.to_string()))
 }
 
 /// The positions of `frames × channels` per-edge representation rows on `skeleton` at 30 fps.
-pub fn edge_positions(rows: &[f32], skeleton: &ug_motion::Skeleton, layout: Layout) -> Result<Positions, String> {
+pub fn edge_positions(
+    rows: &[f32],
+    skeleton: &ug_motion::Skeleton,
+    layout: Layout,
+) -> Result<Positions, crate::EvalError> {
     Ok(positions_of_motion(&edge_motion(rows, skeleton, layout)?))
 }
 
@@ -84,20 +80,21 @@ pub fn corpus_positions(
     skeleton: &str,
     split: Option<Split>,
     layout: Layout,
-) -> Result<Vec<(String, Positions)>, String> {
+) -> Result<Vec<(String, Positions)>, crate::EvalError> {
     let sk = corpus_skeleton(corpus, skeleton)?;
     let mut out = Vec::new();
     for take in corpus.index.takes.iter().filter(|t| t.skeleton == skeleton && split.is_none_or(|s| t.split == s)) {
-        let data = corpus.load_take(take).map_err(|e| e.to_string())?;
-        let p = edge_positions(&data.motion, &sk, layout).map_err(|e| format!("take '{}': {e}", take.name))?;
+        let data = corpus.load_take(take).map_err(|e| crate::EvalError::Input(e.to_string()))?;
+        let p = edge_positions(&data.motion, &sk, layout)
+            .map_err(|e| crate::EvalError::Input(format!("take '{}': {e}", take.name)))?;
         out.push((take.name.clone(), p));
     }
     Ok(out)
 }
 
 /// Files of a folder with one of the extensions, by stem.
-pub fn files_by_stem(dir: &Path, extension: &str) -> Result<BTreeMap<String, PathBuf>, String> {
-    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+pub fn files_by_stem(dir: &Path, extension: &str) -> Result<BTreeMap<String, PathBuf>, crate::EvalError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| crate::EvalError::Input(format!("{}: {e}", dir.display())))?;
     let mut out = BTreeMap::new();
     for e in entries.filter_map(Result::ok) {
         let p = e.path();
@@ -121,7 +118,7 @@ pub struct Pairing {
 }
 
 /// Pairs the BVH files of two folders by file stem.
-pub fn pair_by_stem(pred: &Path, gt: &Path) -> Result<Pairing, String> {
+pub fn pair_by_stem(pred: &Path, gt: &Path) -> Result<Pairing, crate::EvalError> {
     let (p, g) = (files_by_stem(pred, "bvh")?, files_by_stem(gt, "bvh")?);
     let mut out = Pairing::default();
     for (stem, path) in &p {
@@ -138,7 +135,7 @@ pub fn pair_by_stem(pred: &Path, gt: &Path) -> Result<Pairing, String> {
 /// ground truth's joints that the prediction also has (by name, namespace and case ignored), in
 /// the ground truth's order. Returns the index lists into each, or an error when fewer than half
 /// of the ground truth's joints are shared.
-pub fn common_joints(pred: &[String], gt: &[String]) -> Result<(Vec<usize>, Vec<usize>), String> {
+pub fn common_joints(pred: &[String], gt: &[String]) -> Result<(Vec<usize>, Vec<usize>), crate::EvalError> {
     let base = |s: &str| ug_motion::skeleton::base_name(s).to_ascii_lowercase();
     if pred.len() == gt.len() && pred.iter().zip(gt).all(|(a, b)| base(a) == base(b)) {
         return Ok(((0..pred.len()).collect(), (0..gt.len()).collect()));
@@ -152,11 +149,11 @@ pub fn common_joints(pred: &[String], gt: &[String]) -> Result<(Vec<usize>, Vec<
         }
     }
     if gi.len() * 2 < gt.len() {
-        return Err(format!(
+        return Err(crate::EvalError::Input(format!(
             "the prediction shares only {} of the ground truth's {} joints by name; evaluate motions of the same skeleton and layout",
             gi.len(),
             gt.len()
-        ));
+        )));
     }
     Ok((pi, gi))
 }

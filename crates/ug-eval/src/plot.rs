@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use ug_train::plot::{Series, plot_lines};
+use ug_plot::{Series, plot_lines};
 
 use crate::hellinger::{BINS, WIDTH};
 use crate::suite::SuiteResult;
@@ -21,7 +21,7 @@ fn series(name: &str, curve: &[f64]) -> Series {
 }
 
 /// Writes the normalised speed histograms of the ground truth and every method (1 cm/s bins).
-pub fn write_histograms(path: &Path, result: &SuiteResult) -> Result<(), String> {
+pub fn write_histograms(path: &Path, result: &SuiteResult) -> Result<(), crate::EvalError> {
     let mut all = vec![series("ground truth", &result.ground_truth.histogram)];
     all.extend(result.methods.iter().map(|m| series(&m.name, &m.histogram)));
     let what = match result.protocol {
@@ -29,4 +29,5 @@ pub fn write_histograms(path: &Path, result: &SuiteResult) -> Result<(), String>
         crate::Protocol::Compat => "speed (reference columns)",
     };
     plot_lines(path, &format!("{what} histogram ({} protocol)", result.protocol.name()), "cm/s", &all, false)
+        .map_err(crate::EvalError::Input)
 }

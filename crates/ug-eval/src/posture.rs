@@ -32,17 +32,21 @@ pub struct LegJoints {
 
 impl LegJoints {
     /// The leg joints of `profile` on `skeleton`, found by name in `positions`.
-    pub fn of(profile: &Profile, skeleton: &Skeleton, positions: &Positions) -> Result<LegJoints, String> {
-        let contact = profile.contact_indices(skeleton).map_err(|e| e.to_string())?;
+    pub fn of(profile: &Profile, skeleton: &Skeleton, positions: &Positions) -> Result<LegJoints, crate::EvalError> {
+        let contact = profile.contact_indices(skeleton).map_err(|e| crate::EvalError::Input(e.to_string()))?;
         let name = |j: usize| skeleton.joints()[j].name.clone();
         let find = |j: usize| {
-            positions
-                .find(&name(j))
-                .ok_or_else(|| format!("the motion has no joint '{}' of profile '{}'", name(j), profile.name))
+            positions.find(&name(j)).ok_or_else(|| {
+                crate::EvalError::Input(format!("the motion has no joint '{}' of profile '{}'", name(j), profile.name))
+            })
         };
-        let leg = |ankle: usize| -> Result<[usize; 3], String> {
-            let knee = skeleton.parent(ankle).ok_or_else(|| format!("ankle '{}' has no parent", name(ankle)))?;
-            let hip = skeleton.parent(knee).ok_or_else(|| format!("knee '{}' has no parent", name(knee)))?;
+        let leg = |ankle: usize| -> Result<[usize; 3], crate::EvalError> {
+            let knee = skeleton
+                .parent(ankle)
+                .ok_or_else(|| crate::EvalError::Input(format!("ankle '{}' has no parent", name(ankle))))?;
+            let hip = skeleton
+                .parent(knee)
+                .ok_or_else(|| crate::EvalError::Input(format!("knee '{}' has no parent", name(knee))))?;
             Ok([find(hip)?, find(knee)?, find(ankle)?])
         };
         // Contact order: right toe, left toe, left ankle, right ankle.

@@ -181,6 +181,6 @@ pub fn csv(r: &SuiteResult) -> String {
 }
 
 /// Everything, as JSON.
-pub fn json(r: &SuiteResult) -> Result<String, String> {
-    serde_json::to_string_pretty(r).map_err(|e| e.to_string())
+pub fn json(r: &SuiteResult) -> Result<String, crate::EvalError> {
+    serde_json::to_string_pretty(r).map_err(|e| crate::EvalError::Input(e.to_string()))
 }

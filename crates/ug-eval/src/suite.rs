@@ -124,7 +124,7 @@ struct Summary {
     skating: (f64, usize),
 }
 
-fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Result<Summary, String> {
+fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Result<Summary, crate::EvalError> {
     let protocol = options.protocol;
     let t = pred.frames().min(gt.positions.frames());
     let fps = protocol.speed_fps();
@@ -150,15 +150,19 @@ fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Resu
     })
 }
 
-fn summarise_all(seqs: &[&Positions], gts: &[GroundTruth], options: &SuiteOptions) -> Result<Vec<Summary>, String> {
+fn summarise_all(
+    seqs: &[&Positions],
+    gts: &[GroundTruth],
+    options: &SuiteOptions,
+) -> Result<Vec<Summary>, crate::EvalError> {
     let mut out: Vec<Summary> = seqs
         .par_iter()
         .zip(gts)
-        .map(|(p, g)| summarise(p, g, options).map_err(|e| format!("{}: {e}", g.name)))
+        .map(|(p, g)| summarise(p, g, options).map_err(|e| crate::EvalError::Input(format!("{}: {e}", g.name))))
         .collect::<Result<_, _>>()?;
     if let Some(net) = options.fgd {
         for ((s, p), g) in out.iter_mut().zip(seqs).zip(gts) {
-            s.fgd = Some(net.features(p).map_err(|e| format!("{}: {e}", g.name))?);
+            s.fgd = Some(net.features(p).map_err(|e| crate::EvalError::Input(format!("{}: {e}", g.name)))?);
         }
     }
     Ok(out)
@@ -178,7 +182,7 @@ struct Aggregate {
     curve: Vec<f64>,
 }
 
-fn curve_of(s: &[Summary], idx: &[usize], protocol: Protocol) -> Result<Vec<f64>, String> {
+fn curve_of(s: &[Summary], idx: &[usize], protocol: Protocol) -> Result<Vec<f64>, crate::EvalError> {
     let rows = s[idx[0]].histogram.len();
     let mut table = vec![vec![0.0; hellinger::BINS]; rows];
     for &i in idx {
@@ -192,7 +196,7 @@ fn curve_of(s: &[Summary], idx: &[usize], protocol: Protocol) -> Result<Vec<f64>
     }))
 }
 
-fn aggregate(m: &[Summary], gt: &[Summary], idx: &[usize], protocol: Protocol) -> Result<Aggregate, String> {
+fn aggregate(m: &[Summary], gt: &[Summary], idx: &[usize], protocol: Protocol) -> Result<Aggregate, crate::EvalError> {
     let pick = |f: &dyn Fn(&Summary) -> f64| -> Vec<f64> { idx.iter().map(|&i| f(&m[i])).collect() };
     let moments: Vec<&Moments> = idx.iter().map(|&i| &m[i].moments).collect();
     let global_cca = Moments::merge(moments).map_or(f64::NAN, |x| x.score());
@@ -241,11 +245,11 @@ fn scores(
     gt: &[Summary],
     draws: &[Vec<usize>],
     protocol: Protocol,
-) -> Result<MethodScores, String> {
+) -> Result<MethodScores, crate::EvalError> {
     let all: Vec<usize> = (0..m.len()).collect();
     let a = aggregate(m, gt, &all, protocol)?;
     let boot: Vec<Aggregate> =
-        draws.par_iter().map(|d| aggregate(m, gt, d, protocol)).collect::<Result<Vec<_>, String>>()?;
+        draws.par_iter().map(|d| aggregate(m, gt, d, protocol)).collect::<Result<Vec<_>, crate::EvalError>>()?;
     let ci = |f: &dyn Fn(&Aggregate) -> Option<f64>| -> Option<[f64; 2]> {
         if boot.is_empty() { None } else { percentiles(boot.iter().filter_map(f).collect()) }
     };
@@ -267,24 +271,33 @@ fn scores(
 
 /// Evaluates `methods` against `gt` (sequences already truncated or not: each pair is compared
 /// over its common length where the metric pairs frames).
-pub fn evaluate(gt: &[GroundTruth], methods: &[Method], options: &SuiteOptions) -> Result<SuiteResult, String> {
+pub fn evaluate(
+    gt: &[GroundTruth],
+    methods: &[Method],
+    options: &SuiteOptions,
+) -> Result<SuiteResult, crate::EvalError> {
     if gt.is_empty() {
-        return Err("no sequences to evaluate".into());
+        return Err(crate::EvalError::Input("no sequences to evaluate".into()));
     }
     let joints = gt[0].positions.joints();
     for m in methods {
         if m.sequences.len() != gt.len() {
-            return Err(format!("'{}' has {} sequences for {} ground-truth ones", m.name, m.sequences.len(), gt.len()));
+            return Err(crate::EvalError::Input(format!(
+                "'{}' has {} sequences for {} ground-truth ones",
+                m.name,
+                m.sequences.len(),
+                gt.len()
+            )));
         }
         for (p, g) in m.sequences.iter().zip(gt) {
             if p.joints() != g.positions.joints() {
-                return Err(format!(
+                return Err(crate::EvalError::Input(format!(
                     "{} of '{}': {} joints, the ground truth has {}",
                     g.name,
                     m.name,
                     p.joints(),
                     g.positions.joints()
-                ));
+                )));
             }
         }
     }
@@ -303,12 +316,12 @@ pub fn evaluate(gt: &[GroundTruth], methods: &[Method], options: &SuiteOptions) 
     }
     let mut notes = Vec::new();
     if options.fgd.is_none() {
-        notes.push("FGD not computed: pass an FGD network made by `unigesture train fgd` (--fgd RUN)".into());
+        notes.push("FGD not computed: no FGD network was given".into());
     } else if ground_truth.fgd.is_none() {
         notes.push("FGD not computed: fewer than two windows longer than the network's window".into());
     }
     if gt.iter().all(|g| g.onsets.is_none()) {
-        notes.push("Beat Align Score not computed: pass the speech with --audio DIR".into());
+        notes.push("Beat Align Score not computed: no speech was given".into());
     }
     if n < 2 {
         notes.push("diversity needs at least two sequences".into());

@@ -16,9 +16,9 @@ use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, espeak_available, espeak_speech, procedural_speech};
 use ug_eval::load::{Layout, edge_positions, positions_of_motion};
 use ug_eval::posture::{LegJoints, LowerBody, accepted_range, lower_body, outside};
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
 use ug_motion::RotationOrder;
-use ug_train::diffusion::{DiffusionRun, GenerateOptions};
 
 fn demo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo/diffusion")

@@ -3,9 +3,10 @@
 //! set against itself is 0 while a distorted set is far.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, seeded_net, train_fgd, window_starts};
+use ug_eval::fgd::{FgdConfig, FgdRun, seeded_net, window_starts};
 use ug_eval::{Positions, frechet};
 use ug_train::Silent;
+use ug_train::fgd::{FgdData, train_fgd};
 
 fn seq(seed: f64, frames: usize) -> Positions {
     let names: Vec<String> = ["Hips", "LeftHand", "RightHand"].map(String::from).to_vec();
@@ -92,7 +93,7 @@ fn training_lowers_the_loss_and_weights_round_trip() {
 
     // A motion with other joints is refused with the reason.
     let other = Positions::new(30.0, vec!["a".into()], vec![0.0; 3 * 200]);
-    assert!(loaded.features(&other).unwrap_err().contains("trained on 3 joints"));
+    assert!(loaded.features(&other).unwrap_err().to_string().contains("trained on 3 joints"));
 }
 
 #[test]
@@ -106,6 +107,6 @@ fn resume_continues_exactly() {
     train_fgd(&dir.path().join("b"), &half, false, &data, &Silent).unwrap();
     let rest = train_fgd(&dir.path().join("b"), &config, true, &data, &Silent).unwrap();
     assert_eq!(rest.started_at, 10);
-    let loss = |r: &ug_eval::fgd::FgdReport| -> Vec<f64> { r.losses.iter().map(|(_, v)| v[0]).collect() };
+    let loss = |r: &ug_train::fgd::FgdReport| -> Vec<f64> { r.losses.iter().map(|(_, v)| v[0]).collect() };
     assert_eq!(loss(&whole), loss(&rest));
 }

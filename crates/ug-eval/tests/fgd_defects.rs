@@ -19,11 +19,12 @@ use rand::seq::SliceRandom;
 use ug_data::Style;
 use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, procedural_speech};
-use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd};
+use ug_eval::fgd::{FgdConfig, FgdRun};
 use ug_eval::load::{Layout, positions_of_motion};
 use ug_eval::{Positions, frechet};
 use ug_motion::{Axis, Motion, Profile, ProfileSet, RotationOrder};
 use ug_train::Silent;
+use ug_train::fgd::{FgdData, train_fgd};
 
 fn profile() -> Profile {
     ProfileSet::builtin().get("zeggs").cloned().unwrap()

@@ -1,16 +1,22 @@
 //! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
 //! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
 //! diffusion denoiser with its schedule and samplers, the VQ-VAE of upper-body gesture units, the
-//! reward transformer, and WavLM for speech features loaded from published checkpoints.
+//! reward transformer, the FGD feature autoencoder, and WavLM for speech features loaded from
+//! published checkpoints.
 
 pub mod diffusion;
+mod error;
+pub mod fgd;
 pub mod fk;
+mod init;
 pub mod retarget;
 pub mod reward;
 pub mod vqvae;
 pub mod wavlm;
 
 pub use burn;
+pub use error::ModelError;
+pub use init::seeded;
 
 /// The device everything runs on: burn's Flex CPU backend, or CUDA device 0 with the `cuda`
 /// feature when `UNIGESTURE_DEVICE=cuda` is set.

@@ -1,17 +1,16 @@
-//! Training stages of unigesture: self-describing run directories with atomic checkpoints and
-//! exact resume, loss logs and plots, the retargeting stage, the diffusion stage with
-//! generation, and the VQ-VAE of upper-body gesture units.
+//! Training stages of unigesture: the resumable training loop with loss logs and plots, the
+//! retargeting stage, the diffusion stage, the VQ-VAE of upper-body gesture units, the reward
+//! model and the reinforcement-learning fine-tuning. Runs are read back for use by
+//! `ug-generate`, which also defines their directories and configurations.
 
 pub mod diffusion;
-pub mod features;
-mod init;
-pub mod plot;
+pub mod fgd;
 pub mod reinforce;
 pub mod retarget;
 pub mod reward;
 pub mod run;
 pub mod vqvae;
-pub mod weights;
 
-pub use init::seeded;
 pub use run::{LossLog, Progress, RunDir, RunError, RunMeta, Schedule, Silent, Stepper, TrainReport, run_steps};
+pub use ug_generate::{features, weights};
+pub use ug_models::seeded;

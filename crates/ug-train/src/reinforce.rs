@@ -9,7 +9,7 @@
 //! 3. **Rewards** on the sampled units: R_w = Σ_t R_ψ(state_w, a_w)_t; the advantage is R_w
 //!    standardised over the take's windows (mean 0, std 1; `normalise = false` keeps R_w).
 //! 4. **Gradient**: the final denoiser call is recomputed with gradient (dropout off),
-//!    log π(a_w) = Σ_t log softmax(−d′_t)[a_t], loss = −mean_w(log π(a_w)·A_w), gradient-norm clip,
+//!    log π(a_w) = Σ_t log softmax(−d′_t)\[a_t\], loss = −mean_w(log π(a_w)·A_w), gradient-norm clip,
 //!    AdamW step.
 //!
 //! Every `checkpoint_every` updates the mean reward of the greedy units (the ones generation uses)
@@ -34,11 +34,11 @@ use ug_models::reward::RewardModel;
 use ug_models::vqvae::{Codebook, VqVae};
 
 use crate::diffusion::data::standardise;
-use crate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
 use crate::features::FeatureSpec;
 use crate::features::window_features;
 use crate::reward::RewardTrainConfig;
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
+use ug_generate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
 
 /// Everything that defines a REINFORCE run (`OUT/reinforce.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -135,8 +135,7 @@ fn takes(config: &DiffusionTrainConfig, split: Split) -> Result<Vec<Take>, RunEr
         let features = match &config.features {
             FeatureSpec::Fbank96 => None,
             spec => {
-                let f = crate::features::corpus_take_features(Path::new(&index.corpus), spec, &t.name, &audio)
-                    .map_err(other)?;
+                let f = crate::features::corpus_take_features(Path::new(&index.corpus), spec, &t.name, &audio)?;
                 Some(std::sync::Arc::new(f))
             }
         };

@@ -31,7 +31,7 @@ use crate::diffusion::data::standardise;
 use crate::features::{SAMPLES_PER_FRAME, window_features};
 use crate::retarget::encode::LatentIndex;
 use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps};
-use crate::vqvae::VqRun;
+use ug_generate::vq::VqRun;
 
 /// Everything that defines a reward run (`RUN/config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -125,11 +125,11 @@ pub fn corrupt(codes: &[usize], k: usize, n: usize, rng: &mut ChaCha8Rng) -> Vec
 }
 
 /// Builds the demonstrations of `config` (units from its VQ-VAE run).
-pub fn load(config: &RewardTrainConfig) -> Result<RewardData, String> {
+pub fn load(config: &RewardTrainConfig) -> Result<RewardData, RunError> {
     let dir = Path::new(&config.latents);
     let index = LatentIndex::read(dir)?;
-    let vq = VqRun::open(Path::new(&config.vq_run)).map_err(|e| e.to_string())?;
-    let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
+    let vq = VqRun::open(Path::new(&config.vq_run)).map_err(|e| RunError::Other(e.to_string()))?;
+    let corpus = Corpus::open(&index.corpus).map_err(|e| RunError::Other(e.to_string()))?;
     let [lo, hi] = vq.config.upper;
     let (l, steps) = (index.channels, config.model.steps);
     let window = 2 * steps;
@@ -137,8 +137,10 @@ pub fn load(config: &RewardTrainConfig) -> Result<RewardData, String> {
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for t in &index.takes {
         let path = dir.join(&t.file);
-        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let latent = tensors_from_bytes(&bytes)?.remove("latent").ok_or("no latent")?.1;
+        let bytes = std::fs::read(&path).map_err(|source| RunError::Io { path: path.clone(), source })?;
+        let format = |message: String| RunError::Format { path: path.clone(), message };
+        let latent =
+            tensors_from_bytes(&bytes).map_err(format)?.remove("latent").ok_or_else(|| format("no latent".into()))?.1;
         let frames = latent.len() / l / 2 * 2;
         if frames < window {
             continue;
@@ -150,8 +152,8 @@ pub fn load(config: &RewardTrainConfig) -> Result<RewardData, String> {
             .takes
             .iter()
             .find(|c| c.name == t.name && c.skeleton == t.skeleton)
-            .ok_or_else(|| format!("take {} is not in the corpus", t.name))?;
-        let audio = corpus.load_take(entry).map_err(|e| e.to_string())?.audio;
+            .ok_or_else(|| RunError::Other(format!("take {} is not in the corpus", t.name)))?;
+        let audio = corpus.load_take(entry).map_err(|e| RunError::Other(e.to_string()))?.audio;
         let mut s = 0;
         while s + window <= frames {
             let start = (s as f64 * SAMPLES_PER_FRAME).floor() as i64;
@@ -167,7 +169,7 @@ pub fn load(config: &RewardTrainConfig) -> Result<RewardData, String> {
         }
     }
     if train.is_empty() {
-        return Err(format!("no training window of {window} latent frames in {}", dir.display()));
+        return Err(RunError::Other(format!("no training window of {window} latent frames in {}", dir.display())));
     }
     let d = fbank::DIMS;
     let n = (train.len() * steps) as f64;
@@ -371,12 +373,7 @@ pub fn train_reward(
     let optim = adam(&config);
     let mut stepper =
         Stepper { model: Some(model), optim, data: &data, config: &config, device, val_pairs, best: None };
-    let plan = Schedule {
-        steps: config.steps,
-        checkpoint_every: config.checkpoint_every,
-        keep: config.keep_checkpoints,
-        title: "reward model losses",
-    };
+    let plan = Schedule::new("reward model losses", config.steps, config.checkpoint_every, config.keep_checkpoints);
     let training = run_steps(&run, &mut stepper, resume, &plan, progress)?;
     let best_step = training
         .losses

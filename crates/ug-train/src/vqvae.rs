@@ -1,5 +1,5 @@
-//! The VQ-VAE stage (SPEC §6): training on the upper-body channels of encoded latents, and
-//! quantising generated latents into gesture units at inference.
+//! The VQ-VAE stage (SPEC §6): training on the upper-body channels of encoded latents. At
+//! inference, `ug_generate::vq::VqRun` quantises generated latents into gesture units.
 //!
 //! ```text
 //! RUN/config.toml            sizes, optimiser, the latents and their upper-body channel range
@@ -15,7 +15,7 @@
 //! Euclidean error of the quantised reconstruction on the validation split, and the best
 //! checkpoint is the one exported.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -25,94 +25,12 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use ug_data::Split;
 use ug_data::corpus::tensors_from_bytes;
-use ug_models::vqvae::{Codebook, VqConfig, VqVae, perplexity, quantise};
+use ug_generate::latents::LatentIndex;
+use ug_models::vqvae::{Codebook, VqVae, perplexity, quantise};
 
-use crate::retarget::encode::LatentIndex;
-use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps};
-
-/// Everything that defines a VQ-VAE run (`RUN/config.toml`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VqTrainConfig {
-    /// Network sizes.
-    pub model: VqConfig,
-    /// The latents folder written by `unigesture encode`.
-    pub latents: String,
-    /// The upper-body channel range of the latent, [start, end).
-    pub upper: [usize; 2],
-    /// Latent channels per body node.
-    pub node_channels: usize,
-    /// Window length in latent frames (even).
-    pub window: usize,
-    /// Window stride.
-    pub stride: usize,
-    /// Windows per step.
-    pub batch_size: usize,
-    /// Adam learning rate.
-    pub learning_rate: f64,
-    /// Adam β1 and β2.
-    pub betas: [f64; 2],
-    /// Weight of the velocity term.
-    pub alpha1: f64,
-    /// Weight of the acceleration term.
-    pub alpha2: f64,
-    /// Weight of the commitment term.
-    pub beta: f64,
-    /// Total steps.
-    pub steps: usize,
-    /// Steps between checkpoints and validation.
-    pub checkpoint_every: usize,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
-    /// Seed of initialisation, batches and code resets.
-    pub seed: u64,
-}
-
-impl VqTrainConfig {
-    /// A preset (`paper`: width 512, 512 codes, batch 128, Adam 1e-4 with betas 0.5/0.98, β 0.1;
-    /// `small`; `tiny` for tests) for latents with this index.
-    pub fn preset(name: &str, latents: &str, index: &LatentIndex) -> Option<VqTrainConfig> {
-        let channels = index.upper[1] - index.upper[0];
-        let model = VqConfig::preset(name, channels)?;
-        let (batch_size, learning_rate, steps) = match name {
-            "paper" => (128, 1e-4, 40_000),
-            "small" => (64, 3e-4, 6000),
-            _ => (16, 2e-3, 300),
-        };
-        Some(VqTrainConfig {
-            model,
-            latents: latents.to_string(),
-            upper: index.upper,
-            node_channels: index.channels / 7,
-            window: 30,
-            stride: 3,
-            batch_size,
-            learning_rate,
-            betas: [0.5, 0.98],
-            alpha1: 1.0,
-            alpha2: 1.0,
-            beta: 0.1,
-            steps,
-            checkpoint_every: 500,
-            keep_checkpoints: 2,
-            seed: 0,
-        })
-    }
-
-    /// Checks the sizes.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.window < 4 || !self.window.is_multiple_of(2) {
-            return Err(format!("window {} must be even and at least 4 latent frames", self.window));
-        }
-        if self.upper[1] <= self.upper[0] || self.upper[1] - self.upper[0] != self.model.channels {
-            return Err("the upper-body channel range does not match the model's input".into());
-        }
-        if self.batch_size == 0 || self.stride == 0 || self.checkpoint_every == 0 || self.node_channels == 0 {
-            return Err("batch, stride, node channels and checkpoint interval must be positive".into());
-        }
-        Ok(())
-    }
-}
+use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps, start_session};
+pub use ug_generate::vq::VqTrainConfig;
+use ug_generate::vq::load_codebook;
 
 /// Upper-body windows (`channels × window`, channel-major) of the training and validation takes.
 #[derive(Clone, Debug, Default)]
@@ -124,7 +42,7 @@ pub struct VqData {
 }
 
 /// Loads the windows of `config.latents`.
-pub fn load(config: &VqTrainConfig) -> Result<VqData, String> {
+pub fn load(config: &VqTrainConfig) -> Result<VqData, RunError> {
     let dir = Path::new(&config.latents);
     let index = LatentIndex::read(dir)?;
     let (lo, hi) = (config.upper[0], config.upper[1]);
@@ -132,8 +50,10 @@ pub fn load(config: &VqTrainConfig) -> Result<VqData, String> {
     let mut out = VqData::default();
     for t in &index.takes {
         let path = dir.join(&t.file);
-        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let latent = tensors_from_bytes(&bytes)?.remove("latent").ok_or("no latent")?.1;
+        let bytes = std::fs::read(&path).map_err(|source| RunError::Io { path: path.clone(), source })?;
+        let format = |message: String| RunError::Format { path: path.clone(), message };
+        let latent =
+            tensors_from_bytes(&bytes).map_err(format)?.remove("latent").ok_or_else(|| format("no latent".into()))?.1;
         let l = index.channels;
         let frames = latent.len() / l;
         let mut s = 0;
@@ -153,7 +73,11 @@ pub fn load(config: &VqTrainConfig) -> Result<VqData, String> {
         }
     }
     if out.train.is_empty() {
-        return Err(format!("no training window of {} latent frames in {}", config.window, dir.display()));
+        return Err(RunError::Other(format!(
+            "no training window of {} latent frames in {}",
+            config.window,
+            dir.display()
+        )));
     }
     Ok(out)
 }
@@ -198,18 +122,6 @@ fn save_codebook(run_or_dir: &Path, book: &Codebook) -> Result<(), RunError> {
         ],
         "VQ-VAE codebook",
     )
-}
-
-fn load_codebook(dir: &Path, config: &VqConfig) -> Result<Codebook, RunError> {
-    let [vectors, sum, count] =
-        RunDir { path: dir.to_path_buf() }.read_tensors("codebook.safetensors", ["vectors", "sum", "count"])?;
-    if vectors.len() != config.codes * config.width || count.len() != config.codes {
-        return Err(RunError::Format {
-            path: dir.join("codebook.safetensors"),
-            message: format!("the codebook is not {} × {}", config.codes, config.width),
-        });
-    }
-    Ok(Codebook { codes: config.codes, width: config.width, vectors, sum, count })
 }
 
 fn adam(config: &VqTrainConfig) -> ModuleOptimizer {
@@ -335,9 +247,7 @@ pub fn train_vqvae(
     resume: bool,
     progress: &dyn Progress,
 ) -> Result<TrainReport, RunError> {
-    let run = RunDir::new(run_path)?;
-    let config = run.session_config(config, resume, |c: &mut VqTrainConfig| &mut c.steps)?;
-    config.validate().map_err(other)?;
+    let (run, config) = start_session(run_path, config, resume)?;
     let data = load(&config).map_err(other)?;
     if !resume {
         run.write_toml("config.toml", &config)?;
@@ -348,12 +258,7 @@ pub fn train_vqvae(
     let optim = adam(&config);
     let mut stepper =
         Stepper { model: Some(model), optim, book: None, data: &data, config: &config, device, best: None };
-    let plan = Schedule {
-        steps: config.steps,
-        checkpoint_every: config.checkpoint_every,
-        keep: config.keep_checkpoints,
-        title: "VQ-VAE losses",
-    };
+    let plan = Schedule::new("VQ-VAE losses", config.steps, config.checkpoint_every, config.keep_checkpoints);
     let previous: Option<Best> = if resume { run.read_toml("best.toml").ok() } else { None };
     let report = run_steps(&run, &mut stepper, resume, &plan, progress)?;
     // The best validation row of this session, against the best of earlier sessions.
@@ -371,97 +276,4 @@ pub fn train_vqvae(
         run.write_toml("best.toml", &Best { step, val })?;
     }
     Ok(report)
-}
-
-/// A trained VQ-VAE, ready to quantise latents.
-pub struct VqRun {
-    /// Its configuration.
-    pub config: VqTrainConfig,
-    /// Its folder.
-    pub path: PathBuf,
-    /// Step of the loaded weights.
-    pub step: usize,
-    model: VqVae,
-    book: Codebook,
-    device: Device,
-}
-
-impl VqRun {
-    /// Loads a run made by `unigesture train vqvae` (its best exported weights, or the newest
-    /// checkpoint when nothing was exported yet).
-    pub fn open(path: &Path) -> Result<VqRun, RunError> {
-        let run = RunDir::open(path)?;
-        if let Ok(meta) = run.read_json::<RunMeta>("meta.json")
-            && meta.stage != "vqvae"
-        {
-            return Err(other(format!("{} is a '{}' run, not a VQ-VAE run", path.display(), meta.stage)));
-        }
-        let config: VqTrainConfig = run.read_toml("config.toml")?;
-        let device = ug_models::default_device();
-        let fresh = crate::seeded(&device, 0, || VqVae::new(&config.model, &device));
-        let (model, step, book) = match crate::weights::import(fresh.clone(), &run)? {
-            Some((m, step)) => (m, step, load_codebook(path, &config.model)?),
-            None => {
-                let (step, dir) = run.latest_checkpoint()?.ok_or_else(|| {
-                    other(format!("{} has no weights or checkpoint yet; train it first", path.display()))
-                })?;
-                (fresh.try_load_file(dir.join("vqvae.bpk")).map_err(other)?, step, load_codebook(&dir, &config.model)?)
-            }
-        };
-        Ok(VqRun { config, path: path.to_path_buf(), step, model, book, device })
-    }
-
-    /// A frozen copy of the network on `device` (the reinforcement-learning stage differentiates
-    /// through the encoder on the training device).
-    pub fn network_on(&self, device: &Device) -> Result<VqVae, RunError> {
-        let run = RunDir::open(&self.path)?;
-        let fresh = crate::seeded(device, 0, || VqVae::new(&self.config.model, device));
-        let model = match crate::weights::import(fresh.clone(), &run)? {
-            Some((m, _)) => m,
-            None => {
-                let (_, dir) = run.latest_checkpoint()?.ok_or_else(|| other("no weights"))?;
-                fresh.try_load_file(dir.join("vqvae.bpk")).map_err(other)?
-            }
-        };
-        Ok(model.no_grad())
-    }
-
-    /// The codebook.
-    pub fn codebook(&self) -> &Codebook {
-        &self.book
-    }
-
-    /// The network.
-    pub fn network(&self) -> &VqVae {
-        &self.model
-    }
-
-    /// The codebook size.
-    pub fn codes(&self) -> usize {
-        self.config.model.codes
-    }
-
-    fn upper_tensor(&self, upper: &[f32], frames: usize) -> Tensor<3> {
-        let c = self.config.model.channels;
-        Tensor::<2>::from_data(TensorData::new(upper.to_vec(), [frames, c]), &self.device)
-            .transpose()
-            .unsqueeze_dim::<3>(0)
-    }
-
-    /// The gesture units of an upper-body latent (`frames × channels`, frames even): one code per
-    /// two latent frames.
-    pub fn encode_codes(&self, upper: &[f32]) -> Vec<usize> {
-        let frames = upper.len() / self.config.model.channels;
-        let u = self.model.encode(self.upper_tensor(upper, frames));
-        quantise(u, &self.book).0
-    }
-
-    /// The upper-body latent (`2·codes × channels`) of a code sequence.
-    pub fn decode_codes(&self, codes: &[usize]) -> Vec<f32> {
-        let w = self.config.model.width;
-        let e = self.book.lookup(codes, &self.device).transpose().reshape([1, w, codes.len()]);
-        let y = self.model.decode(e);
-        let [_, c, t] = y.dims();
-        y.reshape([c, t]).transpose().into_data().try_to_vec::<f32>().unwrap_or_default()
-    }
 }

@@ -53,7 +53,8 @@ impl ug_train::reinforce::ReinforceProgress for Quiet {
 /// Corpus ([`corpus`]) → tiny retargeting run of `steps` steps (the tests need an encoder, not a
 /// good one) → latents. Returns the latents folder.
 pub fn latents(root: &Path, minutes: f64, seed: u64, steps: usize) -> PathBuf {
-    use ug_train::retarget::{RetargetRun, RetargetTrainConfig, encode, train_retarget};
+    use ug_generate::retarget::RetargetRun;
+    use ug_train::retarget::{RetargetTrainConfig, encode, train_retarget};
     let corpus = corpus(root, minutes, seed);
     let mut c = RetargetTrainConfig::preset("tiny", corpus.to_str().unwrap()).unwrap();
     (c.steps, c.checkpoint_every, c.batch_size, c.learning_rate) = (steps, steps, 4, 1e-3);

@@ -14,9 +14,9 @@ use ug_data::Style;
 use ug_data::representation::{edge_frames, positions_from_edges};
 use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, espeak_available, espeak_speech};
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
 use ug_motion::RotationOrder;
-use ug_train::diffusion::{DiffusionRun, GenerateOptions};
 
 fn demo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo/diffusion")

@@ -11,8 +11,9 @@ use common::Quiet;
 use std::path::{Path, PathBuf};
 
 use ug_data::Style;
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
 use ug_train::retarget::encode;
 
 fn latents(root: &Path) -> PathBuf {

@@ -7,11 +7,14 @@ mod common;
 
 use common::Quiet;
 
-use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, train_diffusion, validation_loss};
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion, validation_loss};
+
+use ug_generate::diffusion::DiffusionRun;
+use ug_generate::latents::LatentIndex;
+use ug_generate::vq::VqRun;
 use ug_train::reinforce::{ReinforceConfig, train_reinforce};
-use ug_train::retarget::encode::LatentIndex;
 use ug_train::reward::{RewardTrainConfig, train_reward};
-use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
+use ug_train::vqvae::{VqTrainConfig, train_vqvae};
 
 #[test]
 fn reinforce_raises_the_held_out_reward() {

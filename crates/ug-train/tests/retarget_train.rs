@@ -7,7 +7,9 @@ mod common;
 
 use std::path::Path;
 
-use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
+use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget};
+
+use ug_generate::retarget::RetargetRun;
 
 struct Quiet;
 

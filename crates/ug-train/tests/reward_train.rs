@@ -7,9 +7,10 @@ mod common;
 use common::Quiet;
 
 use rand::SeedableRng;
-use ug_train::retarget::encode::LatentIndex;
+use ug_generate::latents::LatentIndex;
+use ug_generate::vq::VqRun;
 use ug_train::reward::{RewardTrainConfig, corrupt, train_reward};
-use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
+use ug_train::vqvae::{VqTrainConfig, train_vqvae};
 
 #[test]
 fn corruption_replaces_exactly_the_chosen_positions() {

@@ -10,10 +10,12 @@ use common::Quiet;
 use std::path::{Path, PathBuf};
 
 use ug_data::Style;
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
+use ug_generate::latents::LatentIndex;
+use ug_generate::vq::VqRun;
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
-use ug_train::retarget::encode::LatentIndex;
-use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
+use ug_train::vqvae::{VqTrainConfig, train_vqvae};
 
 fn latents(root: &Path) -> PathBuf {
     common::latents(root, 1.0, 8, 60)

@@ -11,12 +11,14 @@ use std::sync::Arc;
 
 use common::Quiet;
 use ug_data::Style;
-use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
-use ug_train::features::{FeatureSpec, WavLmFeatures, corpus_features, corpus_paths, featurise_corpus};
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
+use ug_generate::features::{FeatureSpec, WavLmFeatures, corpus_features, corpus_paths, featurise_corpus};
+use ug_generate::vq::VqRun;
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
 use ug_train::reinforce::{ReinforceConfig, train_reinforce};
 use ug_train::retarget::encode;
 use ug_train::reward::{RewardTrainConfig, train_reward};
-use ug_train::vqvae::{VqRun, VqTrainConfig, train_vqvae};
+use ug_train::vqvae::{VqTrainConfig, train_vqvae};
 
 fn checkpoint() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../ug-models/tests/golden/wavlm/large_like.hub")

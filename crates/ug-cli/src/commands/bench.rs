@@ -256,7 +256,8 @@ impl ug_train::retarget::TrainProgress for NoProgress {
 fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<ExitCode> {
     use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
     use ug_data::synth::{SpeechSource, SynthOptions, synth_corpus};
-    use ug_train::retarget::{RetargetRun, RetargetTrainConfig, train_retarget};
+    use ug_generate::retarget::RetargetRun;
+    use ug_train::retarget::{RetargetTrainConfig, train_retarget};
     let dir = tempfile::tempdir()?;
     let profiles = vec![ctx.profiles.resolve("zeggs")?, ctx.profiles.resolve("trinity")?];
     let synth = SynthOptions {
@@ -309,31 +310,19 @@ fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<
 
 /// Denoiser step time at batch 1 and 8, and the time to generate `seconds` of speech per sampler,
 /// with the `paper` preset (random weights: the arithmetic is the same as a trained model's).
-fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
-    use burn::tensor::{Tensor, TensorData};
-    use rand::SeedableRng;
+/// Times one denoiser call at batch 1 and 8.
+fn time_denoiser(
+    model: &ug_models::diffusion::Denoiser,
+    c: &ug_models::diffusion::DenoiserConfig,
+) -> anyhow::Result<()> {
+    use burn::tensor::Tensor;
     use ug_models::burn;
-    use ug_models::diffusion::{CosineSchedule, Denoiser, DenoiserConfig, Sampler, sample};
-    use ug_train::features::{SAMPLES_PER_FRAME, window_features};
-
     let device = ug_models::default_device();
-    let c = DenoiserConfig::paper(363, 96);
-    let model = Denoiser::new(&c, &device).map_err(anyhow::Error::msg)?;
-    println!(
-        "machine  {} logical cores, {} rayon threads; denoiser preset paper ({} parameters, window {} latent frames)",
-        cores(),
-        rayon::current_num_threads(),
-        burn::module::Module::num_params(&model),
-        c.window
-    );
-    let condition = |b: usize| {
+    for b in [1usize, 8] {
         let audio = Tensor::<3>::zeros([b, c.window, c.audio_dim], &device);
         let style = Tensor::<2>::zeros([b, 7], &device);
         let seed = Tensor::<3>::zeros([b, c.x_dim, c.seed_frames], &device);
-        model.condition(audio, style, seed, Tensor::ones([b], &device), Tensor::ones([b], &device))
-    };
-    for b in [1usize, 8] {
-        let cond = condition(b);
+        let cond = model.condition(audio, style, seed, Tensor::ones([b], &device), Tensor::ones([b], &device));
         let x = Tensor::<3>::ones([b, c.x_dim, c.window], &device);
         let steps = vec![500; b];
         let step = median(21, || {
@@ -347,6 +336,28 @@ fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
             step.as_secs_f64() * 1e3 / b as f64
         );
     }
+    Ok(())
+}
+
+fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
+    use burn::tensor::{Tensor, TensorData};
+    use rand::SeedableRng;
+    use ug_generate::diffusion::window_start_sample;
+    use ug_generate::features::window_features;
+    use ug_models::burn;
+    use ug_models::diffusion::{CosineSchedule, Denoiser, DenoiserConfig, Sampler, sample};
+
+    let device = ug_models::default_device();
+    let c = DenoiserConfig::paper(363, 96);
+    let model = Denoiser::new(&c, &device)?;
+    println!(
+        "machine  {} logical cores, {} rayon threads; denoiser preset paper ({} parameters, window {} latent frames)",
+        cores(),
+        rayon::current_num_threads(),
+        burn::module::Module::num_params(&model),
+        c.window
+    );
+    time_denoiser(&model, &c)?;
     let voice = ug_data::synth::speech::Voice::new(180.0, ug_data::Style::Neutral);
     let audio = ug_data::synth::speech::procedural_speech(seconds, voice, 11);
     let fb = ug_audio::Fbank96::new();
@@ -360,21 +371,15 @@ fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
     samplers.push(("DDIM-50", Sampler::Ddim { steps: 50, eta: 0.0 }));
     samplers.push(("DDIM-25", Sampler::Ddim { steps: 25, eta: 0.0 }));
     println!("generate {seconds:.0} s of speech = {windows} windows of {} new latent frames", new);
+    let zeros = |shape: [usize; 3]| Tensor::<3>::zeros(shape, &device);
     for (name, sampler) in samplers {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let t = Instant::now();
         for i in 0..windows {
-            let start = ((i * new) as f64 * SAMPLES_PER_FRAME).round() as i64
-                - (c.seed_frames as f64 * SAMPLES_PER_FRAME).round() as i64;
-            let features = window_features(&fb, &audio, start, c.window, false);
+            let features = window_features(&fb, &audio, window_start_sample(i, new, c.seed_frames), c.window, false);
             let a = Tensor::<3>::from_data(TensorData::new(features, [1, c.window, c.audio_dim]), &device);
-            let cond = model.condition(
-                a,
-                Tensor::zeros([1, 7], &device),
-                Tensor::zeros([1, c.x_dim, c.seed_frames], &device),
-                Tensor::ones([1], &device),
-                Tensor::ones([1], &device),
-            );
+            let (style, seed) = (Tensor::zeros([1, 7], &device), zeros([1, c.x_dim, c.seed_frames]));
+            let cond = model.condition(a, style, seed, Tensor::ones([1], &device), Tensor::ones([1], &device));
             let x = sample(&model, &schedule, sampler, &cond, None, [c.x_dim, c.window], &mut rng);
             std::hint::black_box(x.into_data());
         }
@@ -390,7 +395,7 @@ fn diffusion(seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
 
 /// `bench ik`: skating before → after on generated and real motion, with the solve's speed.
 fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
-    use ug_train::diffusion::GenerateOptions;
+    use ug_generate::diffusion::GenerateOptions;
     anyhow::ensure!(seconds > 0.0 && seconds.is_finite(), "--seconds must be positive");
     println!("machine  {} logical cores, single-threaded IK timings", cores());
     println!(
@@ -413,17 +418,16 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
         );
         Ok(())
     };
-    let (run, _demo) = super::diffusion::open_run(None)?;
+    let generator = super::diffusion::open_generator(None)?;
     let voice = ug_data::synth::speech::Voice::new(190.0, ug_data::Style::Neutral);
-    let speech = ug_data::synth::speech::procedural_speech(seconds, voice, 5);
-    for (k, skeleton) in run.retarget.skeletons.iter().enumerate() {
-        let target = skeleton.spec.skeleton().map_err(anyhow::Error::msg)?;
+    let speech = ug_generate::Speech { samples: ug_data::synth::speech::procedural_speech(seconds, voice, 5) };
+    for (k, skeleton) in generator.run().retarget.skeletons.iter().enumerate() {
         for style in [ug_data::Style::Neutral, ug_data::Style::Happy, ug_data::Style::Angry] {
-            let options = GenerateOptions { skeleton: k, style, seed: 7, ..GenerateOptions::default() };
-            let generated = run.generate(&speech, &options, &|_, _| {})?;
-            let motion = super::diffusion::output_motion(&generated.motion, &target, super::OutputLayout::Virtual)?;
-            let profile = super::diffusion::target_profile(ctx, &skeleton.spec.name, &motion)?;
-            row(&format!("demo model, {}, {}", skeleton.spec.name, style.name()), &motion, &profile)?;
+            let options = GenerateOptions { style, seed: 7, ..GenerateOptions::default() };
+            let request = ug_generate::Request { skeleton: k, options, ..ug_generate::Request::default() };
+            let motion = generator.generate(&speech, &request, &|_, _| {})?.motion;
+            let profile = ctx.profiles.get(&skeleton.spec.name).unwrap_or(&skeleton.spec.profile);
+            row(&format!("demo model, {}, {}", skeleton.spec.name, style.name()), &motion, profile)?;
         }
     }
     let files = if files.is_empty() {

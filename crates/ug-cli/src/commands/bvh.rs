@@ -528,6 +528,49 @@ fn same_file(a: &Path, b: &Path) -> bool {
 // ---------------------------------------------------------------------------------------------
 // retarget-classic
 
+/// The target of `bvh retarget --to`: a BVH file of the target skeleton, or a profile (the
+/// input's own body when it has the profile's joints, else the profile's rest skeleton).
+fn retarget_target(
+    args: &RetargetArgs,
+    ctx: &Context,
+    source_file: &ug_motion::BvhFile,
+    source: &Motion,
+) -> anyhow::Result<(Motion, ug_motion::Profile)> {
+    let options = ReadOptions { units: args.units_in.units() };
+    let target_path = Path::new(&args.to);
+    if target_path.is_file() && !args.to.ends_with(".toml") {
+        let file = read(target_path, &options)?;
+        let profile = ctx
+            .choose_profile(args.target_profile.as_deref(), file.motion.skeleton(), true)?
+            .context("a target profile is required")?;
+        let (m, _) = prepare(&file.motion, &profile, true).with_context(|| args.to.clone())?;
+        return Ok((m, profile));
+    }
+    let profile = ctx.profiles.resolve(&args.to)?;
+    let skeleton_source = source_file.motion.skeleton();
+    let m = if profile.missing_joints(skeleton_source).is_empty() {
+        // The input has the profile's joints: the target is the input's own body.
+        prepare(&source_file.motion, &profile, true)?.0
+    } else if let Some(rest) = profile.rest_skeleton() {
+        let order = profile.rest.as_ref().map_or(ug_motion::RotationOrder::Zyx, |r| r.rotation_order);
+        Motion::new(
+            rest,
+            vec![order; profile.joints.len()],
+            source.frame_time(),
+            Vec::new(),
+            vec![None; profile.joints.len()],
+        )?
+    } else {
+        anyhow::bail!(
+            "profile '{}' has no [rest] skeleton and {} lacks its joints {}; pass a BVH file of the target skeleton to --to",
+            profile.name,
+            args.input.display(),
+            abbreviate(&profile.missing_joints(skeleton_source), 5)
+        );
+    };
+    Ok((m, profile))
+}
+
 fn retarget(args: &RetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let options = ReadOptions { units: args.units_in.units() };
     let source_file = read(&args.input, &options)?;
@@ -536,39 +579,7 @@ fn retarget(args: &RetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         .context("a source profile is required")?;
     let (source, _) =
         prepare(&source_file.motion, &source_profile, true).with_context(|| args.input.display().to_string())?;
-    let target_path = Path::new(&args.to);
-    let (target, target_profile) = if target_path.is_file() && !args.to.ends_with(".toml") {
-        let file = read(target_path, &options)?;
-        let profile = ctx
-            .choose_profile(args.target_profile.as_deref(), file.motion.skeleton(), true)?
-            .context("a target profile is required")?;
-        let (m, _) = prepare(&file.motion, &profile, true).with_context(|| args.to.clone())?;
-        (m, profile)
-    } else {
-        let profile = ctx.profiles.resolve(&args.to)?;
-        let skeleton_source = source_file.motion.skeleton();
-        let m = if profile.missing_joints(skeleton_source).is_empty() {
-            // The input has the profile's joints: the target is the input's own body.
-            prepare(&source_file.motion, &profile, true)?.0
-        } else if let Some(rest) = profile.rest_skeleton() {
-            let order = profile.rest.as_ref().map_or(ug_motion::RotationOrder::Zyx, |r| r.rotation_order);
-            Motion::new(
-                rest,
-                vec![order; profile.joints.len()],
-                source.frame_time(),
-                Vec::new(),
-                vec![None; profile.joints.len()],
-            )?
-        } else {
-            anyhow::bail!(
-                "profile '{}' has no [rest] skeleton and {} lacks its joints {}; pass a BVH file of the target skeleton to --to",
-                profile.name,
-                args.input.display(),
-                abbreviate(&profile.missing_joints(skeleton_source), 5)
-            );
-        };
-        (m, profile)
-    };
+    let (target, target_profile) = retarget_target(args, ctx, &source_file, &source)?;
     let (h_source, h_target) = (source_profile.height(source.skeleton())?, target_profile.height(target.skeleton())?);
     let scale = h_target / h_source;
     let opts = RetargetOptions { root_scale: scale, rotation_orders: Some(target.rotation_orders().to_vec()) };

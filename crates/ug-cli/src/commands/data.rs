@@ -41,7 +41,7 @@ pub enum UnknownStyleArg {
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// Skeleton profiles to generate for (each needs a [rest] skeleton); repeat for several.
+    /// Skeleton profiles to generate for (each needs a `[rest]` skeleton); repeat for several.
     #[arg(long = "profile", value_name = "NAME|FILE", required = true)]
     pub profiles: Vec<String>,
     /// Minutes of takes per profile.
@@ -114,12 +114,12 @@ pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     if let Some(wavlm) = wavlm {
         let bar = ctx.progress(0, "WavLM features");
         let clock = std::time::Instant::now();
-        let done = ug_train::features::featurise_corpus(&args.out, &wavlm, &|i, n| {
+        let done = ug_generate::features::featurise_corpus(&args.out, &wavlm, &|i, n| {
             bar.set_length(n as u64);
             bar.set_position(i as u64);
         });
         bar.finish_and_clear();
-        let done = done.map_err(anyhow::Error::msg)?;
+        let done = done?;
         if !ctx.quiet {
             let seconds = clock.elapsed().as_secs_f64();
             println!(

@@ -6,12 +6,11 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use ug_data::Style;
-use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
+use ug_generate::diffusion::GenerateOptions;
+use ug_generate::latents::LatentIndex;
+use ug_generate::{Generator, Output, Request, Speech};
 use ug_models::diffusion::Sampler;
-use ug_motion::ops::{apply_profile, contact_features, resample, unify};
-use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
-use ug_train::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, train_diffusion};
-use ug_train::retarget::encode::LatentIndex;
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
 
 use super::Context;
 use super::{FeatureArgs, OutputLayout, TrainingArgs};
@@ -21,12 +20,22 @@ pub struct TrainDiffusionArgs {
     /// The latents folder written by `unigesture encode` (it names its corpus and retargeting run).
     #[arg(long, value_name = "DIR", required_unless_present = "resume")]
     pub latents: Option<PathBuf>,
-    /// The run directory.
-    #[arg(long, value_name = "RUN")]
-    pub run: PathBuf,
     /// Network sizes and defaults: `paper` (D 256, 8 layers, AdamW 3e-5, batch 256), `small`, `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    #[command(flatten)]
+    pub inputs: DenoiserInputArgs,
+    /// Condition on the built-in FBANK96 features even when the corpus has WavLM features
+    /// (made by `unigesture prepare --features wavlm:PATH`, used by default).
+    #[arg(long)]
+    pub fbank96: bool,
+    #[command(flatten)]
+    pub training: TrainingArgs,
+}
+
+/// How the denoiser of `train diffusion` reads its target and its speech.
+#[derive(Debug, Args)]
+pub struct DenoiserInputArgs {
     /// Standardise the target per block (latent, velocity, acceleration, foot features) before
     /// diffusion (default: on for `small`, off for `paper` and `tiny`, which train on the raw
     /// target as the paper does).
@@ -41,21 +50,18 @@ pub struct TrainDiffusionArgs {
     /// (default: on for `small`, off for `paper`, the paper's conditioning, and `tiny`).
     #[arg(long, value_name = "BOOL")]
     pub onset_audio: Option<bool>,
-    /// Condition on the built-in FBANK96 features even when the corpus has WavLM features
-    /// (made by `unigesture prepare --features wavlm:PATH`, used by default).
-    #[arg(long)]
-    pub fbank96: bool,
-    #[command(flatten)]
-    pub training: TrainingArgs,
 }
 
-/// See [`GenerateArgs::sampler`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum SamplerArg {
-    /// DDIM with --steps steps (fast; deterministic with --eta 0).
-    Ddim,
-    /// DDPM ancestral sampling over all 1000 steps (the paper's sampler).
-    Ddpm,
+impl DenoiserInputArgs {
+    /// Sets the options given on the command line (the onset columns only for a new run).
+    fn apply(&self, config: &mut DiffusionTrainConfig, new_run: bool) {
+        super::set(&mut config.standardise_target, self.standardise_target);
+        super::set(&mut config.pool_audio, self.pool_audio);
+        if new_run {
+            super::set(&mut config.onset_audio, self.onset_audio);
+            config.model.audio_dim = config.audio_dims();
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -63,12 +69,12 @@ pub struct GenerateArgs {
     /// Speech to gesture to (WAV, any encoding and rate); repeat for several files.
     #[arg(long, required = true, value_name = "WAV")]
     pub audio: Vec<PathBuf>,
-    /// Output BVH file, or a folder when several --audio are given.
-    #[arg(long, value_name = "BVH|DIR")]
-    pub out: PathBuf,
     /// A diffusion run made by `unigesture train diffusion` (default: the embedded demo model).
     #[arg(long, value_name = "RUN")]
     pub run: Option<PathBuf>,
+    /// Output BVH file, or a folder when several --audio are given.
+    #[arg(long, value_name = "BVH|DIR")]
+    pub out: PathBuf,
     /// Target skeleton (a profile the runs were trained on; default: the first).
     #[arg(long, value_name = "PROFILE")]
     pub skeleton: Option<String>,
@@ -129,6 +135,15 @@ pub struct GenerateArgs {
     pub force_codes: Vec<String>,
 }
 
+/// See [`GenerateArgs::sampler`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SamplerArg {
+    /// DDIM with --steps steps (fast; deterministic with --eta 0).
+    Ddim,
+    /// DDPM ancestral sampling over all 1000 steps (the paper's sampler).
+    Ddpm,
+}
+
 #[derive(Debug, Args)]
 pub struct TrainRewardArgs {
     /// The latents folder written by `unigesture encode`.
@@ -137,9 +152,6 @@ pub struct TrainRewardArgs {
     /// The VQ-VAE run whose units the trajectories are made of.
     #[arg(long, value_name = "RUN", required_unless_present = "resume")]
     pub vq: Option<PathBuf>,
-    /// The run directory.
-    #[arg(long, value_name = "RUN")]
-    pub run: PathBuf,
     /// Sizes and defaults: `paper` (hidden 768, 12 heads, batch 128, Adam 5e-4), `small`, `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
@@ -186,9 +198,6 @@ pub struct TrainVqArgs {
     /// The latents folder written by `unigesture encode`.
     #[arg(long, value_name = "DIR", required_unless_present = "resume")]
     pub latents: Option<PathBuf>,
-    /// The run directory.
-    #[arg(long, value_name = "RUN")]
-    pub run: PathBuf,
     /// Sizes and defaults: `paper` (width 512, 512 codes, batch 128, Adam 1e-4), `small`, `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
@@ -199,13 +208,12 @@ pub struct TrainVqArgs {
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut config = match &args.latents {
         Some(latents) => {
-            let index = LatentIndex::read(latents).map_err(anyhow::Error::msg)?;
+            let index = LatentIndex::read(latents)?;
             // WavLM features when the corpus has them, unless --fbank96.
-            let features =
-                match ug_train::features::corpus_features(Path::new(&index.corpus)).map_err(anyhow::Error::msg)? {
-                    Some(f) if !args.fbank96 => f.spec,
-                    _ => ug_train::features::FeatureSpec::Fbank96,
-                };
+            let features = match ug_generate::features::corpus_features(Path::new(&index.corpus))? {
+                Some(f) if !args.fbank96 => f.spec,
+                _ => ug_generate::features::FeatureSpec::Fbank96,
+            };
             if !ctx.quiet {
                 println!("speech features: {}", features.describe());
             }
@@ -221,15 +229,10 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     };
     let t = &args.training;
     t.apply(&mut config);
-    super::set(&mut config.standardise_target, args.standardise_target);
-    super::set(&mut config.pool_audio, args.pool_audio);
-    if args.latents.is_some() {
-        super::set(&mut config.onset_audio, args.onset_audio);
-        config.model.audio_dim = config.audio_dims();
-    }
-    let report = ctx.with_step_bar(|bar| train_diffusion(&args.run, &config, t.resume, bar))?;
+    args.inputs.apply(&mut config, args.latents.is_some());
+    let report = ctx.with_step_bar(|bar| train_diffusion(&args.training.run, &config, t.resume, bar))?;
     if !ctx.quiet {
-        println!("{}", super::training_summary(&args.run, &report));
+        println!("{}", super::training_summary(&args.training.run, &report));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -239,49 +242,17 @@ fn style(name: &str) -> anyhow::Result<Style> {
         .with_context(|| format!("unknown style '{name}' (use {})", Style::ALL.map(|s| s.name()).join(", ")))
 }
 
-/// The runs to generate with: `--run`, or the embedded demo model.
-pub(super) fn open_run(run: Option<&Path>) -> anyhow::Result<(DiffusionRun, Option<tempfile::TempDir>)> {
-    match run {
-        Some(p) => Ok((DiffusionRun::open(p)?, None)),
-        None => {
-            let (dir, path) = crate::demo::unpack().context("unpacking the embedded demo model")?;
-            Ok((DiffusionRun::open(&path)?, Some(dir)))
-        }
-    }
+/// The model to generate with: `--run`, or the embedded demo model.
+pub(super) fn open_generator(run: Option<&Path>) -> anyhow::Result<Generator> {
+    Ok(match run {
+        Some(p) => Generator::open(p)?,
+        None => Generator::demo().context("unpacking the embedded demo model")?,
+    })
 }
 
-/// The x0 frames of a seed-gesture BVH on one of the run's skeletons.
-fn seed_gesture(run: &DiffusionRun, path: &Path) -> anyhow::Result<Vec<f32>> {
-    let file = read_bvh(path, &ReadOptions::default())?;
-    let k = run
-        .retarget
-        .skeletons
-        .iter()
-        .position(|s| s.spec.profile.missing_joints(file.motion.skeleton()).is_empty())
-        .with_context(|| {
-            format!("{}: its skeleton is none of the run's ({})", path.display(), run.retarget.skeleton_names())
-        })?;
-    let profile = &run.retarget.skeletons[k].spec.profile;
-    let (unified, _) = unify(&apply_profile(&file.motion, profile)?, profile)?;
-    let mut m = resample(&unified, 30.0)?;
-    let frames = m.frames() / 4 * 4;
-    anyhow::ensure!(frames >= 24, "{}: a seed gesture needs at least 0.8 s of motion", path.display());
-    m.truncate(frames);
-    let contact: Vec<f32> = contact_features(&m, profile)?.iter().flat_map(|r| r.map(|x| x as f32)).collect();
-    Ok(run.targets_of(k, &edge_frames(&m), &contact))
-}
-
-pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
-    // Check every input before generating anything.
-    let style_main = style(&args.style)?;
-    let style_to = match &args.style_to {
-        Some(s) => Some((style(s)?, args.gamma.unwrap_or(0.5))),
-        None => {
-            anyhow::ensure!(args.gamma.is_none(), "--gamma needs --style-to");
-            None
-        }
-    };
-    let sampler = match args.sampler {
+/// `--sampler`, `--steps` and `--eta` as a sampler.
+fn sampler(args: &GenerateArgs) -> anyhow::Result<Sampler> {
+    Ok(match args.sampler {
         SamplerArg::Ddpm => Sampler::Ddpm,
         SamplerArg::Ddim => {
             anyhow::ensure!(
@@ -291,113 +262,139 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
             );
             Sampler::Ddim { steps: args.steps, eta: args.eta }
         }
+    })
+}
+
+/// The request of `generate`'s arguments for an opened model (without speech features).
+fn request(args: &GenerateArgs, generator: &Generator, ctx: &Context) -> anyhow::Result<Request> {
+    let style_to = match &args.style_to {
+        Some(s) => Some((style(s)?, args.gamma.unwrap_or(0.5))),
+        None => {
+            anyhow::ensure!(args.gamma.is_none(), "--gamma needs --style-to");
+            None
+        }
     };
-    let mut audio = Vec::new();
-    for path in &args.audio {
-        audio.push(ug_audio::load_16k(path)?);
-    }
-    let wavlm = super::wavlm_features(&args.features)?;
-    let several = args.audio.len() > 1;
-    let (mut run, _demo) = open_run(args.run.as_deref())?;
-    if let Some(vq) = &args.vq {
-        run.attach_vq(ug_train::vqvae::VqRun::open(vq)?)?;
-    }
     let force_codes = parse_forced(&args.force_codes)?;
     anyhow::ensure!(
-        run.vq.is_some() || (args.codes_out.is_none() && force_codes.is_empty()),
+        generator.run().vq.is_some() || (args.codes_out.is_none() && force_codes.is_empty()),
         "--codes-out and --force-codes need a VQ-VAE: this run has no vqvae/ folder; pass --vq RUN"
     );
     let skeleton = match &args.skeleton {
-        Some(n) => run
-            .retarget
-            .skeleton_index(n)
-            .with_context(|| format!("unknown skeleton '{n}': the model knows {}", run.retarget.skeleton_names()))?,
+        Some(n) => generator.skeleton(n)?,
         None => 0,
     };
-    let seed = match &args.seed_gesture {
-        Some(p) => Some(seed_gesture(&run, p)?),
+    let seed_gesture = match &args.seed_gesture {
+        Some(p) => Some(generator.seed_gesture(p)?),
         None => None,
     };
-    super::check_features(&run, wavlm.as_ref())?;
-    let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
-    let mut options = GenerateOptions {
+    let options = GenerateOptions {
         skeleton,
-        style: style_main,
+        style: style(&args.style)?,
         style_to,
         guidance: args.guidance,
         seed: args.seed,
-        sampler,
-        seed_gesture: seed,
+        sampler: sampler(args)?,
+        seed_gesture,
         use_vq: !args.no_vq,
         force_codes,
         audio_features: None,
     };
-    let target = run.retarget.skeletons[skeleton].spec.skeleton().map_err(anyhow::Error::msg)?;
-    if several {
-        std::fs::create_dir_all(&args.out).with_context(|| args.out.display().to_string())?;
+    let name = &generator.run().retarget.skeletons[skeleton].spec.name;
+    Ok(Request {
+        skeleton,
+        options,
+        layout: args.layout.into(),
+        ik: args.ik,
+        ik_profile: ctx.profiles.get(name).cloned(),
+    })
+}
+
+/// `FILE` in the output folder when several inputs are given, else `single`.
+fn output_path(several: bool, folder: &Path, input: &Path, extension: &str) -> anyhow::Result<PathBuf> {
+    if !several {
+        return Ok(folder.to_path_buf());
     }
+    std::fs::create_dir_all(folder).with_context(|| folder.display().to_string())?;
+    Ok(folder.join(input.file_stem().unwrap_or_default()).with_extension(extension))
+}
+
+/// Writes the gesture units of a generated motion as JSON.
+fn write_codes(path: &Path, codes: &[usize], generator: &Generator, audio: &Path) -> anyhow::Result<()> {
+    let vq = generator.run().vq.as_ref();
+    let json = serde_json::json!({
+        "codes": codes,
+        "code_rate_hz": 3.75,
+        "codebook": vq.map_or(0, |v| v.codes()),
+        "vq_run": vq.map(|v| v.path.display().to_string()),
+        "audio": audio.display().to_string(),
+    });
+    let text = serde_json::to_string_pretty(&json)?;
+    ug_motion::fsutil::write_atomic(path, |w| w.write_all(text.as_bytes())).with_context(|| path.display().to_string())
+}
+
+pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    // Check every input before generating anything.
+    style(&args.style)?;
+    sampler(args)?;
+    let mut speech = Vec::new();
+    for path in &args.audio {
+        speech.push(Speech::from_wav(path)?);
+    }
+    let wavlm = super::wavlm_features(&args.features)?;
+    let several = args.audio.len() > 1;
+    let mut generator = open_generator(args.run.as_deref())?;
+    if let Some(vq) = &args.vq {
+        generator.run_mut().attach_vq(ug_generate::vq::VqRun::open(vq)?)?;
+    }
+    let mut request = request(args, &generator, ctx)?;
+    super::check_features(generator.run(), wavlm.as_ref())?;
+    let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
     let progress = ctx.bar("{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
-    for (path, samples) in args.audio.iter().zip(&audio) {
-        let out: PathBuf = if several {
-            args.out.join(path.file_stem().unwrap_or_default()).with_extension("bvh")
-        } else {
-            args.out.clone()
-        };
+    for (path, speech) in args.audio.iter().zip(&speech) {
+        let out = output_path(several, &args.out, path, "bvh")?;
         progress.set_message(path.display().to_string());
         let clock = std::time::Instant::now();
         if let Some(w) = &wavlm {
-            let (f, _) = w.features(samples, &cache).map_err(anyhow::Error::msg)?;
-            options.audio_features = Some(std::sync::Arc::new(f));
+            let (f, _) = w.features(&speech.samples, &cache)?;
+            request.options.audio_features = Some(std::sync::Arc::new(f));
         }
-        let generated = run.generate(samples, &options, &|i, n| {
+        let output = generator.generate(speech, &request, &|i, n| {
             progress.set_length(n as u64);
             progress.set_position(i as u64);
         })?;
-        let mut motion = output_motion(&generated.motion, &target, args.layout)?;
-        let mut ik_line = String::new();
-        if args.ik {
-            let profile = target_profile(ctx, &run.retarget.skeletons[skeleton].spec.name, &motion)?;
-            let (fixed, report) = super::ik::apply(&motion, &profile, None, false)?;
-            ik_line =
-                format!("; {}", super::ik::summary(&report, &super::ik::skating(&motion), &super::ik::skating(&fixed)));
-            motion = fixed;
+        output.write_bvh(&out)?;
+        if let (Some(codes_out), Some(codes)) = (&args.codes_out, &output.generated.codes) {
+            write_codes(&output_path(several, codes_out, path, "json")?, codes, &generator, path)?;
         }
-        write_bvh(&out, &motion, &WriteOptions::default())?;
-        if let (Some(codes_out), Some(codes)) = (&args.codes_out, &generated.codes) {
-            let file = if several {
-                std::fs::create_dir_all(codes_out).with_context(|| codes_out.display().to_string())?;
-                codes_out.join(path.file_stem().unwrap_or_default()).with_extension("json")
-            } else {
-                codes_out.clone()
-            };
-            let json = serde_json::json!({
-                "codes": codes,
-                "code_rate_hz": 3.75,
-                "codebook": run.vq.as_ref().map_or(0, |v| v.codes()),
-                "vq_run": run.vq.as_ref().map(|v| v.path.display().to_string()),
-                "audio": path.display().to_string(),
-            });
-            let text = serde_json::to_string_pretty(&json)?;
-            ug_motion::fsutil::write_atomic(&file, |w| w.write_all(text.as_bytes()))
-                .with_context(|| file.display().to_string())?;
-        }
-        let seconds = samples.len() as f64 / 16_000.0;
-        let line = format!(
-            "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2}){ik_line}",
-            path.display(),
-            out.display(),
-            seconds,
-            generated.frames,
-            run.retarget.skeletons[skeleton].spec.name,
-            clock.elapsed().as_secs_f64(),
-            clock.elapsed().as_secs_f64() / seconds.max(1e-9)
-        );
         if !ctx.quiet {
+            let line = summary_line(path, &out, speech, &output, clock.elapsed().as_secs_f64())?;
             progress.suspend(|| println!("{line}"));
         }
     }
     progress.finish_and_clear();
     Ok(ExitCode::SUCCESS)
+}
+
+/// What `generate` prints for one input: duration, frames, speed and, with the IK, its summary.
+fn summary_line(path: &Path, out: &Path, speech: &Speech, output: &Output, elapsed: f64) -> anyhow::Result<String> {
+    let ik_line = match &output.ik {
+        Some(ik) => {
+            let (before, after) = (super::ik::skating(&ik.before), super::ik::skating(&output.motion));
+            format!("; {}", super::ik::summary(&ik.report, &before, &after))
+        }
+        None => String::new(),
+    };
+    let seconds = speech.seconds();
+    Ok(format!(
+        "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2}){ik_line}",
+        path.display(),
+        out.display(),
+        seconds,
+        output.generated.frames,
+        output.skeleton,
+        elapsed,
+        elapsed / seconds.max(1e-9)
+    ))
 }
 
 /// `$XDG_CACHE_HOME/unigesture/wavlm`, else `~/.cache/unigesture/wavlm`, else a folder in the
@@ -408,26 +405,6 @@ fn default_feature_cache() -> PathBuf {
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
         .unwrap_or_else(std::env::temp_dir);
     base.join("unigesture/wavlm")
-}
-
-/// Generated edge rotations as a BVH motion of the target skeleton, in the chosen layout.
-pub fn output_motion(
-    edges: &[f32],
-    target: &ug_motion::Skeleton,
-    layout: OutputLayout,
-) -> anyhow::Result<ug_motion::Motion> {
-    Ok(match layout {
-        OutputLayout::Virtual => virtual_joint_motion(edges, target, 1.0 / 30.0)?,
-        OutputLayout::Skeleton => motion_from_edges(edges, target, 1.0 / 30.0)?,
-    })
-}
-
-/// The profile of a run's target skeleton: by name, else the best match of the written motion.
-pub fn target_profile(ctx: &Context, name: &str, motion: &ug_motion::Motion) -> anyhow::Result<ug_motion::Profile> {
-    if let Some(p) = ctx.profiles.get(name) {
-        return Ok(p.clone());
-    }
-    ctx.choose_profile(None, motion.skeleton(), true)?.context("no profile for the foot IK")
 }
 
 /// The codes of a codes JSON (`{"codes": [..]}` with null for free positions).
@@ -485,16 +462,16 @@ pub fn train_vq(args: &TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let t = &args.training;
     let mut config = match &args.latents {
         Some(dir) => {
-            let index = LatentIndex::read(dir).map_err(anyhow::Error::msg)?;
+            let index = LatentIndex::read(dir)?;
             VqTrainConfig::preset(&args.preset, &dir.display().to_string(), &index)
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
         }
-        None => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
+        None => ug_generate::run::RunDir::open(&args.training.run)?.read_toml("config.toml")?,
     };
     t.apply(&mut config);
-    let report = ctx.with_step_bar(|bar| train_vqvae(&args.run, &config, t.resume, bar))?;
+    let report = ctx.with_step_bar(|bar| train_vqvae(&args.training.run, &config, t.resume, bar))?;
     if !ctx.quiet {
-        println!("{}", super::training_summary(&args.run, &report));
+        println!("{}", super::training_summary(&args.training.run, &report));
         if let Some((_, v)) = report.losses.last() {
             println!(
                 "last step: reconstruction {:.4}, perplexity {:.1} of {} codes, {} dead codes",
@@ -510,16 +487,16 @@ pub fn train_reward(args: &TrainRewardArgs, ctx: &Context) -> anyhow::Result<Exi
     let t = &args.training;
     let mut config = match (&args.latents, &args.vq) {
         (Some(dir), Some(vq)) => {
-            let codes = ug_train::vqvae::VqRun::open(vq)?.codes();
+            let codes = ug_generate::vq::VqRun::open(vq)?.codes();
             RewardTrainConfig::preset(&args.preset, &dir.display().to_string(), &vq.display().to_string(), codes)
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
         }
-        _ => ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?,
+        _ => ug_generate::run::RunDir::open(&args.training.run)?.read_toml("config.toml")?,
     };
     t.apply(&mut config);
-    let report = ctx.with_step_bar(|bar| train(&args.run, &config, t.resume, bar))?;
+    let report = ctx.with_step_bar(|bar| train(&args.training.run, &config, t.resume, bar))?;
     if !ctx.quiet {
-        println!("{}", super::training_summary(&args.run, &report.training));
+        println!("{}", super::training_summary(&args.training.run, &report.training));
         println!(
             "held-out pairwise ranking accuracy {:.3} (chance 0.5; {} training and {} validation windows)",
             report.accuracy, report.windows.0, report.windows.1

@@ -8,17 +8,17 @@ use std::time::Instant;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use ug_data::{Corpus, Split, Style};
-use ug_eval::fgd::{FgdConfig, FgdData, FgdRun, train_fgd as train_network};
+use ug_eval::fgd::{FgdConfig, FgdRun};
 use ug_eval::load::{
-    Layout, common_joints, corpus_positions, edge_motion, edge_positions, pair_by_stem, positions_of_motion,
-    read_positions,
+    Layout, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion, read_positions,
 };
 use ug_eval::suite::{GroundTruth, Method, SuiteOptions, SuiteResult, evaluate};
 use ug_eval::{Positions, Protocol, report};
+use ug_generate::diffusion::GenerateOptions;
+use ug_generate::{Generator, Request, Speech};
 use ug_models::diffusion::Sampler;
 use ug_motion::fsutil::write_atomic;
-use ug_motion::{WriteOptions, write_bvh};
-use ug_train::diffusion::GenerateOptions;
+use ug_train::fgd::{FgdData, train_fgd as train_network};
 
 use super::Context;
 use super::{FeatureArgs, TrainingArgs};
@@ -40,9 +40,6 @@ pub struct TrainFgdArgs {
     /// metrics). A network of the skeleton's joints also reads `generate`'s virtual-layout files.
     #[arg(long, value_enum, default_value_t = EvalLayoutArg::Skeleton)]
     pub layout: EvalLayoutArg,
-    /// The run directory.
-    #[arg(long, value_name = "RUN")]
-    pub run: PathBuf,
     /// Passes over the training windows (sets the steps unless --steps is given).
     #[arg(long, default_value_t = 100.0)]
     pub epochs: f64,
@@ -184,20 +181,19 @@ fn fgd_sequences(config: &FgdConfig, ctx: &Context) -> anyhow::Result<(Vec<Posit
     if source.join("corpus.json").is_file() {
         let corpus = Corpus::open(source)?;
         let get = |split| -> anyhow::Result<Vec<Positions>> {
-            Ok(corpus_positions(&corpus, &config.skeleton, Some(split), config.layout)
-                .map_err(anyhow::Error::msg)?
+            Ok(corpus_positions(&corpus, &config.skeleton, Some(split), config.layout)?
                 .into_iter()
                 .map(|(_, p)| p)
                 .collect())
         };
         return Ok((get(Split::Train)?, get(Split::Val)?));
     }
-    let files = ug_eval::load::files_by_stem(source, "bvh").map_err(anyhow::Error::msg)?;
+    let files = ug_eval::load::files_by_stem(source, "bvh")?;
     anyhow::ensure!(!files.is_empty(), "{}: no corpus.json and no .bvh files", source.display());
     let bar = ctx.progress(files.len(), "reading");
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for (i, path) in files.values().enumerate() {
-        let p = read_positions(path).map_err(anyhow::Error::msg)?;
+        let p = read_positions(path)?;
         bar.inc(1);
         if i % 10 == 9 { val.push(p) } else { train.push(p) }
     }
@@ -205,9 +201,9 @@ fn fgd_sequences(config: &FgdConfig, ctx: &Context) -> anyhow::Result<(Vec<Posit
     Ok((train, val))
 }
 
-pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
-    let t = &args.training;
-    let mut config = match (&args.corpus, &args.bvh) {
+/// The FGD configuration of `train fgd`'s arguments (the run's own with `--resume`).
+fn fgd_config(args: &TrainFgdArgs) -> anyhow::Result<FgdConfig> {
+    Ok(match (&args.corpus, &args.bvh) {
         (Some(c), _) => {
             let corpus = Corpus::open(c)?;
             let skeleton = match &args.skeleton {
@@ -225,10 +221,15 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
             config
         }
         (None, None) => {
-            anyhow::ensure!(t.resume, "give the ground truth with --corpus CORPUS or --bvh DIR");
-            ug_train::RunDir::open(&args.run)?.read_toml("config.toml")?
+            anyhow::ensure!(args.training.resume, "give the ground truth with --corpus CORPUS or --bvh DIR");
+            ug_generate::run::RunDir::open(&args.training.run)?.read_toml("config.toml")?
         }
-    };
+    })
+}
+
+pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let t = &args.training;
+    let mut config = fgd_config(args)?;
     if !t.resume {
         config.layout = layout_of(args.layout);
         config.window = args.window;
@@ -268,9 +269,9 @@ pub fn train_fgd(args: &TrainFgdArgs, ctx: &Context) -> anyhow::Result<ExitCode>
             config.batch_size
         );
     }
-    let report = ctx.with_step_bar(|bar| train_network(&args.run, &config, t.resume, &data, bar))?;
+    let report = ctx.with_step_bar(|bar| train_network(&args.training.run, &config, t.resume, &data, bar))?;
     if !ctx.quiet {
-        println!("{}", super::training_summary(&args.run, &report));
+        println!("{}", super::training_summary(&args.training.run, &report));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -292,14 +293,14 @@ fn onsets_of(path: &Path) -> anyhow::Result<Vec<usize>> {
 /// Writes the report files into `out` and prints the tables (or the JSON).
 fn write_reports(out: &Path, result: &SuiteResult, json: bool, quiet: bool) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
-    let text = report::json(result).map_err(anyhow::Error::msg)?;
+    let text = report::json(result)?;
     for (name, body) in
         [("eval.md", report::markdown(result)), ("eval.csv", report::csv(result)), ("eval.json", text.clone())]
     {
         let path = out.join(name);
         write_atomic(&path, |w| w.write_all(body.as_bytes())).with_context(|| path.display().to_string())?;
     }
-    ug_eval::plot::write_histograms(&out.join("speed_histogram.png"), result).map_err(anyhow::Error::msg)?;
+    ug_eval::plot::write_histograms(&out.join("speed_histogram.png"), result)?;
     if json {
         println!("{text}");
     } else if !quiet {
@@ -309,7 +310,11 @@ fn write_reports(out: &Path, result: &SuiteResult, json: bool, quiet: bool) -> a
     Ok(())
 }
 
-pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+/// `--pred` folders by method name, each method's (prediction, ground truth) files by stem, and
+/// the stems every method has.
+type Pairing = (Vec<(String, PathBuf)>, Vec<BTreeMap<String, (PathBuf, PathBuf)>>, Vec<String>);
+
+fn pair_methods(args: &EvalArgs) -> anyhow::Result<Pairing> {
     let methods: Vec<(String, PathBuf)> = args
         .pred
         .iter()
@@ -320,10 +325,9 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             (n, PathBuf::from(d))
         })
         .collect();
-    // Each method's (prediction, ground truth) files by stem, and the stems every method has.
     let mut paired: Vec<BTreeMap<String, (PathBuf, PathBuf)>> = Vec::new();
     for (name, dir) in &methods {
-        let pairing = pair_by_stem(dir, &args.gt).map_err(anyhow::Error::msg)?;
+        let pairing = pair_by_stem(dir, &args.gt)?;
         if !pairing.only_pred.is_empty() {
             tracing::warn!("{name}: {} files without ground truth left out", pairing.only_pred.len());
         }
@@ -336,19 +340,22 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         methods.iter().map(|m| m.1.display().to_string()).collect::<Vec<_>>().join(", "),
         args.gt.display()
     );
+    Ok((methods, paired, stems))
+}
+
+/// The ground truth of every stem, with the onsets of its speech when `--audio` is given.
+fn ground_truth(
+    args: &EvalArgs,
+    stems: &[String],
+    files: &BTreeMap<String, (PathBuf, PathBuf)>,
+    read: &dyn Fn(&Path) -> anyhow::Result<Positions>,
+) -> anyhow::Result<Vec<GroundTruth>> {
     let wavs = match &args.audio {
-        Some(dir) => Some(ug_eval::load::files_by_stem(dir, "wav").map_err(anyhow::Error::msg)?),
+        Some(dir) => Some(ug_eval::load::files_by_stem(dir, "wav")?),
         None => None,
     };
-    let bar = ctx.progress(stems.len() * (1 + methods.len()), "reading");
-    let read = |path: &Path| -> anyhow::Result<Positions> {
-        let p = read_positions(path).map_err(anyhow::Error::msg);
-        bar.inc(1);
-        p
-    };
     let mut gt = Vec::new();
-    for stem in &stems {
-        let path = &paired[0][stem].1;
+    for stem in stems {
         let onsets = match &wavs {
             Some(w) => {
                 let wav = w.get(stem).with_context(|| {
@@ -361,19 +368,22 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             }
             None => None,
         };
-        gt.push(GroundTruth { name: stem.clone(), positions: read(path)?, onsets });
+        gt.push(GroundTruth { name: stem.clone(), positions: read(&files[stem].1)?, onsets });
     }
-    let gt_names = gt[0].positions.names.clone();
+    let names = &gt[0].positions.names;
     for g in &gt {
-        anyhow::ensure!(g.positions.names == gt_names, "{}: the ground-truth files have different skeletons", g.name);
+        anyhow::ensure!(&g.positions.names == names, "{}: the ground-truth files have different skeletons", g.name);
     }
-    let mut preds: Vec<(String, Vec<Positions>)> = Vec::new();
-    for ((name, _), files) in methods.iter().zip(&paired) {
-        let seqs = stems.iter().map(|s| read(&files[s].0)).collect::<anyhow::Result<Vec<_>>>()?;
-        preds.push((name.clone(), seqs));
-    }
-    bar.finish_and_clear();
-    // The joints every method shares with the ground truth.
+    Ok(gt)
+}
+
+/// The ground truth and the predictions restricted to the joints every method shares with it.
+fn common_to_all(
+    gt: Vec<GroundTruth>,
+    preds: Vec<(String, Vec<Positions>)>,
+    stems: &[String],
+) -> anyhow::Result<(Vec<GroundTruth>, Vec<Method>)> {
+    let gt_names = gt[0].positions.names.clone();
     let mut keep: Vec<usize> = (0..gt_names.len()).collect();
     for (name, seqs) in &preds {
         let (_, gi) = common_joints(&seqs[0].names, &gt_names).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
@@ -401,6 +411,25 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         }
         method_list.push(Method { name, sequences: out });
     }
+    Ok((gt, method_list))
+}
+
+pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let (methods, paired, stems) = pair_methods(args)?;
+    let bar = ctx.progress(stems.len() * (1 + methods.len()), "reading");
+    let read = |path: &Path| -> anyhow::Result<Positions> {
+        let p = read_positions(path).map_err(anyhow::Error::from);
+        bar.inc(1);
+        p
+    };
+    let gt = ground_truth(args, &stems, &paired[0], &read)?;
+    let mut preds: Vec<(String, Vec<Positions>)> = Vec::new();
+    for ((name, _), files) in methods.iter().zip(&paired) {
+        let seqs = stems.iter().map(|s| read(&files[s].0)).collect::<anyhow::Result<Vec<_>>>()?;
+        preds.push((name.clone(), seqs));
+    }
+    bar.finish_and_clear();
+    let (gt, method_list) = common_to_all(gt, preds, &stems)?;
     let fgd = match &args.fgd {
         Some(p) => Some(FgdRun::open(p)?),
         None => None,
@@ -412,8 +441,14 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         seed: args.seed,
     };
     let clock = Instant::now();
-    let result = evaluate(&gt, &method_list, &options).map_err(anyhow::Error::msg)?;
+    let mut result = evaluate(&gt, &method_list, &options)?;
     tracing::info!("metrics computed in {:.2} s", clock.elapsed().as_secs_f64());
+    if args.fgd.is_none() {
+        result.notes.push("for FGD, pass an FGD network made by `unigesture train fgd` with --fgd RUN".into());
+    }
+    if args.audio.is_none() {
+        result.notes.push("for the Beat Align Score, pass the speech with --audio DIR".into());
+    }
     write_reports(&args.out, &result, args.json, ctx.quiet)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -437,12 +472,15 @@ fn quality_fgd(
         Layout::Virtual => format!("fgd-{skeleton}-virtual"),
     };
     let run = out.join(name);
-    if run.join(ug_train::weights::WEIGHTS).is_file() {
+    if run.join(ug_generate::weights::WEIGHTS).is_file() {
         return Ok(FgdRun::open(&run)?);
     }
     let resume = run.join("config.toml").is_file();
-    let mut config =
-        if resume { ug_train::RunDir::open(&run)?.read_toml("config.toml")? } else { FgdConfig::paper(Vec::new()) };
+    let mut config = if resume {
+        ug_generate::run::RunDir::open(&run)?.read_toml("config.toml")?
+    } else {
+        FgdConfig::paper(Vec::new())
+    };
     config.source = corpus_path.display().to_string();
     config.skeleton = skeleton.to_string();
     config.layout = layout;
@@ -482,11 +520,11 @@ struct Section {
 fn section(
     corpus: &Corpus,
     target: &str,
-    retarget: Option<&ug_train::retarget::RetargetRun>,
+    retarget: Option<&ug_generate::retarget::RetargetRun>,
     split: Option<Split>,
     layout: Layout,
 ) -> anyhow::Result<Section> {
-    let own = ug_eval::load::corpus_skeleton(corpus, target).map_err(anyhow::Error::msg)?;
+    let own = ug_eval::load::corpus_skeleton(corpus, target)?;
     let mut out = Section { skeleton: target.to_string(), gt: Vec::new(), speech: Vec::new(), notes: Vec::new() };
     for take in corpus.index.takes.iter().filter(|t| split.is_none_or(|s| t.split == s)) {
         let data = corpus.load_take(take)?;
@@ -501,7 +539,7 @@ fn section(
                 ));
                 continue;
             };
-            let sk = net.skeletons[dst].spec.skeleton().map_err(anyhow::Error::msg)?;
+            let sk = net.skeletons[dst].spec.skeleton()?;
             edge_positions(&net.retarget(src, dst, &data.motion), &sk, layout)
         }
         .map_err(|e| anyhow::anyhow!("take '{}': {e}", take.name))?;
@@ -537,32 +575,29 @@ fn sampler_name(s: &Sampler) -> String {
 /// One row of `bench quality`: a run, with or without its VQ-VAE, sampled one way.
 struct QualityRow<'a> {
     name: String,
-    run: &'a ug_train::diffusion::DiffusionRun,
+    run: &'a Generator,
     use_vq: bool,
     sampler: Sampler,
 }
 
 /// The rows: the main run's (with and without its VQ-VAE, or once per `--samplers` entry), then
 /// one per `--row`.
-fn quality_rows<'a>(
-    runs: &'a [(String, ug_train::diffusion::DiffusionRun)],
-    samplers: &[Sampler],
-    default: Sampler,
-) -> Vec<QualityRow<'a>> {
+fn quality_rows<'a>(runs: &'a [(String, Generator)], samplers: &[Sampler], default: Sampler) -> Vec<QualityRow<'a>> {
     let mut rows = Vec::new();
     for (i, (name, run)) in runs.iter().enumerate() {
         let row = |name: String, use_vq: bool, sampler: Sampler| QualityRow { name, run, use_vq, sampler };
+        let has_vq = run.run().vq.is_some();
         if i == 0 && !samplers.is_empty() {
-            let what = if run.vq.is_some() { "without RL" } else { "without RL and VQ-VAE" };
+            let what = if has_vq { "without RL" } else { "without RL and VQ-VAE" };
             for s in samplers {
-                rows.push(row(format!("{name} ({what}, {})", sampler_name(s)), run.vq.is_some(), *s));
+                rows.push(row(format!("{name} ({what}, {})", sampler_name(s)), has_vq, *s));
             }
             continue;
         }
         // A run with a VQ-VAE gives the "without RL" row and, with the VQ-VAE switched off, the
         // "without RL and VQ-VAE" row; the main run's rows are named by them.
         let label = |what: &str| if i == 0 { format!("{name} ({what})") } else { name.clone() };
-        if run.vq.is_some() {
+        if has_vq {
             rows.push(row(label("without RL"), true, default));
             if i == 0 {
                 rows.push(row(label("without RL and VQ-VAE"), false, default));
@@ -597,21 +632,20 @@ fn generate_row(
     row: &QualityRow,
     sec: &Section,
     args: &QualityArgs,
-    wavlm: Option<&ug_train::features::WavLmFeatures>,
+    wavlm: Option<&ug_generate::features::WavLmFeatures>,
     folder: &Path,
     ctx: &Context,
 ) -> anyhow::Result<Option<Vec<Positions>>> {
-    let Some(k) = row.run.retarget.skeleton_index(&sec.skeleton) else { return Ok(None) };
-    let target = row.run.retarget.skeletons[k].spec.skeleton().map_err(anyhow::Error::msg)?;
+    let Ok(k) = row.run.skeleton(&sec.skeleton) else { return Ok(None) };
     std::fs::create_dir_all(folder).with_context(|| folder.display().to_string())?;
     let bar = ctx.progress(sec.gt.len(), &format!("{} / {}", sec.skeleton, row.name));
     let mut seqs = Vec::new();
     for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
-        let audio_features = match (&row.run.config.features, wavlm) {
-            (ug_train::features::FeatureSpec::Fbank96, _) => None,
+        let audio_features = match (&row.run.run().config.features, wavlm) {
+            (ug_generate::features::FeatureSpec::Fbank96, _) => None,
             (spec, Some(w)) if *spec == w.spec() => {
                 let cache = args.out.join("features");
-                Some(std::sync::Arc::new(w.features(samples, &cache).map_err(anyhow::Error::msg)?.0))
+                Some(std::sync::Arc::new(w.features(samples, &cache)?.0))
             }
             (spec, _) => anyhow::bail!(
                 "row '{}' was trained on {}: pass that checkpoint with --features wavlm:PATH",
@@ -628,14 +662,76 @@ fn generate_row(
             audio_features,
             ..GenerateOptions::default()
         };
-        let generated = row.run.generate(samples, &options, &|_, _| {})?;
-        let motion = edge_motion(&generated.motion, &target, layout_of(args.layout)).map_err(anyhow::Error::msg)?;
-        write_bvh(folder.join(format!("{}.bvh", g.name)), &motion, &WriteOptions::default())?;
-        seqs.push(positions_of_motion(&motion));
+        let request = Request { skeleton: k, options, layout: layout_of(args.layout), ..Request::default() };
+        let output = row.run.generate(&Speech { samples: samples.clone() }, &request, &|_, _| {})?;
+        output.write_bvh(folder.join(format!("{}.bvh", g.name)))?;
+        seqs.push(positions_of_motion(&output.motion));
         bar.inc(1);
     }
     bar.finish_and_clear();
     Ok(Some(seqs))
+}
+
+/// The models of `bench quality`: the main run (or the demo model), then one per `--row`.
+fn quality_runs(args: &QualityArgs) -> anyhow::Result<Vec<(String, Generator)>> {
+    let main = super::diffusion::open_generator(args.run.as_deref())?;
+    let main_name = if args.run.is_some() { "this run" } else { "demo model" };
+    let mut runs = vec![(main_name.to_string(), main)];
+    for r in &args.rows {
+        let (name, path) = named(r, |s| s.to_string());
+        runs.push((name, Generator::open(Path::new(&path))?));
+    }
+    Ok(runs)
+}
+
+/// The opening paragraph of `quality.md`.
+fn quality_header(args: &QualityArgs, samplers: &[Sampler], layout: Layout) -> String {
+    let protocol_text = match &args.target {
+        Some(t) => format!(
+            "every take scored on '{t}': its own takes against their mocap, the other skeletons' takes against their mocap retargeted to '{t}' by the main run's retargeting network (the reference's protocol with --target zeggs)"
+        ),
+        None => "per-dataset protocol (each skeleton decoded to itself and compared with its own mocap)".into(),
+    };
+    let sampling = if samplers.is_empty() { format!("DDIM-{}", args.steps) } else { "the sampler of each row".into() };
+    format!(
+        "# Quality tables\n\nCorpus `{}`, split {}, {protocol_text}; {sampling} with seed {}, metric protocol '{}', joints in the {:?} layout, {} bootstrap resamples. The full model row needs the reinforcement-learning stage; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
+        args.corpus.display(),
+        args.split,
+        args.seed,
+        protocol(args.protocol).name(),
+        layout,
+        args.bootstrap
+    )
+}
+
+/// Scores every row on one section, writes its reports and returns its Markdown.
+fn quality_section(
+    sec: &Section,
+    rows: &[QualityRow],
+    fgd: &FgdRun,
+    args: &QualityArgs,
+    wavlm: Option<&ug_generate::features::WavLmFeatures>,
+    ctx: &Context,
+) -> anyhow::Result<String> {
+    let dir = args.out.join(&sec.skeleton);
+    let mut methods = Vec::new();
+    let mut notes = sec.notes.clone();
+    for row in rows {
+        match generate_row(row, sec, args, wavlm, &dir.join(slug(&row.name)), ctx)? {
+            Some(sequences) => methods.push(Method { name: row.name.clone(), sequences }),
+            None => notes.push(format!("'{}' was not trained on '{}'", row.name, sec.skeleton)),
+        }
+    }
+    let options =
+        SuiteOptions { protocol: protocol(args.protocol), fgd: Some(fgd), bootstrap: args.bootstrap, seed: 0 };
+    let mut result = evaluate(&sec.gt, &methods, &options)?;
+    result.notes.extend(notes);
+    if !ctx.quiet {
+        println!("\n== {} ({} takes) ==", sec.skeleton, sec.gt.len());
+    }
+    write_reports(&dir, &result, false, ctx.quiet)?;
+    let md = report::markdown(&result);
+    Ok(format!("## {}\n\n{}\n", sec.skeleton, md.trim_start_matches("# Evaluation\n\n")))
 }
 
 pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
@@ -644,19 +740,12 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let split = split_arg(&args.split)?;
     let layout = layout_of(args.layout);
     let corpus = Corpus::open(&args.corpus)?;
-    let mut runs = Vec::new();
-    let (main, _demo) = super::diffusion::open_run(args.run.as_deref())?;
-    let main_name = if args.run.is_some() { "this run" } else { "demo model" };
-    runs.push((main_name.to_string(), main));
-    for r in &args.rows {
-        let (name, path) = named(r, |s| s.to_string());
-        runs.push((name, ug_train::diffusion::DiffusionRun::open(Path::new(&path))?));
-    }
+    let runs = quality_runs(args)?;
     let rows = quality_rows(&runs, &samplers, Sampler::Ddim { steps: args.steps, eta: 0.0 });
     let given: BTreeMap<String, PathBuf> =
         args.fgd.iter().map(|s| named(s, |_| String::new())).map(|(k, v)| (k, PathBuf::from(v))).collect();
     let sections = match &args.target {
-        Some(t) => vec![section(&corpus, t, Some(&runs[0].1.retarget), split, layout)?],
+        Some(t) => vec![section(&corpus, t, Some(&runs[0].1.run().retarget), split, layout)?],
         None => corpus
             .index
             .skeletons
@@ -664,49 +753,15 @@ pub fn quality(args: &QualityArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
             .map(|s| section(&corpus, &s.name, None, split, layout))
             .collect::<anyhow::Result<Vec<_>>>()?,
     };
-    let protocol_text = match &args.target {
-        Some(t) => format!(
-            "every take scored on '{t}': its own takes against their mocap, the other skeletons' takes against their mocap retargeted to '{t}' by the main run's retargeting network (the reference's protocol with --target zeggs)"
-        ),
-        None => "per-dataset protocol (each skeleton decoded to itself and compared with its own mocap)".into(),
-    };
     let wavlm = super::wavlm_features(&args.features)?;
-    let mut summary = String::from("# Quality tables\n\n");
-    let sampling = if samplers.is_empty() { format!("DDIM-{}", args.steps) } else { "the sampler of each row".into() };
-    summary.push_str(&format!(
-        "Corpus `{}`, split {}, {protocol_text}; {sampling} with seed {}, metric protocol '{}', joints in the {:?} layout, {} bootstrap resamples. The full model row needs the reinforcement-learning stage; a run with a VQ-VAE gives the 'without RL' row and, with the VQ-VAE switched off, the 'without RL and VQ-VAE' row.\n\n",
-        args.corpus.display(),
-        args.split,
-        args.seed,
-        protocol(args.protocol).name(),
-        layout,
-        args.bootstrap
-    ));
+    let mut summary = quality_header(args, &samplers, layout);
     for sec in sections {
         if sec.gt.is_empty() {
             summary.push_str(&format!("## {}\n\nNo takes in split {}.\n\n", sec.skeleton, args.split));
             continue;
         }
         let fgd = quality_fgd(&args.corpus, &sec.skeleton, &given, &args.out, args.fgd_steps, layout, ctx)?;
-        let dir = args.out.join(&sec.skeleton);
-        let mut methods = Vec::new();
-        let mut notes = sec.notes.clone();
-        for row in &rows {
-            match generate_row(row, &sec, args, wavlm.as_ref(), &dir.join(slug(&row.name)), ctx)? {
-                Some(sequences) => methods.push(Method { name: row.name.clone(), sequences }),
-                None => notes.push(format!("'{}' was not trained on '{}'", row.name, sec.skeleton)),
-            }
-        }
-        let options =
-            SuiteOptions { protocol: protocol(args.protocol), fgd: Some(&fgd), bootstrap: args.bootstrap, seed: 0 };
-        let mut result = evaluate(&sec.gt, &methods, &options).map_err(anyhow::Error::msg)?;
-        result.notes.extend(notes);
-        if !ctx.quiet {
-            println!("\n== {} ({} takes) ==", sec.skeleton, sec.gt.len());
-        }
-        write_reports(&dir, &result, false, ctx.quiet)?;
-        let md = report::markdown(&result);
-        summary.push_str(&format!("## {}\n\n{}\n", sec.skeleton, md.trim_start_matches("# Evaluation\n\n")));
+        summary.push_str(&quality_section(&sec, &rows, &fgd, args, wavlm.as_ref(), ctx)?);
     }
     std::fs::create_dir_all(&args.out).with_context(|| args.out.display().to_string())?;
     let path = args.out.join("quality.md");
@@ -738,26 +793,18 @@ fn synthetic(frames: usize, joints: usize, seed: f64) -> Positions {
     Positions::new(30.0, names, data)
 }
 
-pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
-    use ug_eval::{beat, cca, frechet, hellinger, kinetic, skating, smoothness};
-    anyhow::ensure!(joints >= 7, "--joints must be at least 7");
-    let per = 1800; // one-minute sequences
-    let n = ((minutes * 1800.0) as usize).div_ceil(per).max(2);
-    let gt: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64)).collect();
-    let pred: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64 + 0.5)).collect();
-    let pairs: Vec<(&Positions, &Positions)> = pred.iter().zip(&gt).collect();
-    println!(
-        "{n} sequences of 1 min ({} frames, {:.1} min at 30 fps), {joints} joints; {} threads available",
-        n * per,
-        (n * per) as f64 / 1800.0,
-        rayon::current_num_threads()
-    );
-    let time = |name: &str, f: &mut dyn FnMut()| {
-        let t = Instant::now();
-        f();
-        let s = t.elapsed().as_secs_f64();
-        println!("{name:<32} {:9.1} ms", s * 1e3);
-    };
+/// Prints the wall time of `f` under `name`.
+fn time(name: &str, f: &mut dyn FnMut()) {
+    let t = Instant::now();
+    f();
+    let s = t.elapsed().as_secs_f64();
+    println!("{name:<32} {:9.1} ms", s * 1e3);
+}
+
+/// Times each metric but FGD on its own.
+fn time_metrics(pred: &[Positions], gt: &[Positions]) {
+    use ug_eval::{beat, cca, hellinger, kinetic, skating, smoothness};
+    let pairs: Vec<(&Positions, &Positions)> = pred.iter().zip(gt).collect();
     time("global CCA", &mut || {
         std::hint::black_box(cca::global_cca(&pairs));
     });
@@ -770,7 +817,7 @@ pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
         std::hint::black_box(kinetic::diversity(&f, (&m, &s)));
     });
     time("average jerk + acceleration", &mut || {
-        for p in &pred {
+        for p in pred {
             std::hint::black_box((smoothness::average_jerk(p, 30.0), smoothness::average_acceleration(p, 30.0)));
         }
     });
@@ -779,16 +826,31 @@ pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
         std::hint::black_box(hellinger::hellinger(&c[0], &c[1]));
     });
     time("motion beats + Beat Align", &mut || {
-        for p in &pred {
+        for p in pred {
             let b = beat::motion_beats(p);
             std::hint::black_box(beat::beat_align(&[15.0, 300.0, 900.0], &b));
         }
     });
     time("foot skating", &mut || {
-        for p in &pred {
+        for p in pred {
             std::hint::black_box(skating::foot_skating(p, &skating::foot_joints(p), 30.0));
         }
     });
+}
+
+pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(joints >= 7, "--joints must be at least 7");
+    let per = 1800; // one-minute sequences
+    let n = ((minutes * 1800.0) as usize).div_ceil(per).max(2);
+    let gt: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64)).collect();
+    let pred: Vec<Positions> = (0..n).map(|i| synthetic(per, joints, i as f64 + 0.5)).collect();
+    println!(
+        "{n} sequences of 1 min ({} frames, {:.1} min at 30 fps), {joints} joints; {} threads available",
+        n * per,
+        (n * per) as f64 / 1800.0,
+        rayon::current_num_threads()
+    );
+    time_metrics(&pred, &gt);
     let net = FgdRun::untrained(FgdConfig::paper(gt[0].names.clone()), 1);
     let mut feats = (Vec::new(), Vec::new());
     time("FGD features (paper network)", &mut || {
@@ -798,7 +860,7 @@ pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
         );
     });
     time("Fréchet distance (32-d)", &mut || {
-        std::hint::black_box(frechet::frechet_of_features(&feats.0, &feats.1));
+        std::hint::black_box(ug_eval::frechet::frechet_of_features(&feats.0, &feats.1));
     });
     let g: Vec<GroundTruth> = gt
         .iter()
@@ -812,7 +874,7 @@ pub fn bench_metrics(minutes: f64, joints: usize) -> anyhow::Result<ExitCode> {
         time(&format!("whole suite, bootstrap {bootstrap}"), &mut || {
             r = evaluate(&g, &methods, &options).map(drop);
         });
-        r.map_err(anyhow::Error::msg)?;
+        r?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -13,14 +13,11 @@ pub mod retarget;
 pub mod serve;
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use ug_motion::{Profile, ProfileSet, Skeleton};
-
-use crate::cli::{Cli, Command, TrainCommand};
 
 /// Speech features beyond the built-in FBANK96.
 #[derive(Debug, Args)]
@@ -44,6 +41,10 @@ pub struct FeatureArgs {
 /// The options every training stage shares.
 #[derive(Debug, Args)]
 pub struct TrainingArgs {
+    /// The run directory (created; it records the configuration, seed, statistics, checkpoints
+    /// and losses).
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
     /// Total steps (default: the preset's; with --resume, extends the run).
     #[arg(long)]
     pub steps: Option<usize>,
@@ -64,13 +65,23 @@ pub struct TrainingArgs {
     pub resume: bool,
 }
 
-/// See [`RetargetNetArgs::layout`].
+/// See [`retarget::RetargetNetArgs::layout`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum OutputLayout {
     /// Exact decoder output with `_virtual` joints.
     Virtual,
-    /// The profile's joints (a branching joint takes its first branch's rotation).
+    /// The profile's joints (a branching joint takes the bone-length-weighted average of its
+    /// copies; its children absorb the difference).
     Skeleton,
+}
+
+impl From<OutputLayout> for ug_data::representation::Layout {
+    fn from(l: OutputLayout) -> Self {
+        match l {
+            OutputLayout::Virtual => Self::Virtual,
+            OutputLayout::Skeleton => Self::Skeleton,
+        }
+    }
 }
 
 /// What every command may need.
@@ -81,39 +92,9 @@ pub struct Context {
     pub quiet: bool,
 }
 
-pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    let mut dirs: Vec<PathBuf> =
-        std::env::var_os("UNIGESTURE_PROFILES").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
-    dirs.retain(|d| !d.as_os_str().is_empty());
-    dirs.extend(cli.profile_dirs.iter().cloned());
-    let profiles = ProfileSet::with_dirs(&dirs).context("loading skeleton profiles")?;
-    let ctx = Context { profiles, quiet: cli.quiet };
-    match cli.command {
-        Command::Bvh(c) => bvh::run(c, &ctx),
-        Command::Prepare(args) => data::prepare(&args, &ctx),
-        Command::Synth(args) => data::synth(&args, &ctx),
-        Command::Train(TrainCommand::Retarget(args)) => retarget::train(&args, &ctx),
-        Command::Train(TrainCommand::Diffusion(args)) => diffusion::train(&args, &ctx),
-        Command::Train(TrainCommand::Fgd(args)) => eval::train_fgd(&args, &ctx),
-        Command::Train(TrainCommand::Vqvae(args)) => diffusion::train_vq(&args, &ctx),
-        Command::Train(TrainCommand::Reward(args)) => diffusion::train_reward(&args, &ctx),
-        Command::Train(TrainCommand::Reinforce(args)) => diffusion::train_reinforce(&args, &ctx),
-        Command::Eval(args) => eval::eval(&args, &ctx),
-        Command::Generate(args) => diffusion::generate(&args, &ctx),
-        Command::Retarget(args) => retarget::retarget(&args, &ctx),
-        Command::Encode(args) => retarget::encode(&args, &ctx),
-        Command::EvalRetarget(args) => retarget::eval(&args),
-        Command::Ik(args) => ik::run(&args, &ctx),
-        Command::Render(args) => render::run(&args, &ctx),
-        Command::Serve(args) => serve::run(&args, &ctx),
-        Command::Profile(c) => profile::run(c, &ctx),
-        Command::Bench(c) => bench::run(c, &ctx),
-    }
-}
-
 /// The WavLM featuriser `--features wavlm:PATH [--layer N]` asks for (None for the built-in
 /// FBANK96, also spelt `--features fbank96`).
-pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_train::features::WavLmFeatures>> {
+pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_generate::features::WavLmFeatures>> {
     let Some(spec) = &args.features else { return Ok(None) };
     if spec == "fbank96" {
         anyhow::ensure!(args.layer.is_none(), "--layer needs --features wavlm:PATH");
@@ -123,15 +104,15 @@ pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_train::fea
         .strip_prefix("wavlm:")
         .filter(|p| !p.is_empty())
         .with_context(|| format!("--features {spec}: expected wavlm:PATH (or fbank96)"))?;
-    let features = ug_train::features::WavLmFeatures::open(Path::new(path), args.layer, args.normalize_waveform)
-        .map_err(anyhow::Error::msg)?;
+    let features = ug_generate::features::WavLmFeatures::open(Path::new(path), args.layer, args.normalize_waveform)
+        .map_err(|e| if args.layer.is_some() { anyhow::anyhow!("--layer: {e}") } else { anyhow::Error::msg(e) })?;
     Ok(Some(features))
 }
 
 /// Fails unless `wavlm` (if given) is the featuriser `run` was trained with.
 pub fn check_features(
-    run: &ug_train::diffusion::DiffusionRun,
-    wavlm: Option<&ug_train::features::WavLmFeatures>,
+    run: &ug_generate::diffusion::DiffusionRun,
+    wavlm: Option<&ug_generate::features::WavLmFeatures>,
 ) -> anyhow::Result<()> {
     if let Some(w) = wavlm {
         anyhow::ensure!(
@@ -282,9 +263,9 @@ macro_rules! training_knobs {
 }
 
 training_knobs!(
-    ug_train::retarget::RetargetTrainConfig,
-    ug_train::diffusion::DiffusionTrainConfig,
-    ug_train::vqvae::VqTrainConfig,
+    ug_generate::retarget::RetargetTrainConfig,
+    ug_generate::diffusion::DiffusionTrainConfig,
+    ug_generate::vq::VqTrainConfig,
     ug_train::reward::RewardTrainConfig,
     ug_eval::fgd::FgdConfig
 );

@@ -7,27 +7,20 @@ use anyhow::Context as _;
 use clap::Args;
 use indicatif::ProgressBar;
 use ug_data::Corpus;
-use ug_data::representation::{edge_frames, motion_from_edges, virtual_joint_motion};
+use ug_data::representation::{edge_frames, edge_motion};
+use ug_generate::retarget::RetargetRun;
 use ug_motion::ops::{apply_profile, resample, unify};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
 use ug_train::retarget::encode::encode_corpus;
 use ug_train::retarget::eval::{PARTS, PartErrors, RetargetEval, evaluate};
-use ug_train::retarget::{Losses, RetargetRun, RetargetTrainConfig, TrainProgress, train_retarget};
+use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget};
 
 use super::Context;
 use super::{OutputLayout, TrainingArgs};
 
+/// The loss weights `train retarget` may change from the preset's.
 #[derive(Debug, Args)]
-pub struct TrainRetargetArgs {
-    /// The prepared corpus.
-    #[arg(long, value_name = "CORPUS", required_unless_present = "resume")]
-    pub corpus: Option<PathBuf>,
-    /// The run directory (created; it records config, seed, statistics, checkpoints, losses).
-    #[arg(long, value_name = "RUN")]
-    pub run: PathBuf,
-    /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
-    #[arg(long, default_value = "paper")]
-    pub preset: String,
+pub struct LossWeightArgs {
     /// Weight of the latent alignment term, which matches the mean and spread of every latent
     /// channel across skeletons so that one skeleton's latent decodes correctly on another
     /// (default 1; 0 trains with the paper's four terms alone).
@@ -41,6 +34,18 @@ pub struct TrainRetargetArgs {
     /// Weight of the latent consistency (cycle) term (default: the paper's 1).
     #[arg(long, value_name = "W")]
     pub cycle_weight: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainRetargetArgs {
+    /// The prepared corpus.
+    #[arg(long, value_name = "CORPUS", required_unless_present = "resume")]
+    pub corpus: Option<PathBuf>,
+    /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[command(flatten)]
+    pub weights: LossWeightArgs,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -123,13 +128,13 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
     let t = &args.training;
     t.apply(&mut config);
-    if let Some(w) = args.align_weight {
+    if let Some(w) = args.weights.align_weight {
         config.weights.align = w;
     }
-    if let Some(w) = args.ee_position_weight {
+    if let Some(w) = args.weights.ee_position_weight {
         config.weights.ee_pos = w;
     }
-    if let Some(w) = args.cycle_weight {
+    if let Some(w) = args.weights.cycle_weight {
         config.weights.latent = w;
     }
     anyhow::ensure!(
@@ -137,7 +142,7 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         "--align-weight, --ee-position-weight and --cycle-weight must be finite and not negative"
     );
     let progress = Bar(ctx.training_bar());
-    let report = train_retarget(&args.run, &config, t.resume, &progress);
+    let report = train_retarget(&args.training.run, &config, t.resume, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {
@@ -145,7 +150,7 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         let named: Vec<String> = Losses::NAMES.iter().zip(&last).map(|(n, v)| format!("{n} {v:.4}")).collect();
         println!(
             "{}: {} steps from step {} in {:.1} s ({:.2} steps/s); last losses: {}",
-            args.run.display(),
+            args.training.run.display(),
             report.steps_run,
             report.started_at,
             report.seconds,
@@ -154,8 +159,8 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         );
         println!(
             "losses: {}, curves: {}",
-            args.run.join("losses.csv").display(),
-            args.run.join("losses.png").display()
+            args.training.run.join("losses.csv").display(),
+            args.training.run.join("losses.png").display()
         );
     }
     Ok(ExitCode::SUCCESS)
@@ -196,11 +201,8 @@ pub fn retarget(args: &RetargetNetArgs, _ctx: &Context) -> anyhow::Result<ExitCo
     );
     motion.truncate(frames);
     let out = run.retarget(src, dst, &edge_frames(&motion));
-    let target = run.skeletons[dst].spec.skeleton().map_err(anyhow::Error::msg)?;
-    let written = match args.layout {
-        OutputLayout::Virtual => virtual_joint_motion(&out, &target, 1.0 / 30.0)?,
-        OutputLayout::Skeleton => motion_from_edges(&out, &target, 1.0 / 30.0)?,
-    };
+    let target = run.skeletons[dst].spec.skeleton()?;
+    let written = edge_motion(&out, &target, args.layout.into())?;
     write_bvh(&args.output, &written, &WriteOptions::default())?;
     println!(
         "{} → {}: {} frames from '{}' to '{}' (run step {}, {} joints written)",
@@ -220,8 +222,7 @@ pub fn encode(args: &EncodeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let corpus = Corpus::open(&args.corpus)?;
     let out = args.out.clone().unwrap_or_else(|| args.run.join("latents"));
     let bar = ctx.progress(corpus.index.takes.len(), "encoding");
-    let index =
-        encode_corpus(&run, &args.run, &corpus, &out, &args.skeletons, &|_| bar.inc(1)).map_err(anyhow::Error::msg)?;
+    let index = encode_corpus(&run, &args.run, &corpus, &out, &args.skeletons, &|_| bar.inc(1))?;
     bar.finish_and_clear();
     if !ctx.quiet {
         let frames: usize = index.takes.iter().map(|t| t.frames).sum();
@@ -241,7 +242,7 @@ pub fn eval(args: &EvalRetargetArgs) -> anyhow::Result<ExitCode> {
     let run = RetargetRun::open(&args.run)?;
     let corpus = Corpus::open(&args.corpus)?;
     let split = super::eval::split_arg(&args.split)?;
-    let result = evaluate(&run, &corpus, split).map_err(anyhow::Error::msg)?;
+    let result = evaluate(&run, &corpus, split)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
         return Ok(ExitCode::SUCCESS);

@@ -20,12 +20,12 @@ use clap::Args;
 use serde_json::json;
 use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
 use ug_data::Style;
+use ug_generate::diffusion::GenerateOptions;
+use ug_generate::{Generator, Layout, Request as GenerateRequest, Speech};
 use ug_models::diffusion::Sampler;
-use ug_motion::{WriteOptions, bvh::write_bvh_to};
-use ug_train::diffusion::{DiffusionRun, GenerateOptions};
 
 use super::Context;
-use super::{FeatureArgs, OutputLayout};
+use super::FeatureArgs;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -79,7 +79,7 @@ struct Stored {
 }
 
 struct App {
-    run: DiffusionRun,
+    generator: Generator,
     model: String,
     max_upload: usize,
     max_seconds: f64,
@@ -88,7 +88,7 @@ struct App {
     /// (name, bvh, wav) the page opens with.
     initial: Option<(String, Vec<u8>, Option<Vec<u8>>)>,
     /// WavLM features for runs trained on them.
-    wavlm: Option<ug_train::features::WavLmFeatures>,
+    wavlm: Option<ug_generate::features::WavLmFeatures>,
     feature_cache: std::path::PathBuf,
 }
 
@@ -107,9 +107,9 @@ fn bad(msg: impl Into<String>) -> HttpError {
 
 pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
-    let (run, _demo) = super::diffusion::open_run(args.run.as_deref())?;
+    let generator = super::diffusion::open_generator(args.run.as_deref())?;
     let wavlm = super::wavlm_features(&args.features)?;
-    super::check_features(&run, wavlm.as_ref())?;
+    super::check_features(generator.run(), wavlm.as_ref())?;
     // Features of uploads are cached in a folder that goes away with the server.
     let feature_cache = tempfile::tempdir()?;
     let initial = match &args.bvh {
@@ -137,7 +137,7 @@ pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         None => "the embedded demo model".to_string(),
     };
     let mut app = App {
-        run,
+        generator,
         model,
         max_upload: (args.max_upload_mb * 1e6) as usize,
         max_seconds: args.max_seconds,
@@ -257,7 +257,7 @@ impl App {
     }
 
     fn info(&self) -> serde_json::Value {
-        let skeletons: Vec<&str> = self.run.retarget.skeletons.iter().map(|s| s.spec.name.as_str()).collect();
+        let skeletons: Vec<&str> = self.generator.skeleton_names();
         let initial = self.initial.as_ref().map(|(name, _, wav)| {
             json!({ "name": name, "bvh": "/api/initial.bvh", "audio": wav.as_ref().map(|_| "/api/initial.wav") })
         });
@@ -269,7 +269,7 @@ impl App {
             "steps": [10, 20, 25, 40, 50, 100, 125, 200, 250, 500, 1000],
             "max_upload_bytes": self.max_upload,
             "max_seconds": self.max_seconds,
-            "has_vq": self.run.vq.is_some(),
+            "has_vq": self.generator.run().vq.is_some(),
             "initial": initial,
         })
     }
@@ -280,11 +280,7 @@ impl App {
         let style = |v: &str| Style::from_label(v).ok_or_else(|| bad(format!("unknown style '{v}'")));
         for (k, v) in query(url) {
             match k.as_str() {
-                "skeleton" => {
-                    o.skeleton = self.run.retarget.skeleton_index(&v).ok_or_else(|| {
-                        bad(format!("unknown skeleton '{v}': the model knows {}", self.run.retarget.skeleton_names()))
-                    })?
-                }
+                "skeleton" => o.skeleton = self.generator.skeleton(&v).map_err(|e| bad(e.to_string()))?,
                 "style" => o.style = style(&v)?,
                 "style_to" if v.is_empty() => {}
                 "style_to" => style_to = Some(style(&v)?),
@@ -311,8 +307,7 @@ impl App {
             (None, Some(_)) => return Err(bad("gamma needs style_to (the style to blend with)")),
             (None, None) => {}
         }
-        let name =
-            format!("{}-{}", self.run.retarget.skeletons[o.skeleton].spec.name, o.style.name().to_ascii_lowercase());
+        let name = format!("{}-{}", self.generator.skeleton_names()[o.skeleton], o.style.name().to_ascii_lowercase());
         Ok((o, ik, name))
     }
 
@@ -348,14 +343,8 @@ impl App {
         }
     }
 
-    fn generate_from(
-        &mut self,
-        wav: &[u8],
-        options: GenerateOptions,
-        ik: bool,
-        name: &str,
-        ctx: &Context,
-    ) -> Result<serde_json::Value, HttpError> {
+    /// The uploaded WAV as speech, checked against the length limits.
+    fn upload_speech(&self, wav: &[u8]) -> Result<(Speech, f64), HttpError> {
         let audio = ug_audio::decode_wav(wav.to_vec(), Path::new("the upload")).map_err(|e| bad(e.to_string()))?;
         let seconds = audio.duration();
         if seconds > self.max_seconds {
@@ -368,25 +357,38 @@ impl App {
             return Err(bad(format!("the speech is only {seconds:.3} s long")));
         }
         let samples = ug_audio::to_16k(&audio).map_err(|e| bad(e.to_string()))?;
+        Ok((Speech { samples }, seconds))
+    }
+
+    fn generate_from(
+        &mut self,
+        wav: &[u8],
+        options: GenerateOptions,
+        ik: bool,
+        name: &str,
+        ctx: &Context,
+    ) -> Result<serde_json::Value, HttpError> {
+        let (speech, seconds) = self.upload_speech(wav)?;
         let clock = std::time::Instant::now();
         let mut options = options;
         if let Some(w) = &self.wavlm {
-            let (f, _) = w.features(&samples, &self.feature_cache).map_err(|e| HttpError(500, e))?;
+            let (f, _) = w.features(&speech.samples, &self.feature_cache).map_err(|e| HttpError(500, e.to_string()))?;
             options.audio_features = Some(std::sync::Arc::new(f));
         }
-        let generated = self.run.generate(&samples, &options, &|_, _| {}).map_err(|e| HttpError(500, e.to_string()))?;
-        let spec = &self.run.retarget.skeletons[options.skeleton].spec;
-        let target = spec.skeleton().map_err(|e| HttpError(500, e))?;
-        let mut motion = super::diffusion::output_motion(&generated.motion, &target, OutputLayout::Virtual)?;
-        let mut skating = None;
-        if ik {
-            let profile = super::diffusion::target_profile(ctx, &spec.name, &motion)?;
-            let (fixed, _) = super::ik::apply(&motion, &profile, None, false)?;
-            skating = Some([super::ik::skating(&motion).speed, super::ik::skating(&fixed).speed]);
-            motion = fixed;
-        }
-        let mut bvh = Vec::new();
-        write_bvh_to(&mut bvh, &motion, &WriteOptions::default())?;
+        let skeleton = self.generator.skeleton_names()[options.skeleton].to_string();
+        let request = GenerateRequest {
+            skeleton: options.skeleton,
+            ik_profile: ctx.profiles.get(&skeleton).cloned(),
+            options,
+            layout: Layout::Virtual,
+            ik,
+        };
+        let output =
+            self.generator.generate(&speech, &request, &|_, _| {}).map_err(|e| HttpError(500, e.to_string()))?;
+        let skating =
+            output.ik.as_ref().map(|r| [super::ik::skating(&r.before).speed, super::ik::skating(&output.motion).speed]);
+        let bvh = output.bvh().map_err(|e| HttpError(500, e.to_string()))?;
+        let motion = output.motion;
         let id = self.next_id;
         self.next_id += 1;
         let file = format!("unigesture-{id}-{name}.bvh");
@@ -401,7 +403,7 @@ impl App {
             "seconds": seconds,
             "elapsed": clock.elapsed().as_secs_f64(),
             "name": file,
-            "skeleton": spec.name,
+            "skeleton": skeleton,
             "bvh": format!("/api/result/{id}.bvh"),
             "audio": format!("/api/result/{id}.wav"),
             "foot_skating": skating,

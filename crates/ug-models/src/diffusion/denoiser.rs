@@ -52,7 +52,7 @@ pub struct Denoiser {
 
 impl Denoiser {
     /// Builds the network (burn's default initialisation, seeded by the device).
-    pub fn new(c: &DenoiserConfig, device: &Device) -> Result<Denoiser, String> {
+    pub fn new(c: &DenoiserConfig, device: &Device) -> Result<Denoiser, crate::ModelError> {
         c.validate()?;
         let d = c.d_model;
         let table: Vec<f32> = (0..STEPS).flat_map(|t| timestep_encoding(t, d)).collect();

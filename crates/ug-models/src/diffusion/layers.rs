@@ -13,7 +13,7 @@ use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, Linea
 use burn::tensor::activation::{gelu, softmax};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
-/// PE(t) ∈ R^d: PE[2i] = sin(t·10000^{−2i/d}), PE[2i+1] = cos(…) (SPEC §5.3, T7).
+/// PE(t) ∈ R^d: `PE[2i] = sin(t·10000^{−2i/d})`, `PE[2i+1] = cos(…)` (SPEC §5.3, T7).
 pub fn timestep_encoding(t: usize, d: usize) -> Vec<f32> {
     (0..d)
         .map(|k| {

@@ -118,21 +118,23 @@ impl DenoiserConfig {
     }
 
     /// Checks the sizes fit together.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::ModelError> {
         if self.style_emb + self.seed_emb != self.d_model {
-            return Err(format!(
+            return Err(crate::ModelError::Config(format!(
                 "style_emb + seed_emb must equal d_model ({} + {} ≠ {})",
                 self.style_emb, self.seed_emb, self.d_model
-            ));
+            )));
         }
         if !self.d_model.is_multiple_of(self.heads)
             || !self.d_model.is_multiple_of(self.local_heads)
             || !(self.d_model / self.heads).is_multiple_of(2)
         {
-            return Err("d_model must split into heads of even width".into());
+            return Err(crate::ModelError::Config("d_model must split into heads of even width".into()));
         }
         if !self.window.is_multiple_of(self.local_window) || self.seed_frames >= self.window {
-            return Err("the window must be a multiple of the local window and longer than the seed".into());
+            return Err(crate::ModelError::Config(
+                "the window must be a multiple of the local window and longer than the seed".into(),
+            ));
         }
         Ok(())
     }

@@ -13,7 +13,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 /// The 0/1 mask of a skeletal layer, row-major (out, in): output channel block i sees input
-/// block j when j ∈ neighbours[i].
+/// block j when j ∈ `neighbours[i]`.
 pub fn skeletal_mask(neighbours: &[Vec<usize>], c_in: usize, c_out: usize) -> Vec<f32> {
     let n = neighbours.len();
     let (rows, cols) = (n * c_out, n * c_in);

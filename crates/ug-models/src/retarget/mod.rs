@@ -78,15 +78,17 @@ impl RetargetConfig {
     }
 
     /// Checks the values make a network.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::ModelError> {
         if self.kernel.is_multiple_of(2) || self.kernel < 3 {
-            return Err(format!("kernel must be odd and at least 3, not {}", self.kernel));
+            return Err(crate::ModelError::Config(format!("kernel must be odd and at least 3, not {}", self.kernel)));
         }
         if self.motion_channels[0] != 4 || self.static_channels[0] != 3 || self.disc_channels[0] != 3 {
-            return Err("input channels are fixed: motion 4 (a quaternion), static 3 and discriminator 3".into());
+            return Err(crate::ModelError::Config(
+                "input channels are fixed: motion 4 (a quaternion), static 3 and discriminator 3".into(),
+            ));
         }
         if self.motion_channels.iter().chain(&self.static_channels).chain(&self.disc_channels).any(|&c| c == 0) {
-            return Err("channel counts must be positive".into());
+            return Err(crate::ModelError::Config("channel counts must be positive".into()));
         }
         Ok(())
     }
@@ -110,9 +112,12 @@ pub struct SkeletonSpec {
 
 impl SkeletonSpec {
     /// The skeleton (joints named as the profile names them).
-    pub fn skeleton(&self) -> Result<Skeleton, String> {
-        Skeleton::from_parts(&self.profile.joints, &self.parents, &self.offsets)
-            .map_err(|e| format!("skeleton '{}': {e}", self.name))
+    pub fn skeleton(&self) -> Result<Skeleton, crate::ModelError> {
+        Skeleton::from_parts(&self.profile.joints, &self.parents, &self.offsets).map_err(|e| self.error(e))
+    }
+
+    fn error(&self, e: impl std::fmt::Display) -> crate::ModelError {
+        crate::ModelError::Skeleton { name: self.name.clone(), message: e.to_string() }
     }
 
     /// Channels of the per-edge representation.
@@ -121,16 +126,15 @@ impl SkeletonSpec {
     }
 
     /// The graph of this skeleton.
-    pub fn graph(&self, config: &RetargetConfig) -> Result<SkeletonGraph, String> {
+    pub fn graph(&self, config: &RetargetConfig) -> Result<SkeletonGraph, crate::ModelError> {
         let skeleton = self.skeleton()?;
-        build_graph(&skeleton, &self.profile, config.neighbour_distance, config.global_rule)
-            .map_err(|e| format!("skeleton '{}': {e}", self.name))
+        build_graph(&skeleton, &self.profile, config.neighbour_distance, config.global_rule).map_err(|e| self.error(e))
     }
 
     /// End-effector joint indices (left foot, right foot, head, left hand, right hand).
-    pub fn end_effectors(&self) -> Result<[usize; 5], String> {
+    pub fn end_effectors(&self) -> Result<[usize; 5], crate::ModelError> {
         let s = self.skeleton()?;
-        self.profile.end_effector_indices(&s).map_err(|e| e.to_string())
+        self.profile.end_effector_indices(&s).map_err(|e| self.error(e))
     }
 
     /// The static encoder's input for these offsets: joint 1…J−1 then the root (edge-aligned,
@@ -163,7 +167,7 @@ impl RetargetModel {
         specs: &[SkeletonSpec],
         seed: u64,
         device: &Device,
-    ) -> Result<RetargetModel, String> {
+    ) -> Result<RetargetModel, crate::ModelError> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut skeletons = Vec::with_capacity(specs.len());
@@ -186,12 +190,28 @@ impl Discriminators {
         specs: &[SkeletonSpec],
         seed: u64,
         device: &Device,
-    ) -> Result<Discriminators, String> {
+    ) -> Result<Discriminators, crate::ModelError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD15C);
         let skeletons = specs
             .iter()
             .map(|spec| Ok(Discriminator::new(&spec.graph(config)?, config, &mut rng, device)))
-            .collect::<Result<Vec<_>, String>>()?;
+            .collect::<Result<Vec<_>, crate::ModelError>>()?;
         Ok(Discriminators { skeletons })
     }
+}
+
+/// The skeleton specs of a corpus (profile, parents, rest offsets, height), in index order.
+pub fn corpus_specs(corpus: &ug_data::Corpus) -> Vec<SkeletonSpec> {
+    corpus
+        .index
+        .skeletons
+        .iter()
+        .map(|s| SkeletonSpec {
+            name: s.name.clone(),
+            profile: s.profile.clone(),
+            parents: s.parents.clone(),
+            offsets: s.offsets.clone(),
+            height: s.height_cm,
+        })
+        .collect()
 }

@@ -3,6 +3,8 @@
 
 use serde::Deserialize;
 
+use super::WavLmError;
+
 /// How the convolutional feature extractor normalises.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ExtractorNorm {
@@ -84,8 +86,8 @@ impl WavLmConfig {
     }
 
     /// Checks the sizes fit together.
-    pub fn validate(&self) -> Result<(), String> {
-        let bad = |m: String| Err(m);
+    pub fn validate(&self) -> Result<(), WavLmError> {
+        let bad = |m: String| Err(WavLmError::Config(m));
         if self.conv.is_empty() {
             return bad("no feature-extractor convolutions".into());
         }
@@ -108,23 +110,28 @@ impl WavLmConfig {
     }
 
     /// From a Hugging Face `config.json` (`WavLMModel`).
-    pub fn from_hf_json(text: &str) -> Result<WavLmConfig, String> {
-        let c: HfConfig = serde_json::from_str(text).map_err(|e| format!("config.json: {e}"))?;
+    pub fn from_hf_json(text: &str) -> Result<WavLmConfig, WavLmError> {
+        let c: HfConfig = serde_json::from_str(text).map_err(|e| WavLmError::Config(format!("config.json: {e}")))?;
         if c.model_type.as_deref().is_some_and(|t| t != "wavlm") {
-            return Err(format!("config.json describes a '{}' model, not WavLM", c.model_type.unwrap_or_default()));
+            return Err(WavLmError::Config(format!(
+                "config.json describes a '{}' model, not WavLM",
+                c.model_type.unwrap_or_default()
+            )));
         }
         let n = c.conv_dim.len();
         if c.conv_kernel.len() != n || c.conv_stride.len() != n {
-            return Err("config.json: conv_dim, conv_kernel and conv_stride differ in length".into());
+            return Err(WavLmError::Config(
+                "config.json: conv_dim, conv_kernel and conv_stride differ in length".into(),
+            ));
         }
         let extractor_norm = match c.feat_extract_norm.as_str() {
             "layer" => ExtractorNorm::Layer,
             "group" => ExtractorNorm::Group,
-            other => return Err(format!("config.json: unknown feat_extract_norm '{other}'")),
+            other => return Err(WavLmError::Config(format!("config.json: unknown feat_extract_norm '{other}'"))),
         };
         for (what, act) in [("hidden_act", &c.hidden_act), ("feat_extract_activation", &c.feat_extract_activation)] {
             if act != "gelu" {
-                return Err(format!("config.json: {what} '{act}' is not supported (only gelu)"));
+                return Err(WavLmError::Config(format!("config.json: {what} '{act}' is not supported (only gelu)")));
             }
         }
         let config = WavLmConfig {
@@ -147,14 +154,16 @@ impl WavLmConfig {
     }
 
     /// From the `cfg` of Microsoft's checkpoint (`WavLMConfig` of the unilm repository).
-    pub fn from_microsoft(c: &MicrosoftConfig) -> Result<WavLmConfig, String> {
+    pub fn from_microsoft(c: &MicrosoftConfig) -> Result<WavLmConfig, WavLmError> {
         if !c.relative_position_embedding || !c.gru_rel_pos {
-            return Err("the checkpoint's cfg turns off the gated relative position bias, which this port needs".into());
+            return Err(WavLmError::Config(
+                "the checkpoint's cfg turns off the gated relative position bias, which this port needs".into(),
+            ));
         }
         let extractor_norm = match c.extractor_mode.as_str() {
             "layer_norm" => ExtractorNorm::Layer,
             "default" => ExtractorNorm::Group,
-            other => return Err(format!("cfg: unknown extractor_mode '{other}'")),
+            other => return Err(WavLmError::Config(format!("cfg: unknown extractor_mode '{other}'"))),
         };
         let config = WavLmConfig {
             conv: parse_conv_layers(&c.conv_feature_layers)?,
@@ -178,8 +187,8 @@ impl WavLmConfig {
 
 /// Parses the unilm `conv_feature_layers` string, a Python expression such as
 /// `"[(512,10,5)] + [(512,3,2)] * 4 + [(512,2,2)] * 2"`.
-pub fn parse_conv_layers(s: &str) -> Result<Vec<(usize, usize, usize)>, String> {
-    let err = || format!("cfg: cannot read conv_feature_layers '{s}'");
+pub fn parse_conv_layers(s: &str) -> Result<Vec<(usize, usize, usize)>, WavLmError> {
+    let err = || WavLmError::Config(format!("cfg: cannot read conv_feature_layers '{s}'"));
     let mut out = Vec::new();
     for term in s.split('+') {
         let term = term.trim();

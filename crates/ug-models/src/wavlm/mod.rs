@@ -232,7 +232,7 @@ impl WavLm {
     }
 
     fn build(config: WavLmConfig, mut t: Taker) -> Result<WavLm, WavLmError> {
-        config.validate().map_err(WavLmError::Config)?;
+        config.validate()?;
         let device = t.device.clone();
         let eps = config.eps;
         let mut conv = Vec::new();
@@ -327,7 +327,7 @@ impl WavLm {
             )));
         };
         let config = match (microsoft_cfg, config_json) {
-            (Some(cfg), _) => WavLmConfig::from_microsoft(&cfg).map_err(WavLmError::Config)?,
+            (Some(cfg), _) => WavLmConfig::from_microsoft(&cfg)?,
             (None, Some(json)) if json.is_file() => {
                 let text = std::fs::read_to_string(&json).map_err(|e| WavLmError::Io(json.display().to_string(), e))?;
                 WavLmConfig::from_hf_json(&text).map_err(|e| WavLmError::Config(format!("{}: {e}", json.display())))?

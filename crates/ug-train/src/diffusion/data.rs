@@ -11,8 +11,9 @@ use ug_data::corpus::tensors_from_bytes;
 use ug_data::{Corpus, Split};
 use ug_models::diffusion::x0_target;
 
-use crate::features::{FeatureSpec, SAMPLES_PER_FRAME};
-use crate::retarget::encode::LatentIndex;
+use ug_generate::features::{FeatureSpec, SAMPLES_PER_FRAME};
+use ug_generate::latents::LatentIndex;
+use ug_generate::run::RunError;
 
 /// A set of windows.
 #[derive(Clone, Debug, Default)]
@@ -109,17 +110,17 @@ pub fn load(
     pool_audio: bool,
     onset_audio: bool,
     features: &FeatureSpec,
-) -> Result<DiffusionData, String> {
+) -> Result<DiffusionData, RunError> {
     let index = LatentIndex::read(latents_dir)?;
-    let corpus = Corpus::open(&index.corpus).map_err(|e| e.to_string())?;
+    let corpus = Corpus::open(&index.corpus).map_err(|e| RunError::Other(e.to_string()))?;
     // Generation computes the features from speech, so training uses the same built-in
     // featuriser on each window's own samples; a corpus must name it.
     let info = &corpus.index.audio_features;
     if info.name != "fbank96" || info.dims != fbank::DIMS {
-        return Err(format!(
+        return Err(RunError::Other(format!(
             "the corpus's audio features are '{}' ({} dims); the diffusion stage computes fbank96 (96 dims) and cannot use them",
             info.name, info.dims
-        ));
+        )));
     }
     // WavLM features come from the corpus's cache, made by `unigesture prepare --features`.
     let wavlm = match features {
@@ -129,17 +130,17 @@ pub fn load(
             match have {
                 Some(h) if &h.spec == features => true,
                 Some(h) => {
-                    return Err(format!(
+                    return Err(RunError::Other(format!(
                         "the corpus has {} features, not the {} this run needs",
                         h.spec.describe(),
                         features.describe()
-                    ));
+                    )));
                 }
                 None => {
-                    return Err(format!(
-                        "the corpus {} has no WavLM features: run `unigesture prepare --features wavlm:PATH` on it",
-                        index.corpus
-                    ));
+                    return Err(RunError::Features(ug_generate::features::FeatureError::Missing {
+                        what: format!("the corpus {}", index.corpus),
+                        features: "WavLM".into(),
+                    }));
                 }
             }
         }
@@ -148,23 +149,24 @@ pub fn load(
     let l = index.channels;
     let x_dim = 3 * l + 27;
     let fb = Fbank96::new();
-    let per_take: Vec<Result<(Split, Windows), String>> = index
+    let per_take: Vec<Result<(Split, Windows), RunError>> = index
         .takes
         .par_iter()
         .map(|t| {
             let path = latents_dir.join(&t.file);
-            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-            let mut tensors = tensors_from_bytes(&bytes)?;
-            let latent = tensors.remove("latent").ok_or("no latent")?.1;
-            let aux = tensors.remove("aux").ok_or("no aux")?.1;
+            let bytes = std::fs::read(&path).map_err(|source| RunError::Io { path: path.clone(), source })?;
+            let format = |message: String| RunError::Format { path: path.clone(), message };
+            let mut tensors = tensors_from_bytes(&bytes).map_err(format)?;
+            let latent = tensors.remove("latent").ok_or_else(|| format("no latent".into()))?.1;
+            let aux = tensors.remove("aux").ok_or_else(|| format("no aux".into()))?.1;
             let x0 = x0_target(&latent, l, &aux);
             let entry = corpus
                 .index
                 .takes
                 .iter()
                 .find(|c| c.name == t.name && c.skeleton == t.skeleton)
-                .ok_or_else(|| format!("take {} is not in the corpus", t.name))?;
-            let audio = corpus.load_take(entry).map_err(|e| e.to_string())?.audio;
+                .ok_or_else(|| RunError::Other(format!("take {} is not in the corpus", t.name)))?;
+            let audio = corpus.load_take(entry).map_err(|e| RunError::Other(e.to_string()))?.audio;
             let take_features = match wavlm {
                 false => None,
                 true => {
@@ -208,7 +210,10 @@ pub fn load(
         }
     }
     if train.is_empty() {
-        return Err(format!("no take has {window} latent frames ({:.1} s) or more to train on", window as f64 / 7.5));
+        return Err(RunError::Other(format!(
+            "no take has {window} latent frames ({:.1} s) or more to train on",
+            window as f64 / 7.5
+        )));
     }
     let (audio_mean, audio_std) = column_stats(&train.audio, crate::features::conditioning_dims(dims, onset_audio));
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
@@ -260,13 +265,7 @@ pub(crate) fn column_stats_raw<B: AsRef<[f32]>>(blocks: &[B], dims: usize) -> (V
     (mean.iter().map(|m| *m as f32).collect(), std)
 }
 
-/// Standardises `frames × dims` features in place.
-pub fn standardise(features: &mut [f32], mean: &[f32], std: &[f32]) {
-    let d = mean.len();
-    for (i, v) in features.iter_mut().enumerate() {
-        *v = (*v - mean[i % d]) / std[i % d];
-    }
-}
+pub use ug_generate::diffusion::standardise;
 
 #[cfg(test)]
 mod tests {

@@ -14,7 +14,7 @@ use ug_models::diffusion::{CosineSchedule, Denoiser};
 
 use super::DiffusionTrainConfig;
 use super::data::{DiffusionData, Windows, load};
-use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, run_steps};
+use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, run_steps, start_session};
 
 /// What a training session did.
 pub type DiffusionReport = crate::run::TrainReport;
@@ -115,7 +115,6 @@ fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
         config.onset_audio,
         &config.features,
     )
-    .map_err(other)
 }
 
 /// The validation loss (fixed noise and steps, as logged during training) of `model` on the
@@ -125,6 +124,17 @@ pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Resul
     Ok(validation(model, &data, config, &CosineSchedule::new()))
 }
 
+/// The denoiser and its optimiser between steps.
+struct Stepper<'a> {
+    /// Always present between steps (moved through the optimiser during one).
+    model: Option<Denoiser>,
+    optim: ModuleOptimizer,
+    data: &'a DiffusionData,
+    config: &'a DiffusionTrainConfig,
+    schedule: CosineSchedule,
+    device: Device,
+}
+
 /// Trains (or with `resume` continues) the denoiser of `run`.
 pub fn train_diffusion(
     run_path: &Path,
@@ -132,9 +142,7 @@ pub fn train_diffusion(
     resume: bool,
     progress: &dyn Progress,
 ) -> Result<DiffusionReport, RunError> {
-    let run = RunDir::new(run_path)?;
-    let config = run.session_config(config, resume, |c: &mut DiffusionTrainConfig| &mut c.steps)?;
-    config.validate().map_err(other)?;
+    let (run, config) = start_session(run_path, config, resume)?;
     let data = data_of(&config)?;
     if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {
         return Err(other(format!(
@@ -157,26 +165,10 @@ pub fn train_diffusion(
     let optim: ModuleOptimizer =
         AdamWConfig::new().with_weight_decay(config.weight_decay as f32).with_beta_1(0.9).with_beta_2(0.999).init();
     let mut stepper = Stepper { model: Some(model), optim, data: &data, config: &config, schedule, device };
-    let plan = Schedule {
-        steps: config.steps,
-        checkpoint_every: config.checkpoint_every,
-        keep: config.keep_checkpoints,
-        title: "diffusion losses",
-    };
+    let plan = Schedule::new("diffusion losses", config.steps, config.checkpoint_every, config.keep_checkpoints);
     let report = run_steps(&run, &mut stepper, resume, &plan, progress)?;
     crate::weights::export(&stepper.model()?.valid(), &run, report.started_at + report.steps_run)?;
     Ok(report)
-}
-
-/// The denoiser and its optimiser between steps.
-struct Stepper<'a> {
-    /// Always present between steps (moved through the optimiser during one).
-    model: Option<Denoiser>,
-    optim: ModuleOptimizer,
-    data: &'a DiffusionData,
-    config: &'a DiffusionTrainConfig,
-    schedule: CosineSchedule,
-    device: Device,
 }
 
 impl Stepper<'_> {

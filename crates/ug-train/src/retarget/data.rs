@@ -6,6 +6,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use ug_data::stats::window_starts;
 use ug_data::{Corpus, Split};
+use ug_generate::run::RunError;
 use ug_models::retarget::SkeletonSpec;
 
 /// One skeleton's share of the training data.
@@ -23,21 +24,7 @@ pub struct SkeletonData {
     pub windows: Vec<Vec<f32>>,
 }
 
-/// The skeleton specs of a corpus (profile, parents, rest offsets, height), in index order.
-pub fn corpus_specs(corpus: &Corpus) -> Vec<SkeletonSpec> {
-    corpus
-        .index
-        .skeletons
-        .iter()
-        .map(|s| SkeletonSpec {
-            name: s.name.clone(),
-            profile: s.profile.clone(),
-            parents: s.parents.clone(),
-            offsets: s.offsets.clone(),
-            height: s.height_cm,
-        })
-        .collect()
-}
+pub use ug_models::retarget::corpus_specs;
 
 /// Normalises `frames × channels` motion in place.
 pub fn normalise(motion: &mut [f32], mean: &[f32], std: &[f32]) {
@@ -68,10 +55,10 @@ pub fn load_windows(
     stride: usize,
     split: Split,
     floors: (f64, f64),
-) -> Result<Vec<SkeletonData>, String> {
+) -> Result<Vec<SkeletonData>, RunError> {
     let mut out = Vec::new();
     for (entry, spec) in corpus.index.skeletons.iter().zip(corpus_specs(corpus)) {
-        let mut stats = corpus.load_stats(entry).map_err(|e| e.to_string())?;
+        let mut stats = corpus.load_stats(entry).map_err(|e| RunError::Other(e.to_string()))?;
         floor_std(&mut stats.std, floors.0, floors.1);
         let mut takes: Vec<_> =
             corpus.index.takes.iter().filter(|t| t.skeleton == entry.name && t.split == split).collect();
@@ -81,7 +68,7 @@ pub fn load_windows(
         let c = entry.channels;
         let mut windows = Vec::new();
         for take in takes {
-            let mut data = corpus.load_take(take).map_err(|e| e.to_string())?;
+            let mut data = corpus.load_take(take).map_err(|e| RunError::Other(e.to_string()))?;
             normalise(&mut data.motion, &stats.mean, &stats.std);
             let frames = data.motion.len() / c;
             let starts: Vec<usize> = if stride == ug_data::stats::STRIDE && window == ug_data::stats::WINDOW {
@@ -100,12 +87,15 @@ pub fn load_windows(
             }
         }
         if windows.is_empty() {
-            return Err(format!("skeleton '{}' has no take of {window} frames or more to train on", entry.name));
+            return Err(RunError::Other(format!(
+                "skeleton '{}' has no take of {window} frames or more to train on",
+                entry.name
+            )));
         }
         out.push(SkeletonData { spec, mean: stats.mean, std: stats.std, channels: c, windows });
     }
     if out.is_empty() {
-        return Err("the corpus has no skeletons".into());
+        return Err(RunError::Other("the corpus has no skeletons".into()));
     }
     Ok(out)
 }

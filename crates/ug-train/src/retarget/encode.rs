@@ -8,67 +8,15 @@
 //! frames 0, 4, 8, …; the velocities stay one-motion-frame differences).
 
 use std::path::{Path, PathBuf};
+use ug_generate::run::RunError;
 
-use serde::{Deserialize, Serialize};
+use ug_data::Corpus;
 use ug_data::corpus::tensors_to_bytes;
-use ug_data::{Corpus, Split};
 use ug_motion::fsutil::write_atomic;
 
-use super::RetargetRun;
+use ug_generate::retarget::RetargetRun;
 
-/// One encoded take.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LatentTake {
-    /// Take name.
-    pub name: String,
-    /// Skeleton.
-    pub skeleton: String,
-    /// One-hot style index.
-    pub style: usize,
-    /// Split.
-    pub split: Split,
-    /// Latent frames (7.5 fps).
-    pub frames: usize,
-    /// The file, relative to the index.
-    pub file: String,
-    /// The corpus shard of the take (audio and features).
-    pub shard: String,
-}
-
-/// `latents.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LatentIndex {
-    /// The retargeting run.
-    pub run: String,
-    /// Its checkpoint step.
-    pub step: usize,
-    /// The corpus.
-    pub corpus: String,
-    /// Latent channels (7 nodes × c).
-    pub channels: usize,
-    /// Latent frames per second.
-    pub fps: f64,
-    /// Channel ranges of the lower body (legs), upper body (spine, head, arms) and root nodes.
-    pub lower: [usize; 2],
-    /// See `lower`.
-    pub upper: [usize; 2],
-    /// See `lower`.
-    pub root: [usize; 2],
-    /// The takes.
-    pub takes: Vec<LatentTake>,
-}
-
-impl LatentIndex {
-    /// Reads `DIR/latents.json`.
-    pub fn read(latents: &Path) -> Result<LatentIndex, String> {
-        let path = latents.join("latents.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not a latents index (make one with `unigesture encode`): {e}", path.display()))
-    }
-}
+pub use ug_generate::latents::{LatentIndex, LatentTake};
 
 /// Encodes every take of `corpus` whose skeleton the run knows into `out` (only the takes of
 /// `skeletons` when that is not empty: latents for a single-skeleton diffusion model).
@@ -79,15 +27,16 @@ pub fn encode_corpus(
     out: &Path,
     skeletons: &[String],
     on_take: &(dyn Fn(&str) + Sync),
-) -> Result<LatentIndex, String> {
+) -> Result<LatentIndex, RunError> {
     let only = skeletons
         .iter()
         .map(|s| {
-            run.skeleton_index(s)
-                .ok_or_else(|| format!("the run has no skeleton '{s}' (it has {})", run.skeleton_names()))
+            run.skeleton_index(s).ok_or_else(|| {
+                RunError::Other(format!("the run has no skeleton '{s}' (it has {})", run.skeleton_names()))
+            })
         })
-        .collect::<Result<Vec<usize>, String>>()?;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        .collect::<Result<Vec<usize>, RunError>>()?;
+    std::fs::create_dir_all(out).map_err(|e| RunError::Other(format!("{}: {e}", out.display())))?;
     let node = run.latent_channels() / 7;
     let mut takes = Vec::new();
     for t in &corpus.index.takes {
@@ -95,7 +44,7 @@ pub fn encode_corpus(
         if !only.is_empty() && !only.contains(&k) {
             continue;
         }
-        let data = corpus.load_take(t).map_err(|e| e.to_string())?;
+        let data = corpus.load_take(t).map_err(|e| RunError::Other(e.to_string()))?;
         let c = data.channels;
         let frames = data.frames() / 4 * 4;
         let latent = run.encode(k, &data.motion[..frames * c]);
@@ -106,9 +55,11 @@ pub fn encode_corpus(
         let bytes = tensors_to_bytes(
             &[("latent", vec![latent_frames, run.latent_channels()], &latent), ("aux", vec![latent_frames, 27], &aux)],
             &t.name,
-        )?;
+        )
+        .map_err(RunError::Other)?;
         let path: PathBuf = out.join(&file);
-        write_atomic(&path, |w| w.write_all(&bytes)).map_err(|e| format!("{}: {e}", path.display()))?;
+        write_atomic(&path, |w| w.write_all(&bytes))
+            .map_err(|e| RunError::Other(format!("{}: {e}", path.display())))?;
         takes.push(LatentTake {
             name: t.name.clone(),
             skeleton: t.skeleton.clone(),
@@ -131,8 +82,9 @@ pub fn encode_corpus(
         root: [6 * node, 7 * node],
         takes,
     };
-    let json = serde_json::to_string_pretty(&index).map_err(|e| e.to_string())?;
+    let json = serde_json::to_string_pretty(&index).map_err(|e| RunError::Other(e.to_string()))?;
     let path = out.join("latents.json");
-    write_atomic(&path, |w| w.write_all(json.as_bytes())).map_err(|e| format!("{}: {e}", path.display()))?;
+    write_atomic(&path, |w| w.write_all(json.as_bytes()))
+        .map_err(|e| RunError::Other(format!("{}: {e}", path.display())))?;
     Ok(index)
 }

@@ -26,11 +26,12 @@ use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use ug_data::representation::{channels, edge_frames, motion_from_edges, positions_from_edges};
 use ug_data::{Corpus, Split};
+use ug_generate::run::RunError;
 use ug_models::retarget::SkeletonSpec;
 use ug_motion::ops::{RetargetOptions, retarget_classic};
 use ug_motion::{Skeleton, Vec3};
 
-use super::RetargetRun;
+use ug_generate::retarget::RetargetRun;
 
 /// The body parts errors are reported for.
 pub const PARTS: [&str; 5] = ["legs", "feet", "spine", "arms", "head"];
@@ -208,10 +209,10 @@ pub struct BodyParts {
 /// the branching joint (root or chest) to that end effector, or below the effector; joints on
 /// the way from the root to a branching joint are the spine; the feet are the contact joints
 /// and everything below them.
-pub fn body_parts(spec: &SkeletonSpec) -> Result<BodyParts, String> {
+pub fn body_parts(spec: &SkeletonSpec) -> Result<BodyParts, RunError> {
     let skeleton = spec.skeleton()?;
     let [lf, rf, head, lh, rh] = spec.end_effectors()?;
-    let contact = spec.profile.contact_indices(&skeleton).map_err(|e| e.to_string())?;
+    let contact = spec.profile.contact_indices(&skeleton).map_err(|e| RunError::Other(e.to_string()))?;
     let n = skeleton.len();
     let children = skeleton.children();
     let ancestors = |mut j: usize| {
@@ -270,14 +271,14 @@ fn scaled_offsets(skeleton: &Skeleton) -> Vec<[f64; 3]> {
         .collect()
 }
 
-fn with_offsets(skeleton: &Skeleton, offsets: &[[f64; 3]]) -> Result<Skeleton, String> {
+fn with_offsets(skeleton: &Skeleton, offsets: &[[f64; 3]]) -> Result<Skeleton, RunError> {
     let joints = skeleton
         .joints()
         .iter()
         .zip(offsets)
         .map(|(j, o)| ug_motion::Joint { offset: Vec3::from(*o), ..j.clone() })
         .collect();
-    Skeleton::new(joints).map_err(|e| e.to_string())
+    Skeleton::new(joints).map_err(|e| RunError::Other(e.to_string()))
 }
 
 struct Take {
@@ -289,11 +290,11 @@ struct Take {
 
 /// Evaluates a run on the takes of `split` of a corpus (all takes when the split is empty or
 /// None); the probe uses every take (see [`ProbeRow::basis`]).
-pub fn evaluate(run: &RetargetRun, corpus: &Corpus, split: Option<Split>) -> Result<RetargetEval, String> {
+pub fn evaluate(run: &RetargetRun, corpus: &Corpus, split: Option<Split>) -> Result<RetargetEval, RunError> {
     let mut takes = Vec::new();
     for t in &corpus.index.takes {
         let Some(k) = run.skeleton_index(&t.skeleton) else { continue };
-        let mut d = corpus.load_take(t).map_err(|e| e.to_string())?;
+        let mut d = corpus.load_take(t).map_err(|e| RunError::Other(e.to_string()))?;
         let c = run.skeletons[k].spec.channels();
         d.motion.truncate(d.motion.len() / c / 4 * 4 * c);
         if d.motion.is_empty() {
@@ -380,7 +381,7 @@ fn agreement_rows(run: &RetargetRun, takes: &[&Take]) -> Vec<AgreementRow> {
     rows
 }
 
-fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String> {
+fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, RunError> {
     let skeletons: Vec<Skeleton> = run.skeletons.iter().map(|s| s.spec.skeleton()).collect::<Result<_, _>>()?;
     let mut rows = Vec::new();
     for (a, sa) in run.skeletons.iter().enumerate() {
@@ -400,8 +401,9 @@ fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String
             for (ta, tb) in &pairs {
                 net.add(&run.retarget(a, b, &ta.motion), &tb.motion, skb, &parts);
                 if a != b {
-                    let source = motion_from_edges(&ta.motion, &skeletons[a], 1.0 / 30.0).map_err(|e| e.to_string())?;
-                    let moved = retarget_classic(&source, skb, &options).map_err(|e| e.to_string())?;
+                    let source = motion_from_edges(&ta.motion, &skeletons[a], 1.0 / 30.0)
+                        .map_err(|e| RunError::Other(e.to_string()))?;
+                    let moved = retarget_classic(&source, skb, &options).map_err(|e| RunError::Other(e.to_string()))?;
                     classical.add(&edge_frames(&moved), &tb.motion, skb, &parts);
                 }
             }
@@ -423,7 +425,7 @@ fn error_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String
     Ok(rows)
 }
 
-fn scaled_copy_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, String> {
+fn scaled_copy_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, RunError> {
     let mut rows = Vec::new();
     for (k, s) in run.skeletons.iter().enumerate() {
         let mine: Vec<&&Take> = takes.iter().filter(|t| t.skeleton == k).collect();
@@ -434,7 +436,7 @@ fn scaled_copy_rows(run: &RetargetRun, takes: &[&Take]) -> Result<Vec<EvalRow>, 
         let h = s.spec.height;
         let offsets = scaled_offsets(&skel);
         let copy = with_offsets(&skel, &offsets)?;
-        let h2 = s.spec.profile.height(&copy).map_err(|e| e.to_string())?;
+        let h2 = s.spec.profile.height(&copy).map_err(|e| RunError::Other(e.to_string()))?;
         let parts = body_parts(&s.spec)?;
         let mut err = ErrorSum::default();
         let c = s.spec.channels();

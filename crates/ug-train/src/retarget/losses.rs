@@ -16,42 +16,11 @@
 //!   proportions: the same joint rotations give the same normalised vector.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use serde::{Deserialize, Serialize};
+use ug_generate::run::RunError;
 use ug_models::fk::TensorFk;
 use ug_models::retarget::{Discriminators, RetargetModel, SkeletonSpec, Statics};
 
-/// Weights of the loss terms (paper: 1, 1, 2, 0.25).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LossWeights {
-    /// Reconstruction.
-    pub rec: f64,
-    /// Latent consistency.
-    pub latent: f64,
-    /// End-effector velocity.
-    pub ee: f64,
-    /// Adversarial (generator side).
-    pub adv: f64,
-    /// Latent distribution alignment across skeletons (0 in runs made before the term existed).
-    #[serde(default)]
-    pub align: f64,
-    /// Chain-normalised end-effector positions of cross pairs (0 in older runs).
-    #[serde(default)]
-    pub ee_pos: f64,
-}
-
-impl LossWeights {
-    /// The paper's four weights alone (1, 1, 2, 0.25), without the alignment terms.
-    pub fn paper() -> LossWeights {
-        LossWeights { rec: 1.0, latent: 1.0, ee: 2.0, adv: 0.25, align: 0.0, ee_pos: 0.0 }
-    }
-
-    /// The presets' weights: the paper's four, plus latent alignment 1 and end-effector
-    /// position 1, which make the latents of different skeletons one space.
-    pub fn shared_latent() -> LossWeights {
-        LossWeights { align: 1.0, ee_pos: 1.0, ..LossWeights::paper() }
-    }
-}
+pub use ug_generate::retarget::LossWeights;
 
 /// The loss values of one step, by name.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -111,7 +80,7 @@ pub struct SkeletonCtx {
 
 impl SkeletonCtx {
     /// Builds the constants of a skeleton.
-    pub fn new(spec: &SkeletonSpec, mean: &[f32], std: &[f32], device: &Device) -> Result<SkeletonCtx, String> {
+    pub fn new(spec: &SkeletonSpec, mean: &[f32], std: &[f32], device: &Device) -> Result<SkeletonCtx, RunError> {
         let c = spec.channels();
         let col = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [c]), device).reshape([1, c, 1]);
         let ints = |v: Vec<i64>| Tensor::<1, Int>::from_data(TensorData::new(v.clone(), [v.len()]), device);

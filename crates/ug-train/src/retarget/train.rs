@@ -16,7 +16,7 @@ use super::RetargetTrainConfig;
 use super::data::{SkeletonData, load_windows};
 use super::losses::{Losses, SkeletonCtx, discriminator_loss, generator_step};
 use super::pool::ImagePool;
-use crate::run::{LossLog, RunDir, RunError, RunMeta, TrainReport};
+use crate::run::{LossLog, RunDir, RunError, RunMeta, TrainReport, start_session};
 
 /// Progress callbacks of a training run.
 pub trait TrainProgress {
@@ -150,9 +150,7 @@ pub fn train_retarget(
     resume: bool,
     progress: &dyn TrainProgress,
 ) -> Result<TrainReport, RunError> {
-    let run = RunDir::new(run_path)?;
-    let config = run.session_config(config, resume, |c: &mut RetargetTrainConfig| &mut c.steps)?;
-    config.validate().map_err(other)?;
+    let (run, config) = start_session(run_path, config, resume)?;
     let corpus = Corpus::open(&config.corpus).map_err(other)?;
     let floors = (config.quaternion_std_floor, config.root_std_floor);
     let data = load_windows(&corpus, config.window, config.stride, Split::Train, floors).map_err(other)?;

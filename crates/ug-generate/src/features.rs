@@ -141,20 +141,81 @@ pub fn normalize_waveform(samples: &[f32]) -> Vec<f32> {
     samples.iter().map(|&x| ((f64::from(x) - mean) * scale) as f32).collect()
 }
 
+/// Why speech features could not be made or read.
+#[derive(Debug, thiserror::Error)]
+pub enum FeatureError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}", path = path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A file's content is wrong.
+    #[error("{path}: {message}", path = path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The WavLM checkpoint could not be loaded.
+    #[error("{path}: {source}", path = path.display())]
+    Checkpoint {
+        /// The checkpoint.
+        path: PathBuf,
+        /// The cause.
+        source: ug_models::wavlm::WavLmError,
+    },
+    /// The hidden state asked for is not one of the model's.
+    #[error("layer {layer}: the model has hidden states 0 to {layers}")]
+    Layer {
+        /// The layer asked for.
+        layer: usize,
+        /// The model's last hidden state.
+        layers: usize,
+    },
+    /// The corpus could not be read.
+    #[error(transparent)]
+    Corpus(#[from] ug_data::corpus::CorpusError),
+    /// Features a run needs are not there (not cached in a corpus).
+    #[error("{what} has no {features} features")]
+    Missing {
+        /// What lacks them (a corpus, a take).
+        what: String,
+        /// Which features.
+        features: String,
+    },
+    /// One take failed.
+    #[error("take {take}: {source}")]
+    Take {
+        /// The take.
+        take: String,
+        /// The cause.
+        source: Box<FeatureError>,
+    },
+}
+
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> FeatureError + '_ {
+    move |source| FeatureError::Io { path: path.to_path_buf(), source }
+}
+
 impl WavLmFeatures {
     /// Loads a checkpoint (see [`WavLm::open`]); `layer` picks a hidden state (default: the last);
     /// `normalize` overrides whether waveforms are normalised (default: what the checkpoint's
     /// configuration says, else yes, as WavLM Large expects).
-    pub fn open(path: &Path, layer: Option<usize>, normalize: Option<bool>) -> Result<WavLmFeatures, String> {
-        let model = WavLm::open(path, &ug_models::default_device()).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn open(path: &Path, layer: Option<usize>, normalize: Option<bool>) -> Result<WavLmFeatures, FeatureError> {
+        let model = WavLm::open(path, &ug_models::default_device())
+            .map_err(|source| FeatureError::Checkpoint { path: path.to_path_buf(), source })?;
         if let Some(l) = layer
             && l > model.config().layers
         {
-            return Err(format!("--layer {l}: the model has hidden states 0 to {}", model.config().layers));
+            return Err(FeatureError::Layer { layer: l, layers: model.config().layers });
         }
         let mut h = Sha256::new();
         for f in checkpoint_files(path) {
-            let bytes = std::fs::read(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+            let bytes = std::fs::read(&f).map_err(io_error(&f))?;
             h.update((bytes.len() as u64).to_le_bytes());
             h.update(&bytes);
         }
@@ -175,7 +236,7 @@ impl WavLmFeatures {
 
     /// Features of 16 kHz `samples`, `frames × dims`, read from `cache` when computed before.
     /// Returns whether they came from the cache.
-    pub fn features(&self, samples: &[f32], cache: &Path) -> Result<(Vec<f32>, bool), String> {
+    pub fn features(&self, samples: &[f32], cache: &Path) -> Result<(Vec<f32>, bool), FeatureError> {
         let spec = self.spec();
         let key = cache_key(&spec, samples);
         let frames = self.model.config().frames(samples.len());
@@ -187,11 +248,11 @@ impl WavLmFeatures {
         } else {
             self.model.features(samples, self.layer)
         };
-        std::fs::create_dir_all(cache).map_err(|e| format!("{}: {e}", cache.display()))?;
-        let bytes = tensors_to_bytes(&[("features", vec![frames, spec.dims()], &f)], "{}")?;
+        std::fs::create_dir_all(cache).map_err(io_error(cache))?;
         let path = cache.join(format!("{key}.safetensors"));
-        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes))
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+        let bytes = tensors_to_bytes(&[("features", vec![frames, spec.dims()], &f)], "{}")
+            .map_err(|message| FeatureError::Format { path: path.clone(), message })?;
+        ug_motion::fsutil::write_atomic(&path, |w| w.write_all(&bytes)).map_err(io_error(&path))?;
         Ok((f, false))
     }
 }
@@ -215,14 +276,17 @@ pub fn read_cached(cache: &Path, key: &str, dims: usize) -> Option<Vec<f32>> {
 }
 
 /// The cached features of one take of a corpus (its 16 kHz `audio`), as `prepare --features`
-/// wrote them; a missing entry is an error saying how to make it.
-pub fn corpus_take_features(corpus: &Path, spec: &FeatureSpec, take: &str, audio: &[f32]) -> Result<Vec<f32>, String> {
+/// wrote them; a missing entry is [`FeatureError::Missing`].
+pub fn corpus_take_features(
+    corpus: &Path,
+    spec: &FeatureSpec,
+    take: &str,
+    audio: &[f32],
+) -> Result<Vec<f32>, FeatureError> {
     let (_, cache) = corpus_paths(corpus);
-    read_cached(&cache, &cache_key(spec, audio), spec.dims()).ok_or_else(|| {
-        format!(
-            "take {take}: the corpus has no cached {} features; run `unigesture prepare --features` again",
-            spec.describe()
-        )
+    read_cached(&cache, &cache_key(spec, audio), spec.dims()).ok_or_else(|| FeatureError::Missing {
+        what: format!("take {take} of the corpus {}", corpus.display()),
+        features: format!("cached {}", spec.describe()),
     })
 }
 
@@ -349,13 +413,15 @@ pub fn corpus_paths(corpus: &Path) -> (PathBuf, PathBuf) {
 }
 
 /// The corpus's WavLM manifest, if it has one.
-pub fn corpus_features(corpus: &Path) -> Result<Option<CorpusFeatures>, String> {
+pub fn corpus_features(corpus: &Path) -> Result<Option<CorpusFeatures>, FeatureError> {
     let (manifest, _) = corpus_paths(corpus);
     if !manifest.is_file() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&manifest).map_err(|e| format!("{}: {e}", manifest.display()))?;
-    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: {e}", manifest.display()))
+    let text = std::fs::read_to_string(&manifest).map_err(io_error(&manifest))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| FeatureError::Format { path: manifest.clone(), message: e.to_string() })
 }
 
 /// What [`featurise_corpus`] did.
@@ -375,14 +441,16 @@ pub fn featurise_corpus(
     corpus_dir: &Path,
     wavlm: &WavLmFeatures,
     progress: &dyn Fn(usize, usize),
-) -> Result<FeaturiseReport, String> {
-    let corpus = ug_data::Corpus::open(corpus_dir).map_err(|e| e.to_string())?;
+) -> Result<FeaturiseReport, FeatureError> {
+    let corpus = ug_data::Corpus::open(corpus_dir)?;
     let (manifest, cache) = corpus_paths(corpus_dir);
     let takes = &corpus.index.takes;
     let mut report = FeaturiseReport { computed: 0, cached: 0, seconds: 0.0 };
     for (i, take) in takes.iter().enumerate() {
-        let audio = corpus.load_take(take).map_err(|e| e.to_string())?.audio;
-        let (_, cached) = wavlm.features(&audio, &cache).map_err(|e| format!("take {}: {e}", take.name))?;
+        let audio = corpus.load_take(take)?.audio;
+        let (_, cached) = wavlm
+            .features(&audio, &cache)
+            .map_err(|e| FeatureError::Take { take: take.name.clone(), source: Box::new(e) })?;
         if cached {
             report.cached += 1;
         } else {
@@ -392,9 +460,9 @@ pub fn featurise_corpus(
         progress(i + 1, takes.len());
     }
     let info = CorpusFeatures { spec: wavlm.spec(), checkpoint: wavlm.path.display().to_string(), takes: takes.len() };
-    let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())?;
-    ug_motion::fsutil::write_atomic(&manifest, |w| w.write_all(text.as_bytes()))
-        .map_err(|e| format!("{}: {e}", manifest.display()))?;
+    let text = serde_json::to_string_pretty(&info)
+        .map_err(|e| FeatureError::Format { path: manifest.clone(), message: e.to_string() })?;
+    ug_motion::fsutil::write_atomic(&manifest, |w| w.write_all(text.as_bytes())).map_err(io_error(&manifest))?;
     Ok(report)
 }
 

@@ -1,5 +1,6 @@
-//! Loss curves as a PNG: one line per named series, logarithmic y axis, labelled axes and a
-//! legend. Text uses the public-domain 8×8 bitmap font of `font8x8`, so no system fonts are
+//! Plots and text for unigesture's figures: line plots as PNG (one line per named series,
+//! linear or logarithmic y axis, labelled axes and a legend) and bitmap text on any `tiny-skia`
+//! pixmap. Text uses the public-domain 8×8 bitmap font of `font8x8`, so no system fonts are
 //! needed.
 
 use std::path::Path;

@@ -1,11 +1,11 @@
 //! The embedded demo model (retargeting + diffusion for the zeggs and trinity skeletons, trained
-//! on a synthetic corpus by `scripts/train_demo.sh`), used by `generate` without `--run`. The
-//! files of `models/demo/` are compiled into the binary, so a fresh clone generates without any
-//! download.
+//! on a synthetic corpus by `scripts/train_demo.sh`): [`crate::Generator::demo`], and
+//! `unigesture generate` without `--run`. The files of `models/demo/` are compiled into the
+//! library, so a fresh clone generates without any download.
 
 use std::path::PathBuf;
 
-use anyhow::Context as _;
+use crate::GenerateError;
 
 macro_rules! embed {
     ($($path:literal),* $(,)?) => {
@@ -32,14 +32,19 @@ const FILES: &[(&str, &[u8])] = embed!(
 
 /// Unpacks the demo model into a temporary folder; returns it (the folder is removed when it is
 /// dropped) and the diffusion run's path.
-pub fn unpack() -> anyhow::Result<(tempfile::TempDir, PathBuf)> {
-    let dir = tempfile::Builder::new().prefix("unigesture-demo-").tempdir()?;
+pub fn unpack() -> Result<(tempfile::TempDir, PathBuf), GenerateError> {
+    let io = |path: &std::path::Path| {
+        let path = path.to_path_buf();
+        move |source| GenerateError::Io { path, source }
+    };
+    let tmp = std::env::temp_dir();
+    let dir = tempfile::Builder::new().prefix("unigesture-demo-").tempdir().map_err(io(&tmp))?;
     for (path, bytes) in FILES {
         let out = dir.path().join(path);
         if let Some(parent) = out.parent() {
-            std::fs::create_dir_all(parent).with_context(|| parent.display().to_string())?;
+            std::fs::create_dir_all(parent).map_err(io(parent))?;
         }
-        std::fs::write(&out, bytes).with_context(|| out.display().to_string())?;
+        std::fs::write(&out, bytes).map_err(io(&out))?;
     }
     let run = dir.path().join("diffusion");
     Ok((dir, run))

@@ -1,0 +1,573 @@
+//! A diffusion run: its configuration (`RUN/config.toml`) and the trained denoiser in use.
+//! Generation: speech → primal latent (windows of 4.8 s sampled in turn by a [`WindowStream`],
+//! each seeded with the previous window's last frames, spliced with a cross-fade) → motion of
+//! the chosen skeleton through the retargeting decoder. [`crate::Generator`] wraps it with the
+//! output layout and the IK.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use ug_audio::Fbank96;
+use ug_data::Style;
+use ug_models::ModelError;
+use ug_models::diffusion::{
+    Condition, CosineSchedule, Denoiser, DenoiserConfig, Guidance, Sampler, sample_traced, splice,
+};
+
+use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
+use crate::retarget::RetargetRun;
+use crate::run::{RunDir, RunError};
+use crate::vq::VqRun;
+
+/// Everything that defines a diffusion run (`RUN/config.toml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffusionTrainConfig {
+    /// Network sizes.
+    pub model: DenoiserConfig,
+    /// Windows per step.
+    pub batch_size: usize,
+    /// AdamW learning rate.
+    pub learning_rate: f64,
+    /// AdamW weight decay.
+    pub weight_decay: f64,
+    /// Total steps.
+    pub steps: usize,
+    /// Steps between checkpoints (and validation).
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep_checkpoints: usize,
+    /// Seed of initialisation, batches, noise and condition dropout.
+    pub seed: u64,
+    /// Stride between training windows, in latent frames.
+    pub stride: usize,
+    /// Probability of dropping the style and (independently) the seed of a sample.
+    pub condition_dropout: f64,
+    /// Per-block standardisation of the target (SPEC Q14): each dimension minus its mean, divided
+    /// by its block's scale (latent, velocity, acceleration, foot features: the RMS standard
+    /// deviation of the block's dimensions). Off in `paper`, which trains on the raw target as
+    /// the paper does; on in `small`, whose latents come from a small retargeting network and
+    /// vary by a few hundredths — far below the unit-variance noise of the schedule.
+    #[serde(default)]
+    pub standardise_target: bool,
+    /// Bring the audio features to the window's frames by averaging each frame's span
+    /// ([`ug_audio::pool_frames`]) instead of SPEC §3.2's linear interpolation, which reads only
+    /// the two feature frames next to each latent frame's position — FBANK96 has 6.8 frames
+    /// (20 ms hop) per latent frame (7.5 fps) — and misses the syllable onsets in between. Off in
+    /// `paper`, on in `small`.
+    #[serde(default)]
+    pub pool_audio: bool,
+    /// Append the speech's onset strength at each of a latent frame's four motion frames to its
+    /// speech features ([`crate::features::onset_columns`]), so the network can place strokes
+    /// within the 133 ms a latent frame spans. Off in `paper` (the paper's conditioning) and
+    /// `tiny`, on in `small`.
+    #[serde(default)]
+    pub onset_audio: bool,
+    /// The speech features the network is conditioned on (default: FBANK96).
+    #[serde(default)]
+    pub features: crate::features::FeatureSpec,
+    /// The corpus (audio).
+    pub corpus: String,
+    /// The encoded latents (`latents.json`'s folder).
+    pub latents: String,
+    /// The retargeting run that made the latents (its decoders turn generated latents into motion).
+    pub retarget_run: String,
+}
+
+impl DiffusionTrainConfig {
+    /// The defaults of a preset (`paper`: AdamW 3e-5, batch 256; `small`; `tiny` for tests), for
+    /// speech features `speech_dims` wide (the network's audio input adds the onset columns
+    /// where the preset has them).
+    pub fn preset(name: &str, x_dim: usize, speech_dims: usize) -> Option<DiffusionTrainConfig> {
+        let onset_audio = name == "small";
+        let audio_dim = crate::features::conditioning_dims(speech_dims, onset_audio);
+        let model = DenoiserConfig::preset(name, x_dim, audio_dim)?;
+        let (batch_size, learning_rate, steps, checkpoint_every) = match name {
+            "paper" => (256, 3e-5, 1_000_000, 50_000),
+            "small" => (32, 2e-4, 20_000, 1_000),
+            _ => (8, 1e-3, 300, 100),
+        };
+        Some(DiffusionTrainConfig {
+            model,
+            batch_size,
+            learning_rate,
+            weight_decay: 0.0,
+            steps,
+            checkpoint_every,
+            keep_checkpoints: 3,
+            seed: 0,
+            stride: 3,
+            condition_dropout: 0.1,
+            standardise_target: name == "small",
+            pool_audio: name == "small",
+            onset_audio,
+            features: crate::features::FeatureSpec::Fbank96,
+            corpus: String::new(),
+            latents: String::new(),
+            retarget_run: String::new(),
+        })
+    }
+
+    /// The width of the network's audio input: the speech features and, with `onset_audio`,
+    /// the onset columns.
+    pub fn audio_dims(&self) -> usize {
+        crate::features::conditioning_dims(self.features.dims(), self.onset_audio)
+    }
+
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        self.model.validate()?;
+        if self.batch_size == 0 || self.checkpoint_every == 0 || self.stride == 0 {
+            return Err(ModelError::Config("batch_size, checkpoint_every and stride must be positive".into()));
+        }
+        if !(0.0..1.0).contains(&self.condition_dropout) {
+            return Err(ModelError::Config("condition_dropout must be in [0, 1)".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Standardises `frames × dims` features in place.
+pub fn standardise(features: &mut [f32], mean: &[f32], std: &[f32]) {
+    let d = mean.len();
+    for (i, v) in features.iter_mut().enumerate() {
+        *v = (*v - mean[i % d]) / std[i % d];
+    }
+}
+
+/// A trained diffusion run with its retargeting run, ready to generate.
+pub struct DiffusionRun {
+    /// Its configuration.
+    pub config: DiffusionTrainConfig,
+    /// The retargeting run whose decoders produce the motion.
+    pub retarget: RetargetRun,
+    /// The step of the loaded weights.
+    pub step: usize,
+    model: Denoiser,
+    audio_mean: Vec<f32>,
+    audio_std: Vec<f32>,
+    x0_mean: Vec<f32>,
+    /// The per-dimension scale of a standardised target (`None`: the model works on raw targets).
+    x0_scale: Option<Vec<f32>>,
+    device: Device,
+    /// The VQ-VAE that re-quantises the upper body after diffusion (`RUN/vqvae`, or attached).
+    pub vq: Option<VqRun>,
+}
+
+/// How to generate.
+#[derive(Clone, Debug)]
+pub struct GenerateOptions {
+    /// Index of the target skeleton in the retargeting run.
+    pub skeleton: usize,
+    /// The style.
+    pub style: Style,
+    /// Blend towards (γ < 1) or beyond (γ > 1) another style: x̂0 = γ·Net(style) + (1−γ)·Net(other).
+    pub style_to: Option<(Style, f64)>,
+    /// Classifier-free guidance against the unconditional model (style and seed dropped) with this γ.
+    pub guidance: Option<f64>,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Sampler.
+    pub sampler: Sampler,
+    /// Optional seed gesture: `frames × x_dim` targets whose last frames seed the first window.
+    pub seed_gesture: Option<Vec<f32>>,
+    /// Re-quantise the upper body through the run's VQ-VAE (when it has one).
+    pub use_vq: bool,
+    /// Gesture units held fixed: (code position, code); positions are at 3.75 Hz.
+    pub force_codes: Vec<(usize, usize)>,
+    /// The speech's WavLM features (`frames × dims` at 50 Hz, see [`crate::features`]) when the
+    /// run was trained on WavLM; None for FBANK96 runs.
+    pub audio_features: Option<std::sync::Arc<Vec<f32>>>,
+}
+
+impl Default for GenerateOptions {
+    /// The first skeleton, Neutral, seed 123456, DDIM with 50 deterministic steps, gesture units
+    /// when the run has a VQ-VAE: `unigesture generate`'s defaults.
+    fn default() -> Self {
+        GenerateOptions {
+            skeleton: 0,
+            style: Style::Neutral,
+            style_to: None,
+            guidance: None,
+            seed: 123456,
+            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            seed_gesture: None,
+            use_vq: true,
+            force_codes: Vec::new(),
+            audio_features: None,
+        }
+    }
+}
+
+/// One sampled window, as the reinforcement-learning stage replays it.
+#[derive(Clone, Debug)]
+pub struct WindowTrace {
+    /// Standardised audio features `window × audio_dim`.
+    pub audio: Vec<f32>,
+    /// The seed frames `seed_frames × x_dim` (network units).
+    pub seed: Vec<f32>,
+    /// x at the final denoiser call, `x_dim × window`.
+    pub last_input: Vec<f32>,
+    /// The step of that call.
+    pub last_step: usize,
+    /// The sample `window × x_dim` (network units).
+    pub x0: Vec<f32>,
+    /// The first audio sample of the window (negative before the start).
+    pub start_sample: i64,
+}
+
+/// A generated motion.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// `latent_frames × latent` primal latent (7.5 fps).
+    pub latent: Vec<f32>,
+    /// `frames × channels` per-edge representation of the target skeleton (30 fps), trimmed to
+    /// the audio's duration.
+    pub motion: Vec<f32>,
+    /// Motion frames.
+    pub frames: usize,
+    /// The upper-body gesture units (one per two latent frames), when a VQ-VAE was used.
+    pub codes: Option<Vec<usize>>,
+}
+
+fn other(e: impl std::fmt::Display) -> RunError {
+    RunError::Other(e.to_string())
+}
+
+impl DiffusionRun {
+    /// Loads a diffusion run (its exported weights, or its newest checkpoint) and the
+    /// retargeting run it names (a relative path is taken from the diffusion run's folder when it exists there).
+    pub fn open(path: &Path) -> Result<DiffusionRun, RunError> {
+        let run = RunDir::open_stage(path, "diffusion", "a diffusion run")?;
+        let config: DiffusionTrainConfig = run.read_toml("config.toml")?;
+        let retarget_path = {
+            let p = PathBuf::from(&config.retarget_run);
+            // A relative path is taken from the run's folder first (a shipped or moved run pair).
+            if p.is_relative() && path.join(&p).is_dir() { path.join(p) } else { p }
+        };
+        let retarget = RetargetRun::open(&retarget_path)?;
+        let device = ug_models::default_device();
+        let fresh = Denoiser::new(&config.model, &device)?;
+        let (model, step) = crate::weights::load_latest(fresh, &run, "denoiser.bpk")?;
+        let [audio_mean, audio_std] = run.read_tensors("audio_stats.safetensors", ["mean", "std"])?;
+        let (x0_mean, x0_scale) = if config.standardise_target {
+            let [mean, scale] = run.read_tensors("x0_mean.safetensors", ["mean", "scale"])?;
+            (mean, Some(scale))
+        } else {
+            let [mean] = run.read_tensors("x0_mean.safetensors", ["mean"])?;
+            (mean, None)
+        };
+        let vq_path = path.join("vqvae");
+        let vq = if vq_path.join("config.toml").is_file() { Some(VqRun::open(&vq_path)?) } else { None };
+        let mut run =
+            DiffusionRun { retarget, step, model, audio_mean, audio_std, x0_mean, x0_scale, config, device, vq: None };
+        if let Some(vq) = vq {
+            run.attach_vq(vq)?;
+        }
+        Ok(run)
+    }
+
+    /// Uses `vq` to re-quantise the upper body of generated latents; it must have been trained
+    /// on latents of this run's retargeting network (same channel layout).
+    pub fn attach_vq(&mut self, vq: VqRun) -> Result<(), RunError> {
+        let l = self.retarget.latent_channels();
+        if vq.config.upper[1] > l || vq.config.node_channels * 7 != l {
+            return Err(other(format!(
+                "the VQ-VAE {} was trained on latents of {} channels, this run's are {l}",
+                vq.path.display(),
+                vq.config.node_channels * 7
+            )));
+        }
+        self.vq = Some(vq);
+        Ok(())
+    }
+
+    /// Replaces the upper-body channels of `latent` (`frames × l`) by their VQ-VAE reconstruction,
+    /// holding `force` codes fixed; returns the codes.
+    fn requantise(&self, vq: &VqRun, latent: &mut [f32], force: &[(usize, usize)]) -> Result<Vec<usize>, RunError> {
+        let l = self.retarget.latent_channels();
+        let [lo, hi] = vq.config.upper;
+        let frames = latent.len() / l;
+        // An even number of frames: the last one repeated if needed.
+        let even = frames.div_ceil(2) * 2;
+        let upper: Vec<f32> =
+            (0..even).flat_map(|f| latent[f.min(frames - 1) * l + lo..f.min(frames - 1) * l + hi].to_vec()).collect();
+        let mut codes = vq.encode_codes(&upper);
+        for &(i, c) in force {
+            if i >= codes.len() || c >= vq.codes() {
+                return Err(other(format!(
+                    "forced code {c} at position {i}: the motion has {} code positions and the codebook {} codes",
+                    codes.len(),
+                    vq.codes()
+                )));
+            }
+            codes[i] = c;
+        }
+        let decoded = vq.decode_codes(&codes);
+        for f in 0..frames {
+            latent[f * l + lo..f * l + hi].copy_from_slice(&decoded[f * (hi - lo)..(f + 1) * (hi - lo)]);
+        }
+        Ok(codes)
+    }
+
+    fn style_tensor(&self, s: Style) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(s.one_hot().to_vec(), [1, 7]), &self.device)
+    }
+
+    fn keep(&self, v: f32) -> Tensor<1> {
+        Tensor::from_data(TensorData::new(vec![v], [1]), &self.device)
+    }
+
+    /// Samples the windows of 16 kHz mono `audio` with `model` (the run's own, or a policy being
+    /// fine-tuned), each seeded with the previous one's last frames: a loop over a
+    /// [`WindowStream`]. `on_window(i, of)` reports progress.
+    pub fn rollout(
+        &self,
+        model: &Denoiser,
+        audio: &[f32],
+        options: &GenerateOptions,
+        on_window: &dyn Fn(usize, usize),
+    ) -> Result<Vec<WindowTrace>, RunError> {
+        let k = self.windows_for(audio.len());
+        let mut stream = WindowStream::new(self, model, options)?;
+        let mut traces: Vec<WindowTrace> = Vec::with_capacity(k);
+        for i in 0..k {
+            on_window(i, k);
+            traces.push(stream.next_window(audio)?);
+        }
+        on_window(k, k);
+        Ok(traces)
+    }
+
+    /// The number of windows that cover `samples` samples of 16 kHz speech.
+    pub fn windows_for(&self, samples: usize) -> usize {
+        let seconds = samples as f64 / 16_000.0;
+        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
+        n_lat.div_ceil(self.config.model.new_frames())
+    }
+
+    /// The x0 frames (`window × x_dim`) of a window in the latent's own units (undoing the
+    /// target standardisation when the run uses it).
+    pub fn unstandardise(&self, frames: &mut [f32]) {
+        let x_dim = self.config.model.x_dim;
+        if let Some(scale) = &self.x0_scale {
+            for (i, v) in frames.iter_mut().enumerate() {
+                *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
+            }
+        }
+    }
+
+    /// The per-dimension (mean, scale) of a standardised target, when the run uses one.
+    pub fn target_scale(&self) -> Option<(&[f32], &[f32])> {
+        self.x0_scale.as_deref().map(|s| (self.x0_mean.as_slice(), s))
+    }
+
+    /// The style one-hot `(1, 7)` and a keep mask `(1)` on the run's device.
+    pub fn style_and_keep(&self, s: Style) -> (Tensor<2>, Tensor<1>) {
+        (self.style_tensor(s), self.keep(1.0))
+    }
+
+    /// The run's denoiser.
+    pub fn model(&self) -> &Denoiser {
+        &self.model
+    }
+
+    /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
+    pub fn generate(
+        &self,
+        audio: &[f32],
+        options: &GenerateOptions,
+        on_window: &dyn Fn(usize, usize),
+    ) -> Result<Generated, RunError> {
+        let c = &self.config.model;
+        let (x_dim, window, seed_frames) = (c.x_dim, c.window, c.seed_frames);
+        let seconds = audio.len() as f64 / 16_000.0;
+        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
+        let windows: Vec<Vec<f32>> =
+            self.rollout(&self.model, audio, options, on_window)?.into_iter().map(|t| t.x0).collect();
+        let mut x0 = splice(&windows, x_dim, seed_frames, window, n_lat);
+        if let Some(scale) = &self.x0_scale {
+            for (i, v) in x0.iter_mut().enumerate() {
+                *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
+            }
+        }
+        let l = self.retarget.latent_channels();
+        let mut latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
+        let codes = match (&self.vq, options.use_vq) {
+            (Some(vq), true) => Some(self.requantise(vq, &mut latent, &options.force_codes)?),
+            _ if !options.force_codes.is_empty() => {
+                return Err(RunError::NoVq);
+            }
+            _ => None,
+        };
+        let mut motion = self.retarget.decode(options.skeleton, &latent, None);
+        let channels = self.retarget.skeletons[options.skeleton].spec.channels();
+        let frames = ((seconds * 30.0).round() as usize).clamp(1, motion.len() / channels);
+        motion.truncate(frames * channels);
+        Ok(Generated { latent, motion, frames, codes })
+    }
+
+    /// The x0 targets (`frames × x_dim`) of a motion of skeleton `k` (`frames × channels`,
+    /// frames a multiple of 4): encoded latents with their derivatives and the foot features.
+    pub fn targets_of(&self, k: usize, motion: &[f32], contact: &[f32]) -> Vec<f32> {
+        let latent = self.retarget.encode(k, motion);
+        let l = self.retarget.latent_channels();
+        let frames = latent.len() / l;
+        let aux: Vec<f32> = (0..frames).flat_map(|i| contact[i * 4 * 27..i * 4 * 27 + 27].to_vec()).collect();
+        ug_models::diffusion::x0_target(&latent, l, &aux)
+    }
+
+    /// The device-independent size of the denoiser.
+    pub fn parameters(&self) -> usize {
+        self.model.num_params()
+    }
+}
+
+/// The first 16 kHz sample window `index` reads, for windows of `new` new latent frames after
+/// `seed` seed frames (negative before the start).
+pub fn window_start_sample(index: usize, new: usize, seed: usize) -> i64 {
+    ((index * new) as f64 * SAMPLES_PER_FRAME).round() as i64 - (seed as f64 * SAMPLES_PER_FRAME).round() as i64
+}
+
+/// Window-by-window sampling: each call samples the next window of latent frames from the
+/// speech, seeded with the last frames of the window before (the state this type carries,
+/// with the noise generator). Generating a whole file ([`DiffusionRun::rollout`],
+/// [`DiffusionRun::generate`]) is a loop over it; a streaming caller feeds the speech as it
+/// arrives and calls [`WindowStream::next_window`] once [`WindowStream::samples_needed`]
+/// samples are there.
+///
+/// Window `i` conditions on the speech samples `[i·new − seed, i·new + window − seed)` latent
+/// frames (at 16 000 / 7.5 samples each; 4.8 s from 0.8 s before the new frames for the
+/// paper's sizes); samples not yet given, or before the start, read as silence.
+pub struct WindowStream<'a> {
+    run: &'a DiffusionRun,
+    model: &'a Denoiser,
+    options: &'a GenerateOptions,
+    fb: Fbank96,
+    schedule: CosineSchedule,
+    rng: ChaCha8Rng,
+    seed: Vec<f32>,
+    precomputed: Option<(std::sync::Arc<Vec<f32>>, usize)>,
+    index: usize,
+}
+
+impl<'a> WindowStream<'a> {
+    /// A stream that samples with `model` (the run's own, [`DiffusionRun::model`], or a policy
+    /// being fine-tuned) under `options`, starting from the seed gesture or the average pose.
+    pub fn new(
+        run: &'a DiffusionRun,
+        model: &'a Denoiser,
+        options: &'a GenerateOptions,
+    ) -> Result<WindowStream<'a>, RunError> {
+        let c = &run.config.model;
+        let (x_dim, seed_frames) = (c.x_dim, c.seed_frames);
+        let mut seed: Vec<f32> = match &options.seed_gesture {
+            Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
+            Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
+            None => (0..seed_frames).flat_map(|_| run.x0_mean.iter().copied()).collect(),
+        };
+        // The network works on standardised targets when the run was trained on them.
+        if let Some(scale) = &run.x0_scale {
+            for (i, v) in seed.iter_mut().enumerate() {
+                *v = (*v - run.x0_mean[i % x_dim]) / scale[i % x_dim];
+            }
+        }
+        let precomputed = match (&run.config.features, &options.audio_features) {
+            (FeatureSpec::Fbank96, None) => None,
+            (FeatureSpec::Wavlm { dims, .. }, Some(f)) => Some((f.clone(), *dims)),
+            (FeatureSpec::Fbank96, Some(_)) => {
+                return Err(RunError::UnwantedFeatures { trained: FeatureSpec::Fbank96.describe() });
+            }
+            (spec @ FeatureSpec::Wavlm { .. }, None) => {
+                return Err(other(format!(
+                    "this run was trained on {}: pass the same checkpoint with --features wavlm:PATH",
+                    spec.describe()
+                )));
+            }
+        };
+        Ok(WindowStream {
+            run,
+            model,
+            options,
+            fb: Fbank96::new(),
+            schedule: CosineSchedule::new(),
+            rng: ChaCha8Rng::seed_from_u64(options.seed),
+            seed,
+            precomputed,
+            index: 0,
+        })
+    }
+
+    /// The index of the next window.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// The first 16 kHz sample the next window reads (negative before the start).
+    pub fn start_sample(&self) -> i64 {
+        let c = &self.run.config.model;
+        window_start_sample(self.index, c.new_frames(), c.seed_frames)
+    }
+
+    /// How many samples of speech from the start the next window reads.
+    pub fn samples_needed(&self) -> i64 {
+        self.start_sample() + (self.run.config.model.window as f64 * SAMPLES_PER_FRAME).round() as i64
+    }
+
+    /// Samples the next window from the speech given so far (`audio`, 16 kHz mono, from the
+    /// start) and makes its last frames the seed of the one after.
+    pub fn next_window(&mut self, audio: &[f32]) -> Result<WindowTrace, RunError> {
+        let run = self.run;
+        let c = &run.config.model;
+        let (x_dim, window, seed_frames, new) = (c.x_dim, c.window, c.seed_frames, c.new_frames());
+        // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
+        let start = self.start_sample();
+        let cut = self.precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
+        let mut features =
+            window_speech(&self.fb, audio, cut, start, window, run.config.pool_audio, run.config.onset_audio);
+        standardise(&mut features, &run.audio_mean, &run.audio_std);
+        let a =
+            Tensor::<3>::from_data(TensorData::new(features.clone(), [1, window, run.audio_mean.len()]), &run.device);
+        // seed is frames × x_dim; the network takes (1, x_dim, frames).
+        let s = Tensor::<2>::from_data(TensorData::new(self.seed.clone(), [seed_frames, x_dim]), &run.device)
+            .transpose()
+            .unsqueeze_dim::<3>(0);
+        let model = self.model;
+        let cond = |style: Style, keep: f32| {
+            model.condition(a.clone(), run.style_tensor(style), s.clone(), run.keep(keep), run.keep(keep))
+        };
+        let options = self.options;
+        let main: Condition = cond(options.style, 1.0);
+        let guidance = match (options.style_to, options.guidance) {
+            (Some((other_style, gamma)), _) => Some(Guidance { other: cond(other_style, 1.0), gamma }),
+            (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
+            (None, None) => None,
+        };
+        let t = sample_traced(
+            model,
+            &self.schedule,
+            options.sampler,
+            &main,
+            guidance.as_ref(),
+            [x_dim, window],
+            &mut self.rng,
+        );
+        let frames = t.sample.reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+        let last_input = t.last_input.into_data().try_to_vec::<f32>().map_err(other)?;
+        let trace = WindowTrace {
+            audio: features,
+            seed: std::mem::take(&mut self.seed),
+            last_input,
+            last_step: t.last_step,
+            x0: frames.clone(),
+            start_sample: start,
+        };
+        self.seed = frames[new * x_dim..].to_vec();
+        self.index += 1;
+        Ok(trace)
+    }
+}
