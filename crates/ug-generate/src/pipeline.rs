@@ -85,8 +85,8 @@ impl Speech {
 
     /// Mono samples at `rate` Hz, resampled to 16 kHz.
     pub fn from_samples(samples: &[f32], rate: u32) -> Result<Speech, GenerateError> {
-        let samples =
-            if rate == ug_audio::SAMPLE_RATE { samples.to_vec() } else { ug_audio::resample(samples, rate, 16_000)? };
+        let target = ug_audio::SAMPLE_RATE;
+        let samples = if rate == target { samples.to_vec() } else { ug_audio::resample(samples, rate, target)? };
         Ok(Speech { samples })
     }
 
