@@ -346,6 +346,18 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     assert!(!again.status.success() && text(&again).1.contains("--resume"));
     let resumed = run(&["train", "retarget", "--run", s(&run_dir), "--resume", "--steps", "12"]);
     assert!(text(&resumed).0.contains("2 steps from step 10"), "{}", text(&resumed).0);
+    // A narrower latent: two channels per node, recorded in the run's configuration.
+    let narrow = dir.path().join("narrow");
+    let mut narrow_train = train.to_vec();
+    narrow_train[5] = s(&narrow);
+    let out = run(&[&narrow_train[..], &["--steps", "2", "--latent-channels", "2"]].concat());
+    assert!(out.status.success(), "{}", text(&out).1);
+    let config: String = std::fs::read_to_string(narrow.join("config.toml")).unwrap().split_whitespace().collect();
+    assert!(config.contains("motion_channels=[4,4,2,]"), "{config}");
+    let none = dir.path().join("none");
+    narrow_train[5] = s(&none);
+    let out = run(&[&narrow_train[..], &["--latent-channels", "0"]].concat());
+    assert!(!out.status.success() && text(&out).1.contains("--latent-channels must be at least 1"));
     // Retarget a ZEGGS take to Trinity in both layouts.
     let take = synth.join("zeggs/000_Happy_synth.bvh");
     for (layout, joints) in [("virtual", 32), ("skeleton", 26)] {

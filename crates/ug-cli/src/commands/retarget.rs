@@ -44,6 +44,11 @@ pub struct TrainRetargetArgs {
     /// Network sizes and defaults: `paper` (4 → 8 → 16 channels per node, batch 256) or `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// Latent channels per body node (default: the preset's, paper 16 and tiny 8); the primal
+    /// latent is 7 × N wide. A narrower latent leaves the skeletons' encoders less room to write
+    /// what only their own decoder reads (see `eval-retarget`'s skeleton probe).
+    #[arg(long, value_name = "N")]
+    pub latent_channels: Option<usize>,
     #[command(flatten)]
     pub weights: LossWeightArgs,
     #[command(flatten)]
@@ -128,6 +133,10 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
     let t = &args.training;
     t.apply(&mut config);
+    if let Some(n) = args.latent_channels {
+        anyhow::ensure!(n > 0, "--latent-channels must be at least 1");
+        config.model.motion_channels[2] = n;
+    }
     if let Some(w) = args.weights.align_weight {
         config.weights.align = w;
     }
