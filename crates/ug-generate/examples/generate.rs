@@ -16,7 +16,7 @@ fn main() -> Result<(), GenerateError> {
 
     let generator = Generator::demo()?;
     let speech = Speech::from_wav(&speech)?;
-    let request = Request { skeleton: generator.skeleton(&skeleton)?, ..Request::default() };
+    let request = Request::new(generator.skeleton(&skeleton)?);
     let output = generator.generate(&speech, &request, &|window, of| eprint!("\rwindow {window}/{of}"))?;
     output.write_bvh(&out)?;
     eprintln!(

@@ -345,12 +345,10 @@ impl DiffusionRun {
 
     /// The number of windows that cover `samples` samples of 16 kHz speech.
     pub fn windows_for(&self, samples: usize) -> usize {
-        let seconds = samples as f64 / 16_000.0;
-        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
-        n_lat.div_ceil(self.config.model.new_frames())
+        latent_frames_for(samples).div_ceil(self.config.model.new_frames())
     }
 
-    /// The x0 frames (`window × x_dim`) of a window in the latent's own units (undoing the
+    /// x0 frames (`frames × x_dim`) in the latent's own units (undoing the
     /// target standardisation when the run uses it).
     pub fn unstandardise(&self, frames: &mut [f32]) {
         let x_dim = self.config.model.x_dim;
@@ -386,15 +384,10 @@ impl DiffusionRun {
         let c = &self.config.model;
         let (x_dim, window, seed_frames) = (c.x_dim, c.window, c.seed_frames);
         let seconds = audio.len() as f64 / 16_000.0;
-        let n_lat = (seconds * 7.5).ceil().max(1.0) as usize;
         let windows: Vec<Vec<f32>> =
             self.rollout(&self.model, audio, options, on_window)?.into_iter().map(|t| t.x0).collect();
-        let mut x0 = splice(&windows, x_dim, seed_frames, window, n_lat);
-        if let Some(scale) = &self.x0_scale {
-            for (i, v) in x0.iter_mut().enumerate() {
-                *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
-            }
-        }
+        let mut x0 = splice(&windows, x_dim, seed_frames, window, latent_frames_for(audio.len()));
+        self.unstandardise(&mut x0);
         let l = self.retarget.latent_channels();
         let mut latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
         let codes = match (&self.vq, options.use_vq) {
@@ -425,6 +418,11 @@ impl DiffusionRun {
     pub fn parameters(&self) -> usize {
         self.model.num_params()
     }
+}
+
+/// Latent frames (7.5 fps, at least one) that cover `samples` samples of 16 kHz speech.
+fn latent_frames_for(samples: usize) -> usize {
+    (samples as f64 / 16_000.0 * 7.5).ceil().max(1.0) as usize
 }
 
 /// The first 16 kHz sample window `index` reads, for windows of `new` new latent frames after

@@ -12,7 +12,7 @@
 //!
 //! let generator = Generator::demo()?;
 //! let speech = Speech::from_wav(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/speech/speech.wav"))?;
-//! let request = Request { skeleton: generator.skeleton("zeggs")?, ..Request::default() };
+//! let request = Request::new(generator.skeleton("zeggs")?);
 //! let output = generator.generate(&speech, &request, &|_, _| {})?;
 //! let out = std::env::temp_dir().join("ug-generate-doctest.bvh");
 //! output.write_bvh(&out)?;
@@ -99,10 +99,7 @@ impl Speech {
 /// What to generate: the sampling options and what to do with the motion.
 #[derive(Clone, Debug, Default)]
 pub struct Request {
-    /// The skeleton (an index of the run's; [`Generator::skeleton`] finds it by name).
-    pub skeleton: usize,
-    /// Style, seed, sampler, seed gesture, gesture units and speech features
-    /// ([`GenerateOptions::skeleton`] is replaced by `skeleton`).
+    /// Skeleton, style, seed, sampler, seed gesture, gesture units and speech features.
     pub options: GenerateOptions,
     /// The joints of the output motion.
     pub layout: Layout,
@@ -110,6 +107,15 @@ pub struct Request {
     pub ik: bool,
     /// The profile whose foot joints the IK pins (default: the run's profile of the skeleton).
     pub ik_profile: Option<Profile>,
+}
+
+impl Request {
+    /// The defaults for skeleton `skeleton` (an index of the run's; [`Generator::skeleton`]
+    /// finds it by name): Neutral, seed 123456, DDIM-50, the decoder's layout with `_virtual`
+    /// joints, no IK.
+    pub fn new(skeleton: usize) -> Request {
+        Request { options: GenerateOptions { skeleton, ..GenerateOptions::default() }, ..Request::default() }
+    }
 }
 
 /// Generated motion.
@@ -236,15 +242,14 @@ impl Generator {
         request: &Request,
         on_window: &dyn Fn(usize, usize),
     ) -> Result<Output, GenerateError> {
-        let k = request.skeleton;
+        let k = request.options.skeleton;
         let skeletons = &self.run.retarget.skeletons;
         let spec = &skeletons
             .get(k)
             .ok_or_else(|| GenerateError::Input(format!("skeleton {k}: the model has {}", skeletons.len())))?
             .spec;
         let target = spec.skeleton().map_err(RunError::from)?;
-        let options = GenerateOptions { skeleton: k, ..request.options.clone() };
-        let generated = self.run.generate(&speech.samples, &options, on_window)?;
+        let generated = self.run.generate(&speech.samples, &request.options, on_window)?;
         let mut motion = edge_motion(&generated.motion, &target, request.layout)?;
         let mut ik = None;
         if request.ik {

@@ -64,12 +64,12 @@ fn the_pipeline_matches_its_steps_run_by_hand() {
     let generator = Generator::demo().unwrap();
     let speech = Speech::from_wav(clip()).unwrap();
     let k = generator.skeleton("ZEGGS").unwrap();
-    let options = GenerateOptions { sampler: Sampler::Ddim { steps: 10, eta: 0.0 }, ..Default::default() };
-    let request = Request { skeleton: k, options: options.clone(), layout: Layout::Skeleton, ..Request::default() };
+    let options = GenerateOptions { skeleton: k, sampler: Sampler::Ddim { steps: 10, eta: 0.0 }, ..Default::default() };
+    let request = Request { options: options.clone(), layout: Layout::Skeleton, ..Request::default() };
     let output = generator.generate(&speech, &request, &|_, _| {}).unwrap();
     // By hand: sample, decode on the skeleton, convert to its own joints.
     let run = generator.run();
-    let generated = run.generate(&speech.samples, &GenerateOptions { skeleton: k, ..options }, &|_, _| {}).unwrap();
+    let generated = run.generate(&speech.samples, &options, &|_, _| {}).unwrap();
     let target = run.retarget.skeletons[k].spec.skeleton().unwrap();
     let by_hand = ug_data::representation::motion_from_edges(&generated.motion, &target, 1.0 / 30.0).unwrap();
     assert_eq!(output.generated.latent, generated.latent);

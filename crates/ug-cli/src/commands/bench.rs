@@ -423,8 +423,8 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
     let speech = ug_generate::Speech { samples: ug_data::synth::speech::procedural_speech(seconds, voice, 5) };
     for (k, skeleton) in generator.run().retarget.skeletons.iter().enumerate() {
         for style in [ug_data::Style::Neutral, ug_data::Style::Happy, ug_data::Style::Angry] {
-            let options = GenerateOptions { style, seed: 7, ..GenerateOptions::default() };
-            let request = ug_generate::Request { skeleton: k, options, ..ug_generate::Request::default() };
+            let options = GenerateOptions { skeleton: k, style, seed: 7, ..GenerateOptions::default() };
+            let request = ug_generate::Request { options, ..ug_generate::Request::default() };
             let motion = generator.generate(&speech, &request, &|_, _| {})?.motion;
             let profile = ctx.profiles.get(&skeleton.spec.name).unwrap_or(&skeleton.spec.profile);
             row(&format!("demo model, {}, {}", skeleton.spec.name, style.name()), &motion, profile)?;

@@ -300,13 +300,7 @@ fn request(args: &GenerateArgs, generator: &Generator, ctx: &Context) -> anyhow:
         audio_features: None,
     };
     let name = &generator.run().retarget.skeletons[skeleton].spec.name;
-    Ok(Request {
-        skeleton,
-        options,
-        layout: args.layout.into(),
-        ik: args.ik,
-        ik_profile: ctx.profiles.get(name).cloned(),
-    })
+    Ok(Request { options, layout: args.layout.into(), ik: args.ik, ik_profile: ctx.profiles.get(name).cloned() })
 }
 
 /// `FILE` in the output folder when several inputs are given, else `single`.

@@ -510,7 +510,7 @@ struct Section {
     skeleton: String,
     gt: Vec<GroundTruth>,
     /// 16 kHz speech and style of each take.
-    speech: Vec<(Vec<f32>, Style)>,
+    speech: Vec<(Speech, Style)>,
     notes: Vec<String>,
 }
 
@@ -544,7 +544,8 @@ fn section(
         }
         .map_err(|e| anyhow::anyhow!("take '{}': {e}", take.name))?;
         let onsets = ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&data.audio, 16_000.0));
-        out.speech.push((data.audio, Style::ALL.get(take.style).copied().unwrap_or(Style::Neutral)));
+        out.speech
+            .push((Speech { samples: data.audio }, Style::ALL.get(take.style).copied().unwrap_or(Style::Neutral)));
         out.gt.push(GroundTruth { name: format!("{}_{}", take.skeleton, take.name), positions, onsets: Some(onsets) });
     }
     Ok(out)
@@ -640,12 +641,12 @@ fn generate_row(
     std::fs::create_dir_all(folder).with_context(|| folder.display().to_string())?;
     let bar = ctx.progress(sec.gt.len(), &format!("{} / {}", sec.skeleton, row.name));
     let mut seqs = Vec::new();
-    for (g, (samples, style)) in sec.gt.iter().zip(&sec.speech) {
+    for (g, (speech, style)) in sec.gt.iter().zip(&sec.speech) {
         let audio_features = match (&row.run.run().config.features, wavlm) {
             (ug_generate::features::FeatureSpec::Fbank96, _) => None,
             (spec, Some(w)) if *spec == w.spec() => {
                 let cache = args.out.join("features");
-                Some(std::sync::Arc::new(w.features(samples, &cache)?.0))
+                Some(std::sync::Arc::new(w.features(&speech.samples, &cache)?.0))
             }
             (spec, _) => anyhow::bail!(
                 "row '{}' was trained on {}: pass that checkpoint with --features wavlm:PATH",
@@ -662,8 +663,8 @@ fn generate_row(
             audio_features,
             ..GenerateOptions::default()
         };
-        let request = Request { skeleton: k, options, layout: layout_of(args.layout), ..Request::default() };
-        let output = row.run.generate(&Speech { samples: samples.clone() }, &request, &|_, _| {})?;
+        let request = Request { options, layout: layout_of(args.layout), ..Request::default() };
+        let output = row.run.generate(speech, &request, &|_, _| {})?;
         output.write_bvh(folder.join(format!("{}.bvh", g.name)))?;
         seqs.push(positions_of_motion(&output.motion));
         bar.inc(1);

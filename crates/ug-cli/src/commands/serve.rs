@@ -376,13 +376,8 @@ impl App {
             options.audio_features = Some(std::sync::Arc::new(f));
         }
         let skeleton = self.generator.skeleton_names()[options.skeleton].to_string();
-        let request = GenerateRequest {
-            skeleton: options.skeleton,
-            ik_profile: ctx.profiles.get(&skeleton).cloned(),
-            options,
-            layout: Layout::Virtual,
-            ik,
-        };
+        let request =
+            GenerateRequest { ik_profile: ctx.profiles.get(&skeleton).cloned(), options, layout: Layout::Virtual, ik };
         let output =
             self.generator.generate(&speech, &request, &|_, _| {}).map_err(|e| HttpError(500, e.to_string()))?;
         let skating =
