@@ -109,13 +109,13 @@ impl VqTrainConfig {
 pub fn load_codebook(dir: &Path, config: &VqConfig) -> Result<Codebook, RunError> {
     let [vectors, sum, count] =
         RunDir { path: dir.to_path_buf() }.read_tensors("codebook.safetensors", ["vectors", "sum", "count"])?;
-    if vectors.len() != config.codes * config.width || count.len() != config.codes {
+    if vectors.len() != config.codes * config.code_width() || count.len() != config.codes {
         return Err(RunError::Format {
             path: dir.join("codebook.safetensors"),
-            message: format!("the codebook is not {} × {}", config.codes, config.width),
+            message: format!("the codebook is not {} × {}", config.codes, config.code_width()),
         });
     }
-    Ok(Codebook { codes: config.codes, width: config.width, vectors, sum, count })
+    Ok(Codebook { codes: config.codes, width: config.code_width(), vectors, sum, count })
 }
 
 /// A trained VQ-VAE, ready to quantise latents.
@@ -198,7 +198,7 @@ impl VqRun {
 
     /// The upper-body latent (`2·codes × channels`) of a code sequence.
     pub fn decode_codes(&self, codes: &[usize]) -> Vec<f32> {
-        let w = self.config.model.width;
+        let w = self.config.model.code_width();
         let e = self.book.lookup(codes, &self.device).transpose().reshape([1, w, codes.len()]);
         let y = self.model.decode(e);
         let [_, c, t] = y.dims();

@@ -14,4 +14,13 @@ pub enum ModelError {
         /// What does not fit.
         message: String,
     },
+    /// A checkpoint file that cannot be read or does not fit the network (one line per file:
+    /// the key and the expected shape where one is to blame).
+    #[error("{file}: {message}")]
+    Checkpoint {
+        /// The file.
+        file: String,
+        /// What is wrong with it.
+        message: String,
+    },
 }

@@ -4,11 +4,14 @@
 //! reward transformer, the FGD feature autoencoder, and WavLM for speech features loaded from
 //! published checkpoints.
 
+pub mod checkpoint;
 pub mod diffusion;
 mod error;
 pub mod fgd;
 pub mod fk;
 mod init;
+mod profile;
+pub mod reference;
 pub mod retarget;
 pub mod reward;
 pub mod vqvae;
@@ -17,6 +20,7 @@ pub mod wavlm;
 pub use burn;
 pub use error::ModelError;
 pub use init::seeded;
+pub use profile::RunProfile;
 
 /// The device everything runs on: burn's Flex CPU backend, or CUDA device 0 with the `cuda`
 /// feature when `UNIGESTURE_DEVICE=cuda` is set.

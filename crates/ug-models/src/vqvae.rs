@@ -27,8 +27,13 @@ use serde::{Deserialize, Serialize};
 pub struct VqConfig {
     /// Input channels (the upper-body latent: 64 for the paper's latent of 112).
     pub channels: usize,
-    /// Width of the convolutions and of the code vectors.
+    /// Width of the convolutions (and of the code vectors unless `code_width` says otherwise).
     pub width: usize,
+    /// Width of the code vectors where it differs from `width` (the reference's `emb_width`):
+    /// the encoder's last convolution, the decoder's first and its transposed convolution's
+    /// output have this width.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code_width: Option<usize>,
     /// Residual blocks per side (dilations 3⁰, 3¹, …).
     pub depth: usize,
     /// Codebook size.
@@ -38,19 +43,24 @@ pub struct VqConfig {
 impl VqConfig {
     /// The paper's model: width 512, depth 3, 512 codes.
     pub fn paper(channels: usize) -> VqConfig {
-        VqConfig { channels, width: 512, depth: 3, codes: 512 }
+        VqConfig { channels, width: 512, code_width: None, depth: 3, codes: 512 }
     }
 
     /// A few-thousand-parameter model for tests.
     pub fn tiny(channels: usize) -> VqConfig {
-        VqConfig { channels, width: 16, depth: 2, codes: 32 }
+        VqConfig { channels, width: 16, code_width: None, depth: 2, codes: 32 }
+    }
+
+    /// Width of the code vectors.
+    pub fn code_width(&self) -> usize {
+        self.code_width.unwrap_or(self.width)
     }
 
     /// A preset by name.
     pub fn preset(name: &str, channels: usize) -> Option<VqConfig> {
         match name {
             "paper" => Some(VqConfig::paper(channels)),
-            "small" => Some(VqConfig { channels, width: 128, depth: 3, codes: 256 }),
+            "small" => Some(VqConfig { channels, width: 128, code_width: None, depth: 3, codes: 256 }),
             "tiny" => Some(VqConfig::tiny(channels)),
             _ => None,
         }
@@ -100,21 +110,22 @@ impl VqVae {
     /// A network with burn's default initialisation.
     pub fn new(c: &VqConfig, device: &Device) -> VqVae {
         let dilations: Vec<usize> = (0..c.depth).map(|i| 3usize.pow(i as u32)).collect();
+        let code = c.code_width();
         VqVae {
             enc_down: Conv1dConfig::new(c.channels, c.width, 4)
                 .with_stride(2)
                 .with_padding(PaddingConfig1d::Explicit(1, 1))
                 .init(device),
             enc_res: dilations.iter().map(|&d| ResBlock::new(c.width, d, device)).collect(),
-            enc_out: same(c.width, c.width, device),
-            dec_in: same(c.width, c.width, device),
+            enc_out: same(c.width, code, device),
+            dec_in: same(code, c.width, device),
             dec_res: dilations.iter().rev().map(|&d| ResBlock::new(c.width, d, device)).collect(),
-            dec_up: ConvTranspose1dConfig::new([c.width, c.width], 4).with_stride(2).with_padding(1).init(device),
-            dec_out: same(c.width, c.channels, device),
+            dec_up: ConvTranspose1dConfig::new([c.width, code], 4).with_stride(2).with_padding(1).init(device),
+            dec_out: same(code, c.channels, device),
         }
     }
 
-    /// Encoder output u `(batch, width, T/2)` of `(batch, channels, T)`.
+    /// Encoder output u `(batch, code width, T/2)` of `(batch, channels, T)`.
     pub fn encode(&self, x: Tensor<3>) -> Tensor<3> {
         let mut h = self.enc_down.forward(x);
         for b in &self.enc_res {
@@ -123,7 +134,7 @@ impl VqVae {
         self.enc_out.forward(h)
     }
 
-    /// Reconstruction `(batch, channels, T)` of quantised vectors `(batch, width, T/2)`.
+    /// Reconstruction `(batch, channels, T)` of quantised vectors `(batch, code width, T/2)`.
     pub fn decode(&self, q: Tensor<3>) -> Tensor<3> {
         let mut h = self.dec_in.forward(q);
         for b in &self.dec_res {

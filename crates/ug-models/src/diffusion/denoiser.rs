@@ -7,7 +7,7 @@ use burn::tensor::activation::silu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::DenoiserConfig;
-use super::layers::{EncoderLayer, LocalAttention, rope_tables, timestep_encoding};
+use super::layers::{EncoderLayer, LocalAttention, merge_heads, rope, rope_tables, split_heads, timestep_encoding};
 use super::schedule::STEPS;
 
 /// The parts of the conditioning that do not depend on x_t or the step: computed once per window
@@ -48,6 +48,8 @@ pub struct Denoiser {
     timestep_table: Tensor<2>,
     cos: Tensor<2>,
     sin: Tensor<2>,
+    /// Blocks the compat profile rotates the token sequence in before the stack (0 in paper).
+    rotate_blocks: usize,
 }
 
 impl Denoiser {
@@ -56,8 +58,16 @@ impl Denoiser {
         c.validate()?;
         let d = c.d_model;
         let table: Vec<f32> = (0..STEPS).flat_map(|t| timestep_encoding(t, d)).collect();
-        let (cos, sin) = rope_tables(c.window + 1, d / c.heads, device);
+        let compat = c.profile.is_compat();
+        // paper: per-head RoPE tables of the stack; compat: the tables of the pre-rotation, in
+        // blocks of the cross-local attention's head width.
+        let rotary_width = if compat { d / c.local_heads } else { d / c.heads };
+        let (cos, sin) = rope_tables(c.window + 1, rotary_width, device);
         let lin = |i, o| LinearConfig::new(i, o).init(device);
+        let layer = |_| {
+            let l = EncoderLayer::new(d, c.heads, c.ffn, c.dropout, device);
+            if compat { l.without_rope() } else { l }
+        };
         Ok(Denoiser {
             time1: lin(d, d),
             time2: lin(d, d),
@@ -66,12 +76,14 @@ impl Denoiser {
             audio: lin(c.audio_dim, c.audio_emb),
             pose: lin(c.x_dim, d),
             fusion: lin(2 * d + c.audio_emb, d),
-            local: LocalAttention::new(d, c.local_heads, c.window, c.local_window, c.dropout, device),
-            layers: (0..c.layers).map(|_| EncoderLayer::new(d, c.heads, c.ffn, c.dropout, device)).collect(),
+            local: LocalAttention::new(d, c.local_heads, c.window, c.local_window, c.dropout, device)
+                .with_rotated_values(compat),
+            layers: (0..c.layers).map(layer).collect(),
             output: lin(d, c.x_dim),
             timestep_table: Tensor::from_data(TensorData::new(table, [STEPS, d]), device),
             cos,
             sin,
+            rotate_blocks: if compat { c.local_heads } else { 0 },
         })
     }
 
@@ -108,6 +120,9 @@ impl Denoiser {
         let u = self.fusion.forward(Tensor::cat(vec![c_seq, h, cond.audio.clone()], 2));
         let o = self.local.forward(u);
         let mut v = Tensor::cat(vec![c.unsqueeze_dim::<3>(1), o], 1);
+        if self.rotate_blocks > 0 {
+            v = merge_heads(rope(split_heads(v, self.rotate_blocks), &self.cos, &self.sin));
+        }
         for layer in &self.layers {
             v = layer.forward(v, &self.cos, &self.sin);
         }

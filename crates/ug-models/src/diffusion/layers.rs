@@ -1,12 +1,11 @@
 //! Building blocks of the denoiser: the sinusoidal timestep encoding, rotary position embedding,
-//! cross-local attention, and a post-LN transformer layer with RoPE on queries and keys.
+//! cross-local attention, and a post-LN transformer layer.
 //!
-//! Positional encoding follows the paper (SPEC §5.4, Q24): a true rotary embedding on q and k
-//! inside every attention, v left unrotated. The reference implementation instead rotates the
-//! token features themselves once, before the stack (so values are rotated too and later layers
-//! see no fresh position information); that is a departure from the method described in the
-//! paper rather than a design choice, so we do not copy it. Loading the reference's released
-//! checkpoints will need that variant as a separate compatibility mode.
+//! Positional encoding has two forms (SPEC §5.3, Q24). The paper's profile puts a true rotary
+//! embedding on q and k inside every attention and leaves v unrotated. The reference
+//! implementation, which its released checkpoints need (the compat profile), rotates the token
+//! features themselves once before the cross-local attention (which then uses them as q, k and v)
+//! and once before the self-attention stack, whose layers see no further position information.
 
 use burn::module::Module;
 use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
@@ -69,13 +68,13 @@ pub fn local_mask(positions: usize, window: usize) -> Vec<bool> {
 }
 
 /// Splits `(batch, positions, d)` into `(batch, heads, positions, d/heads)`.
-fn split_heads(x: Tensor<3>, heads: usize) -> Tensor<4> {
+pub fn split_heads(x: Tensor<3>, heads: usize) -> Tensor<4> {
     let [b, t, d] = x.dims();
     x.reshape([b, t, heads, d / heads]).swap_dims(1, 2)
 }
 
 /// The inverse of [`split_heads`].
-fn merge_heads(x: Tensor<4>) -> Tensor<3> {
+pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
     let [b, h, t, k] = x.dims();
     x.swap_dims(1, 2).reshape([b, t, h * k])
 }
@@ -90,10 +89,12 @@ fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, mask: Option<&Tensor<2, Bool
     dropout.forward(softmax(scores, 3)).matmul(v)
 }
 
-/// Parameter-free cross-local attention (SPEC §5.4): per head q = k = RoPE(u), v = u.
+/// Parameter-free cross-local attention (SPEC §5.4): per head q = k = RoPE(u), v = u; with
+/// `rotate_values` (compat) v = RoPE(u) too.
 #[derive(Module, Debug)]
 pub struct LocalAttention {
     heads: usize,
+    rotate_values: bool,
     dropout: Dropout,
     mask: Tensor<2, Bool>,
     cos: Tensor<2>,
@@ -115,19 +116,26 @@ impl LocalAttention {
             TensorData::new(local_mask(positions, window), [positions, positions]),
             device,
         );
-        LocalAttention { heads, dropout: DropoutConfig::new(dropout).init(), mask, cos, sin }
+        LocalAttention { heads, rotate_values: false, dropout: DropoutConfig::new(dropout).init(), mask, cos, sin }
+    }
+
+    /// The compat form: the rotated features are the values too.
+    pub fn with_rotated_values(self, rotate_values: bool) -> LocalAttention {
+        LocalAttention { rotate_values, ..self }
     }
 
     /// `(batch, positions, d)` → same.
     pub fn forward(&self, u: Tensor<3>) -> Tensor<3> {
         let v = split_heads(u, self.heads);
         let qk = rope(v.clone(), &self.cos, &self.sin);
+        let v = if self.rotate_values { qk.clone() } else { v };
         merge_heads(attend(qk.clone(), qk, v, Some(&self.mask), &self.dropout))
     }
 }
 
 /// A post-LN transformer encoder layer: x ← LN1(x + Drop(MHA(x))), x ← LN2(x + Drop(FFN(x))),
-/// with RoPE on queries and keys of every head and exact (erf) GELU.
+/// with exact (erf) GELU and, unless built without (compat), RoPE on queries and keys of every
+/// head.
 #[derive(Module, Debug)]
 pub struct EncoderLayer {
     /// Packed q, k, v projection (d → 3d).
@@ -144,6 +152,7 @@ pub struct EncoderLayer {
     pub norm2: LayerNorm,
     dropout: Dropout,
     heads: usize,
+    rope: bool,
 }
 
 impl EncoderLayer {
@@ -158,15 +167,22 @@ impl EncoderLayer {
             norm2: LayerNormConfig::new(d).init(device),
             dropout: DropoutConfig::new(dropout).init(),
             heads,
+            rope: true,
         }
+    }
+
+    /// Without rotary embedding on q and k (the compat stack, whose input is pre-rotated).
+    pub fn without_rope(self) -> EncoderLayer {
+        EncoderLayer { rope: false, ..self }
     }
 
     /// `(batch, positions, d)` with rotary tables for those positions → same.
     pub fn forward(&self, x: Tensor<3>, cos: &Tensor<2>, sin: &Tensor<2>) -> Tensor<3> {
         let [_, _, d] = x.dims();
         let qkv = self.in_proj.forward(x.clone());
-        let q = rope(split_heads(qkv.clone().narrow(2, 0, d), self.heads), cos, sin);
-        let k = rope(split_heads(qkv.clone().narrow(2, d, d), self.heads), cos, sin);
+        let rotate = |t: Tensor<4>| if self.rope { rope(t, cos, sin) } else { t };
+        let q = rotate(split_heads(qkv.clone().narrow(2, 0, d), self.heads));
+        let k = rotate(split_heads(qkv.clone().narrow(2, d, d), self.heads));
         let v = split_heads(qkv.narrow(2, 2 * d, d), self.heads);
         let a = self.out_proj.forward(merge_heads(attend(q, k, v, None, &self.dropout)));
         let x = self.norm1.forward(x + self.dropout.forward(a));

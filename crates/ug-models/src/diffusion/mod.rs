@@ -46,6 +46,12 @@ pub struct DenoiserConfig {
     pub local_window: usize,
     /// Dropout in attention and FFN.
     pub dropout: f64,
+    /// Positional encoding and head layout: `paper` rotates q and k inside every attention;
+    /// `compat` rotates the token features themselves, once before the cross-local attention
+    /// (q = k = v) and once before the self-attention stack, in `local_heads` blocks (SPEC §5.3,
+    /// Q24).
+    #[serde(default)]
+    pub profile: crate::RunProfile,
 }
 
 impl DenoiserConfig {
@@ -67,6 +73,18 @@ impl DenoiserConfig {
             window: 36,
             local_window: 6,
             dropout: 0.1,
+            profile: crate::RunProfile::Paper,
+        }
+    }
+
+    /// The reference's network as its released checkpoint holds it: the paper's sizes with 4
+    /// self-attention heads of 64 and the compat positional encoding (SPEC §5.3, Q23, Q24).
+    pub fn compat(x_dim: usize, audio_dim: usize) -> DenoiserConfig {
+        DenoiserConfig {
+            preset: "compat".into(),
+            heads: 4,
+            profile: crate::RunProfile::Compat,
+            ..DenoiserConfig::paper(x_dim, audio_dim)
         }
     }
 
@@ -108,6 +126,7 @@ impl DenoiserConfig {
             "paper" => Some(DenoiserConfig::paper(x_dim, audio_dim)),
             "small" => Some(DenoiserConfig::small(x_dim, audio_dim)),
             "tiny" => Some(DenoiserConfig::tiny(x_dim, audio_dim)),
+            "compat" => Some(DenoiserConfig::compat(x_dim, audio_dim)),
             _ => None,
         }
     }
@@ -207,7 +226,7 @@ mod tests {
 
     #[test]
     fn presets_validate() {
-        for p in ["paper", "small", "tiny"] {
+        for p in ["paper", "small", "tiny", "compat"] {
             DenoiserConfig::preset(p, 363, 96).unwrap().validate().unwrap();
         }
     }

@@ -11,67 +11,24 @@
 //!
 //! A `wavlm.` prefix (task heads of `WavLMFor…`) is dropped.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::WavLmError;
 
-/// One tensor: shape and values.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Entry {
-    /// Shape.
-    pub shape: Vec<usize>,
-    /// Row-major values.
-    pub values: Vec<f32>,
-}
+pub use crate::checkpoint::{Entry, StateDict};
 
-/// Tensors by name.
-pub type StateDict = BTreeMap<String, Entry>;
-
-fn to_f32(bytes: &[u8], dtype: &str, key: &str) -> Result<Vec<f32>, WavLmError> {
-    let pairs = || bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]));
-    Ok(match dtype {
-        "F32" => bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-        "F64" => bytes
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
-            .collect(),
-        "F16" => pairs().map(|b| half::f16::from_bits(b).to_f32()).collect(),
-        "BF16" => pairs().map(|b| half::bf16::from_bits(b).to_f32()).collect(),
-        other => return Err(WavLmError::Format(format!("tensor '{key}' has dtype {other}; expected a float type"))),
-    })
+fn format(e: crate::ModelError) -> WavLmError {
+    WavLmError::Format(e.to_string())
 }
 
 /// Reads a safetensors file.
 pub fn read_safetensors(path: &Path) -> Result<StateDict, WavLmError> {
-    let bytes = std::fs::read(path).map_err(|e| WavLmError::Io(path.display().to_string(), e))?;
-    let st = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| WavLmError::Format(format!("{}: not a safetensors file ({e})", path.display())))?;
-    let mut out = StateDict::new();
-    for (name, view) in st.tensors() {
-        let dtype = format!("{:?}", view.dtype());
-        let values = to_f32(view.data(), &dtype, &name)?;
-        out.insert(name, Entry { shape: view.shape().to_vec(), values });
-    }
-    Ok(out)
+    crate::checkpoint::read_safetensors(path).map_err(format)
 }
 
 /// Reads a PyTorch checkpoint: the state dict under `key` (e.g. "model"), or at the top level.
 pub fn read_pytorch(path: &Path, key: Option<&str>) -> Result<StateDict, WavLmError> {
-    use burn::store::pytorch_reader::PytorchReader;
-    let fail = |e: &dyn std::fmt::Display| WavLmError::Format(format!("{}: {e}", path.display()));
-    let reader = match key {
-        Some(k) => PytorchReader::with_top_level_key(path, k),
-        None => PytorchReader::new(path),
-    }
-    .map_err(|e| fail(&e))?;
-    let mut out = StateDict::new();
-    for (name, tensor) in reader.tensors() {
-        let bytes = tensor.read().map_err(|e| fail(&e))?;
-        let dtype = format!("{:?}", tensor.dtype()).to_ascii_uppercase();
-        out.insert(name.clone(), Entry { shape: tensor.shape().to_vec(), values: to_f32(&bytes, &dtype, name)? });
-    }
-    Ok(out)
+    crate::checkpoint::read_pytorch(path, key).map_err(format)
 }
 
 /// Whether the names are Microsoft's.
