@@ -13,6 +13,9 @@ MINUTES=${MINUTES:-10}
 RETARGET_STEPS=${RETARGET_STEPS:-1000}
 DIFFUSION_STEPS=${DIFFUSION_STEPS:-4500}
 RETARGET_PRESET=${RETARGET_PRESET:-tiny}
+# Channels per skeleton node in the primal latent: 2 keeps the latent shared between the two
+# skeletons (the skeleton probe of eval-retarget near chance); wider latents carry the skeleton.
+LATENT_CHANNELS=${LATENT_CHANNELS:-2}
 WORK=${WORK:-target/demo-work}
 OUT=${OUT:-models/demo}
 
@@ -24,7 +27,7 @@ mkdir -p "$WORK"
 "$ug" synth --profile zeggs --profile trinity --minutes "$MINUTES" --speech espeak --seed 1 --out "$WORK/synth"
 "$ug" prepare --skeleton zeggs="$WORK/synth/zeggs" --skeleton trinity="$WORK/synth/trinity" --out "$WORK/corpus"
 "$ug" train retarget --corpus "$WORK/corpus" --run "$WORK/retarget" --preset "$RETARGET_PRESET" \
-    --steps "$RETARGET_STEPS" --batch 16 --checkpoint-every 200
+    --steps "$RETARGET_STEPS" --batch 16 --checkpoint-every 200 --latent-channels "$LATENT_CHANNELS"
 "$ug" eval-retarget --corpus "$WORK/corpus" --run "$WORK/retarget" || true
 "$ug" encode --corpus "$WORK/corpus" --run "$WORK/retarget" --out "$WORK/latents"
 "$ug" train diffusion --latents "$WORK/latents" --run "$WORK/diffusion" --preset small \

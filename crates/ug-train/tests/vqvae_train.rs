@@ -17,6 +17,15 @@ use ug_models::diffusion::Sampler;
 use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
 use ug_train::vqvae::{VqTrainConfig, train_vqvae};
 
+/// The tests of this file run one at a time: the other one trains a denoiser, whose dropout
+/// draws from the device generator that every thread shares, and a draw during this one's
+/// seeded initialisation would make its resumed run start from other weights.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn latents(root: &Path) -> PathBuf {
     common::latents(root, 1.0, 8, 60)
 }
@@ -30,6 +39,7 @@ fn config(latents: &Path, steps: usize) -> VqTrainConfig {
 
 #[test]
 fn tiny_vqvae_trains_keeps_its_codebook_in_use_and_resumes() {
+    let _one_at_a_time = serial();
     let dir = tempfile::tempdir().unwrap();
     let latents = latents(dir.path());
     let c = config(&latents, 300);
@@ -75,6 +85,7 @@ fn tiny_vqvae_trains_keeps_its_codebook_in_use_and_resumes() {
 /// the other codes as they were.
 #[test]
 fn generation_uses_the_vqvae_and_holds_forced_codes() {
+    let _one_at_a_time = serial();
     let dir = tempfile::tempdir().unwrap();
     let latents = latents(dir.path());
     let index = LatentIndex::read(&latents).unwrap();
