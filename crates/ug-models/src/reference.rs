@@ -223,3 +223,152 @@ pub fn load_vq(
     };
     Ok((model, book, config))
 }
+
+/// Channels per node of one of the reference's layers, from a weight's rows and the node count.
+fn per_node(rows: usize, nodes: usize, key: &str, file: &Path) -> Result<usize, ModelError> {
+    if nodes == 0 || !rows.is_multiple_of(nodes) {
+        return Err(fail(
+            file,
+            format!("'{key}' has {rows} rows, not a multiple of the skeleton's {nodes} nodes: a topology mismatch"),
+        ));
+    }
+    Ok(rows / nodes)
+}
+
+/// The retargeting network's sizes for `spec` from the reference's `auto_encoder.pt` and
+/// `static_encoder.pt` state dicts (`ae`, `st`), with the compat global rule (Q16).
+pub fn retarget_config(
+    ae: &StateDict,
+    st: &StateDict,
+    spec: &crate::retarget::SkeletonSpec,
+    files: (&Path, &Path),
+) -> Result<crate::retarget::RetargetConfig, ModelError> {
+    let probe = crate::retarget::RetargetConfig {
+        global_rule: crate::retarget::GlobalRule::Compat,
+        ..crate::retarget::RetargetConfig::paper()
+    };
+    let g = spec.graph(&probe)?;
+    let (n0, n1) = (g.nodes0(), g.nodes1());
+    let conv0 = shape(ae, "enc.layers.0.0.weight", 3, files.0)?;
+    let conv1 = shape(ae, "enc.layers.1.0.weight", 3, files.0)?;
+    let lin0 = shape(st, "layers.0.0.weight", 2, files.1)?;
+    let lin1 = shape(st, "layers.1.0.weight", 2, files.1)?;
+    let m1 = per_node(conv0[0], n0, "enc.layers.0.0.weight", files.0)?;
+    let m2 = per_node(conv1[0], n1, "enc.layers.1.0.weight", files.0)?;
+    let s1 = per_node(lin0[0], n0, "layers.0.0.weight", files.1)?;
+    let s2 = per_node(lin1[0], n1, "layers.1.0.weight", files.1)?;
+    if conv0[1] != 4 * n0 || lin0[1] != 3 * n0 {
+        return Err(fail(
+            files.0,
+            format!(
+                "'enc.layers.0.0.weight' reads {} channels; skeleton '{}' has {n0} nodes × 4: a topology mismatch",
+                conv0[1], spec.name
+            ),
+        ));
+    }
+    let config = crate::retarget::RetargetConfig {
+        preset: "compat".into(),
+        motion_channels: [4, m1, m2],
+        static_channels: [3, s1, s2],
+        kernel: conv0[2],
+        ..probe
+    };
+    config.validate().map_err(|e| fail(files.0, format!("the sizes do not make a retargeting network: {e}")))?;
+    Ok(config)
+}
+
+/// Where each tensor of a compat [`crate::retarget::SkeletonNets`] comes from: `auto_encoder.`
+/// and `static_encoder.` prefix the keys of the two files.
+pub fn retarget_map() -> Vec<Mapping> {
+    let pair = |ours: &str, theirs: &str| {
+        [
+            Mapping::same(format!("{ours}.weight"), format!("{theirs}.weight")),
+            Mapping::same(format!("{ours}.bias"), format!("{theirs}.bias")),
+        ]
+    };
+    let mut map = Vec::new();
+    for (ours, theirs) in [
+        ("statics.l0", "static_encoder.layers.0.0"),
+        ("statics.l1", "static_encoder.layers.1.0"),
+        ("encoder.conv0", "auto_encoder.enc.layers.0.0"),
+        ("encoder.off0", "auto_encoder.enc.layers.0.0.offset_enc"),
+        ("encoder.conv1", "auto_encoder.enc.layers.1.0"),
+        ("encoder.off1", "auto_encoder.enc.layers.1.0.offset_enc"),
+        ("decoder.conv0", "auto_encoder.dec.layers.0.2"),
+        ("decoder.off0", "auto_encoder.dec.layers.0.2.offset_enc"),
+        ("decoder.conv1", "auto_encoder.dec.layers.1.2"),
+        ("decoder.off1", "auto_encoder.dec.layers.1.2.offset_enc"),
+    ] {
+        map.extend(pair(ours, theirs));
+    }
+    map
+}
+
+/// Checks that a mask or pooling matrix of the checkpoint is the one this skeleton's graph gives.
+fn same_structure(dict: &StateDict, key: &str, ours: &[f32], skeleton: &str, file: &Path) -> Result<(), ModelError> {
+    let theirs = dict.get(key).ok_or_else(|| fail(file, format!("missing '{key}'")))?;
+    let differs =
+        theirs.values.len() != ours.len() || theirs.values.iter().zip(ours).any(|(a, b)| (a - b).abs() > 1e-6);
+    if differs {
+        return Err(fail(
+            file,
+            format!(
+                "'{key}' is not the structure of skeleton '{skeleton}': a topology mismatch (topology0 is Trinity, topology1 ZEGGS)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// One skeleton's compat retargeting networks (static encoder, encoder, decoder) from the
+/// reference's `auto_encoder.pt` and `static_encoder.pt` (read into `ae` and `st` from `files`).
+/// The checkpoint's masks and pooling matrices must be those of `spec`'s graph.
+pub fn load_retarget(
+    ae: &StateDict,
+    st: &StateDict,
+    spec: &crate::retarget::SkeletonSpec,
+    files: (&Path, &Path),
+    device: &Device,
+) -> Result<(crate::retarget::SkeletonNets, crate::retarget::RetargetConfig), ModelError> {
+    use crate::retarget::layers::{pool_matrix, skeletal_mask, unpool_matrix};
+    let config = retarget_config(ae, st, spec, files)?;
+    let g = spec.graph(&config)?;
+    let [_, m1, m2] = config.motion_channels;
+    let [_, s1, _] = config.static_channels;
+    let k = config.kernel;
+    let conv_mask = |n: &[Vec<usize>], i, o| -> Vec<f32> {
+        skeletal_mask(n, i, o).iter().flat_map(|&m| std::iter::repeat_n(m, k)).collect()
+    };
+    let (n0, n1) = (g.nodes0(), g.nodes1());
+    let name = spec.name.as_str();
+    same_structure(ae, "enc.layers.0.0.mask", &conv_mask(&g.neighbours0, 4, m1), name, files.0)?;
+    same_structure(ae, "enc.layers.1.0.mask", &conv_mask(&g.neighbours1, m1, m2), name, files.0)?;
+    same_structure(ae, "dec.layers.0.2.mask", &conv_mask(&g.neighbours1, m2, m1), name, files.0)?;
+    same_structure(ae, "dec.layers.1.2.mask", &conv_mask(&g.neighbours0, m1, 4), name, files.0)?;
+    same_structure(ae, "enc.layers.0.1.weight", &pool_matrix(&g.pool1.groups, n0, m1), name, files.0)?;
+    same_structure(ae, "enc.layers.1.1.weight", &pool_matrix(&g.pool2.groups, n1, m2), name, files.0)?;
+    same_structure(ae, "dec.unpools.0.weight", &unpool_matrix(&g.pool2.groups, n1, m2), name, files.0)?;
+    same_structure(ae, "dec.unpools.1.weight", &unpool_matrix(&g.pool1.groups, n0, m1), name, files.0)?;
+    same_structure(st, "layers.0.0.mask", &skeletal_mask(&g.neighbours0, 3, s1), name, files.1)?;
+    let mut dict = StateDict::new();
+    for (prefix, d) in [("auto_encoder.", ae), ("static_encoder.", st)] {
+        for (key, e) in d {
+            dict.insert(format!("{prefix}{key}"), e.clone());
+        }
+    }
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let fresh = crate::retarget::SkeletonNets {
+        statics: crate::retarget::StaticEncoder::new(&g, &config, &mut rng, device),
+        encoder: crate::retarget::Encoder::new(&g, &config, &mut rng, device),
+        decoder: crate::retarget::Decoder::new(&g, &config, spec.channels(), &mut rng, device),
+    };
+    let (nets, _) = load_mapped(fresh, &dict, &retarget_map(), files.0)?;
+    Ok((nets, config))
+}
+
+/// The static encoder's input in the reference's pairing (Q17): joint k's OFFSET for node k,
+/// the root's first, flattened joint-major as `(1, 3·J)`.
+pub fn static_input(offsets: &[[f64; 3]], device: &Device) -> burn::tensor::Tensor<2> {
+    let flat: Vec<f32> = offsets.iter().flat_map(|o| o.map(|x| x as f32)).collect();
+    burn::tensor::Tensor::from_data(burn::tensor::TensorData::new(flat, [1, 3 * offsets.len()]), device)
+}

@@ -141,3 +141,85 @@ fn vqvae_matches_the_reference() {
         assert!(e_dist <= 1e-3, "{name}: distances {e_dist}");
     }
 }
+
+/// The reference's own folder of retargeting goldens: it holds windows of licensed motion, so it
+/// is read from beside the project and the test skips when it is absent.
+fn ref_retarget() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/golden/ref_retarget");
+    if dir.join("small.io.safetensors").is_file() {
+        Some(dir)
+    } else {
+        eprintln!("skipping: {} is absent", dir.display());
+        None
+    }
+}
+
+fn ref_spec(dir: &Path, key: &str, profile: &str, io: &StateDict) -> ug_models::retarget::SkeletonSpec {
+    let graph: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("graph.json")).unwrap()).unwrap();
+    let g = &graph[key];
+    let profile = ug_motion::ProfileSet::builtin().resolve(profile).unwrap();
+    let names: Vec<String> = serde_json::from_value(g["names"].clone()).unwrap();
+    assert_eq!(names, profile.joints, "{key}: the profile's joints are the reference's");
+    let parents: Vec<i64> = serde_json::from_value(g["topology"].clone()).unwrap();
+    let offsets: Vec<[f64; 3]> = io[&format!("{}.offsets", key.to_lowercase())]
+        .values
+        .chunks(3)
+        .map(|c| [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])])
+        .collect();
+    ug_models::retarget::SkeletonSpec { name: profile.name.clone(), profile, parents, offsets, height: 170.0 }
+}
+
+/// Both topologies' static encoder, encoder and decoder, and retargeting through the latent in
+/// both directions, against the reference's `AE` and `StaticEncoder` (kernel 5, full channels).
+#[test]
+fn retargeting_networks_match_the_reference() {
+    let Some(dir) = ref_retarget() else { return };
+    let device = ug_models::default_device();
+    let io = read_safetensors(&dir.join("small.io.safetensors")).unwrap();
+    let mut nets = Vec::new();
+    for (topology, key, profile, c) in [(0, "Trinity", "trinity", 103), (1, "ZEGGS", "zeggs", 107)] {
+        let folder = dir.join(format!("models/topology{topology}/16000"));
+        let (ae_file, st_file) = (folder.join("auto_encoder.pt"), folder.join("static_encoder.pt"));
+        let ae = read_pytorch(&ae_file, None).unwrap();
+        let st = read_pytorch(&st_file, None).unwrap();
+        let spec = ref_spec(&dir, key, profile, &io);
+        let (net, config) = reference::load_retarget(&ae, &st, &spec, (&ae_file, &st_file), &device).unwrap();
+        assert_eq!((config.motion_channels, config.kernel), ([4, 8, 16], 5));
+        let p = profile;
+        let statics = net.statics.forward(reference::static_input(&spec.offsets, &device));
+        let e1 = max_err(&values(statics.level1.clone()), &io[&format!("{p}.static.1")].values);
+        let e2 = max_err(&values(statics.level2.clone()), &io[&format!("{p}.static.2")].values);
+        let input = tensor(&io[&format!("{p}.input")], [2, c, 64]);
+        let latent = net.encoder.forward(input, &statics);
+        let e_lat = max_err(&values(latent.clone()), &io[&format!("{p}.latent")].values);
+        let decoded = net.decoder.forward(latent.clone(), &statics);
+        let e_dec = max_err(&values(decoded), &io[&format!("{p}.decoded")].values);
+        println!("{key}: static {e1:.1e} / {e2:.1e}, latent {e_lat:.1e}, decoded {e_dec:.1e}");
+        assert!(e1.max(e2).max(e_lat).max(e_dec) <= 1e-4, "{key}");
+        nets.push((net, statics, latent, c));
+    }
+    for (from, to, name) in [(0, 1, "trinity_to_zeggs"), (1, 0, "zeggs_to_trinity")] {
+        let (net, statics, _, c) = &nets[to];
+        let out = net.decoder.forward(nets[from].2.clone(), statics);
+        assert_eq!(out.dims(), [2, *c, 64]);
+        let e = max_err(&values(out), &io[&format!("{name}.decoded")].values);
+        println!("{name}: {e:.1e}");
+        assert!(e <= 1e-4, "{name}");
+    }
+}
+
+/// A topology folder given for the other skeleton is one clear line.
+#[test]
+fn a_topology_mismatch_is_named() {
+    let Some(dir) = ref_retarget() else { return };
+    let device = ug_models::default_device();
+    let io = read_safetensors(&dir.join("small.io.safetensors")).unwrap();
+    let folder = dir.join("models/topology0/16000");
+    let (ae_file, st_file) = (folder.join("auto_encoder.pt"), folder.join("static_encoder.pt"));
+    let ae = read_pytorch(&ae_file, None).unwrap();
+    let st = read_pytorch(&st_file, None).unwrap();
+    let spec = ref_spec(&dir, "ZEGGS", "zeggs", &io);
+    let e = reference::load_retarget(&ae, &st, &spec, (&ae_file, &st_file), &device).err().unwrap().to_string();
+    assert!(e.contains("topology mismatch") && e.contains("auto_encoder.pt") && !e.contains('\n'), "{e}");
+}
