@@ -98,6 +98,14 @@ fn a_broken_denoiser_checkpoint_names_the_key() {
         e.contains("small.pt") && e.contains("missing 'seqTransEncoder.layers.1.norm2.bias' (expected shape [128])"),
         "{e}"
     );
+    // Two problems: two lines, each naming the file.
+    let mut dict = read_pytorch(&file, None).unwrap();
+    dict.remove("embed_style.bias");
+    dict.remove("output_process.poseFinal.weight");
+    let e = reference::load_denoiser(&dict, 4, &file, &device).err().unwrap().to_string();
+    let lines: Vec<&str> = e.lines().collect();
+    assert_eq!(lines.len(), 2, "{e}");
+    assert!(lines.iter().all(|l| l.starts_with(&file.display().to_string())), "{e}");
     let mut dict = read_pytorch(&file, None).unwrap();
     dict.get_mut("output_process.poseFinal.bias").unwrap().shape = vec![181, 2];
     let e = reference::load_denoiser(&dict, 4, &file, &device).err().unwrap().to_string();

@@ -162,7 +162,7 @@ fn transpose(e: &Entry) -> Entry {
 
 /// Loads `dict` (read from `file`) into `model` by `map`, which must name every tensor of the
 /// module exactly once. Every source tensor that is absent or has the wrong shape is reported,
-/// one line each (`key: expected shape […]`); tensors of `dict` that no mapping uses are
+/// one line each (`FILE: missing 'KEY' (expected shape […])`); tensors of `dict` that no mapping uses are
 /// returned (the reference loads its diffusion checkpoint non-strictly, so a caller may allow
 /// them).
 pub fn load_mapped<M: ModuleSnapshot>(
@@ -198,7 +198,8 @@ pub fn load_mapped<M: ModuleSnapshot>(
         return Err(ModelError::Config(format!("key map leaves the network's '{unmapped}' unset")));
     }
     if !problems.is_empty() {
-        return Err(fail(file, problems.join("\n")));
+        // One line per tensor, each naming the file.
+        return Err(fail(file, problems.join(&format!("\n{}: ", file.display()))));
     }
     let used: std::collections::BTreeSet<&str> = map.iter().map(|m| m.theirs.as_str()).collect();
     let unused = dict.keys().filter(|k| !used.contains(k.as_str())).cloned().collect();
