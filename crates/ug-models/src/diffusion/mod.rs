@@ -163,12 +163,20 @@ impl DenoiserConfig {
 /// difference, aux], with the differences zero where undefined. `latent` is `frames × channels`,
 /// `aux` `frames × 27`; returns `frames × (3·channels + 27)`.
 pub fn x0_target(latent: &[f32], channels: usize, aux: &[f32]) -> Vec<f32> {
+    x0_target_for(crate::RunProfile::Paper, latent, channels, aux)
+}
+
+/// [`x0_target`] in either profile: compat's velocity is L(t−1) − L(t), the negative of the
+/// paper's (SPEC §5.1, Q13), which the released diffusion weights need; acceleration is the
+/// second difference in both.
+pub fn x0_target_for(profile: crate::RunProfile, latent: &[f32], channels: usize, aux: &[f32]) -> Vec<f32> {
+    let sign = if profile.is_compat() { -1.0 } else { 1.0 };
     let frames = latent.len() / channels;
     let at = |t: usize, c: usize| latent[t * channels + c];
     let mut out = Vec::with_capacity(frames * (3 * channels + 27));
     for t in 0..frames {
         out.extend_from_slice(&latent[t * channels..(t + 1) * channels]);
-        out.extend((0..channels).map(|c| if t >= 1 { at(t, c) - at(t - 1, c) } else { 0.0 }));
+        out.extend((0..channels).map(|c| if t >= 1 { sign * (at(t, c) - at(t - 1, c)) } else { 0.0 }));
         out.extend((0..channels).map(|c| if t >= 2 { at(t, c) - 2.0 * at(t - 1, c) + at(t - 2, c) } else { 0.0 }));
         out.extend_from_slice(&aux[t * 27..(t + 1) * 27]);
     }
@@ -197,9 +205,57 @@ pub fn splice(windows: &[Vec<f32>], dims: usize, seed: usize, window: usize, fra
     out
 }
 
+/// Splices windows as the reference does (SPEC §5.7 "compat"): W_0[0, new), then for each later
+/// window its frame 0 replaced by the mean of the previous window's frame `new` and its own frame
+/// 0, then its frames [0, new). The last window's frames from `new` on are dropped, so the output
+/// has `new` frames per window and lags the audio by the seed's length (Q28, Q29).
+pub fn splice_compat(windows: &[Vec<f32>], dims: usize, new: usize) -> Vec<f32> {
+    let mut out: Vec<f32> = Vec::with_capacity(windows.len() * new * dims);
+    for (i, w) in windows.iter().enumerate() {
+        let start = out.len();
+        out.extend_from_slice(&w[..new * dims]);
+        if i > 0 {
+            let prev = &windows[i - 1];
+            for d in 0..dims {
+                out[start + d] = 0.5 * prev[new * dims + d] + 0.5 * w[d];
+            }
+        }
+    }
+    out
+}
+
+/// Windows the reference generates for `latent_frames` (SPEC §5.7): ⌊frames/new⌋ in compat (the
+/// tail is dropped, Q30), ⌈frames/new⌉ in paper.
+pub fn window_count(profile: crate::RunProfile, latent_frames: usize, new: usize) -> usize {
+    if profile.is_compat() { latent_frames / new } else { latent_frames.div_ceil(new) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// SPEC §12 T11 (compat): 30 zeros, then 0.5, then 29 ones.
+    #[test]
+    fn t11_splicing_compat() {
+        let out = splice_compat(&[vec![0.0; 36], vec![1.0; 36]], 1, 30);
+        assert_eq!(out.len(), 60);
+        assert!(out[..30].iter().all(|v| *v == 0.0));
+        assert_eq!(out[30], 0.5);
+        assert!(out[31..].iter().all(|v| *v == 1.0));
+        assert_eq!(window_count(crate::RunProfile::Compat, 59, 30), 1);
+        assert_eq!(window_count(crate::RunProfile::Paper, 59, 30), 2);
+    }
+
+    /// SPEC §12 T15 (compat signs).
+    #[test]
+    fn t15_latent_derivatives_compat() {
+        let x = x0_target_for(crate::RunProfile::Compat, &[0.0, 1.0, 3.0, 6.0], 1, &[0.0; 4 * 27]);
+        let w = 3 + 27;
+        let vel: Vec<f32> = (0..4).map(|t| x[t * w + 1]).collect();
+        let acc: Vec<f32> = (0..4).map(|t| x[t * w + 2]).collect();
+        assert_eq!(vel, [0.0, -1.0, -2.0, -3.0]);
+        assert_eq!(acc, [0.0, 0.0, 1.0, 1.0]);
+    }
 
     /// SPEC §12 T11 (paper): W_0 ≡ 0, W_1 ≡ 1 → 24 zeros, 1/7 … 6/7, 30 ones.
     #[test]
