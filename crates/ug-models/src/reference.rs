@@ -7,12 +7,8 @@ use std::path::Path;
 use burn::tensor::Device;
 
 use crate::ModelError;
-use crate::checkpoint::{Mapping, StateDict, load_mapped};
+use crate::checkpoint::{Mapping, StateDict, fail, load_mapped};
 use crate::diffusion::{Denoiser, DenoiserConfig};
-
-fn fail(file: &Path, message: impl Into<String>) -> ModelError {
-    ModelError::Checkpoint { file: file.display().to_string(), message: message.into() }
-}
 
 fn shape<'a>(dict: &'a StateDict, key: &str, rank: usize, file: &Path) -> Result<&'a [usize], ModelError> {
     match dict.get(key) {
@@ -181,12 +177,7 @@ pub fn vq_config(dict: &StateDict, part: VqPart, file: &Path) -> Result<crate::v
 pub fn vq_map(config: &crate::vqvae::VqConfig, prefix: &str) -> Vec<Mapping> {
     let enc = format!("{prefix}encoders.0.level_blocks.0.model");
     let dec = format!("{prefix}decoders.0.level_blocks.0.model");
-    let conv = |ours: &str, theirs: &str| {
-        [
-            Mapping::same(format!("{ours}.weight"), format!("{theirs}.weight")),
-            Mapping::same(format!("{ours}.bias"), format!("{theirs}.bias")),
-        ]
-    };
+    let conv = Mapping::weight_bias;
     let mut map = Vec::new();
     map.extend(conv("enc_down", &format!("{enc}.0.0")));
     for i in 0..config.depth {
@@ -243,11 +234,25 @@ pub fn retarget_config(
     spec: &crate::retarget::SkeletonSpec,
     files: (&Path, &Path),
 ) -> Result<crate::retarget::RetargetConfig, ModelError> {
-    let probe = crate::retarget::RetargetConfig {
+    sizes(ae, st, spec, &spec.graph(&compat_graph_config())?, files)
+}
+
+/// The graph settings of the reference (distance 2, the compat global rule), sizes aside.
+fn compat_graph_config() -> crate::retarget::RetargetConfig {
+    crate::retarget::RetargetConfig {
         global_rule: crate::retarget::GlobalRule::Compat,
         ..crate::retarget::RetargetConfig::paper()
-    };
-    let g = spec.graph(&probe)?;
+    }
+}
+
+/// [`retarget_config`] on the skeleton's compat graph `g`.
+fn sizes(
+    ae: &StateDict,
+    st: &StateDict,
+    spec: &crate::retarget::SkeletonSpec,
+    g: &crate::retarget::SkeletonGraph,
+    files: (&Path, &Path),
+) -> Result<crate::retarget::RetargetConfig, ModelError> {
     let (n0, n1) = (g.nodes0(), g.nodes1());
     let conv0 = shape(ae, "enc.layers.0.0.weight", 3, files.0)?;
     let conv1 = shape(ae, "enc.layers.1.0.weight", 3, files.0)?;
@@ -271,7 +276,7 @@ pub fn retarget_config(
         motion_channels: [4, m1, m2],
         static_channels: [3, s1, s2],
         kernel: conv0[2],
-        ..probe
+        ..compat_graph_config()
     };
     config.validate().map_err(|e| fail(files.0, format!("the sizes do not make a retargeting network: {e}")))?;
     Ok(config)
@@ -280,12 +285,6 @@ pub fn retarget_config(
 /// Where each tensor of a compat [`crate::retarget::SkeletonNets`] comes from: `auto_encoder.`
 /// and `static_encoder.` prefix the keys of the two files.
 pub fn retarget_map() -> Vec<Mapping> {
-    let pair = |ours: &str, theirs: &str| {
-        [
-            Mapping::same(format!("{ours}.weight"), format!("{theirs}.weight")),
-            Mapping::same(format!("{ours}.bias"), format!("{theirs}.bias")),
-        ]
-    };
     let mut map = Vec::new();
     for (ours, theirs) in [
         ("statics.l0", "static_encoder.layers.0.0"),
@@ -299,7 +298,7 @@ pub fn retarget_map() -> Vec<Mapping> {
         ("decoder.conv1", "auto_encoder.dec.layers.1.2"),
         ("decoder.off1", "auto_encoder.dec.layers.1.2.offset_enc"),
     ] {
-        map.extend(pair(ours, theirs));
+        map.extend(Mapping::weight_bias(ours, theirs));
     }
     map
 }
@@ -330,15 +329,12 @@ pub fn load_retarget(
     files: (&Path, &Path),
     device: &Device,
 ) -> Result<(crate::retarget::SkeletonNets, crate::retarget::RetargetConfig), ModelError> {
-    use crate::retarget::layers::{pool_matrix, skeletal_mask, unpool_matrix};
-    let config = retarget_config(ae, st, spec, files)?;
-    let g = spec.graph(&config)?;
+    use crate::retarget::layers::{conv_mask, pool_matrix, skeletal_mask, unpool_matrix};
+    let g = spec.graph(&compat_graph_config())?;
+    let config = sizes(ae, st, spec, &g, files)?;
     let [_, m1, m2] = config.motion_channels;
     let [_, s1, _] = config.static_channels;
-    let k = config.kernel;
-    let conv_mask = |n: &[Vec<usize>], i, o| -> Vec<f32> {
-        skeletal_mask(n, i, o).iter().flat_map(|&m| std::iter::repeat_n(m, k)).collect()
-    };
+    let conv_mask = |n: &[Vec<usize>], i, o| conv_mask(n, i, o, config.kernel);
     let (n0, n1) = (g.nodes0(), g.nodes1());
     let name = spec.name.as_str();
     same_structure(ae, "enc.layers.0.0.mask", &conv_mask(&g.neighbours0, 4, m1), name, files.0)?;
@@ -357,11 +353,7 @@ pub fn load_retarget(
         }
     }
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-    let fresh = crate::retarget::SkeletonNets {
-        statics: crate::retarget::StaticEncoder::new(&g, &config, &mut rng, device),
-        encoder: crate::retarget::Encoder::new(&g, &config, &mut rng, device),
-        decoder: crate::retarget::Decoder::new(&g, &config, spec.channels(), &mut rng, device),
-    };
+    let fresh = crate::retarget::SkeletonNets::new(&g, &config, spec.channels(), &mut rng, device);
     let (nets, _) = load_mapped(fresh, &dict, &retarget_map(), files.0)?;
     Ok((nets, config))
 }

@@ -24,7 +24,8 @@ pub struct Entry {
 /// Tensors by name.
 pub type StateDict = BTreeMap<String, Entry>;
 
-fn fail(path: &Path, message: impl std::fmt::Display) -> ModelError {
+/// A [`ModelError::Checkpoint`] for `path`.
+pub(crate) fn fail(path: &Path, message: impl std::fmt::Display) -> ModelError {
     ModelError::Checkpoint { file: path.display().to_string(), message: message.to_string() }
 }
 
@@ -132,12 +133,19 @@ impl Mapping {
         Mapping { ours: ours.into(), theirs: theirs.into(), layout: Layout::Same }
     }
 
-    /// A PyTorch `Linear` (weight transposed, bias as it is) under two prefixes.
-    pub fn linear(ours: &str, theirs: &str) -> [Mapping; 2] {
+    /// A layer's weight and bias under two prefixes, both as they are (convolutions, and layers
+    /// whose weight this project keeps as (out, in) too).
+    pub fn weight_bias(ours: &str, theirs: &str) -> [Mapping; 2] {
         [
-            Mapping { ours: format!("{ours}.weight"), theirs: format!("{theirs}.weight"), layout: Layout::Transposed },
+            Mapping::same(format!("{ours}.weight"), format!("{theirs}.weight")),
             Mapping::same(format!("{ours}.bias"), format!("{theirs}.bias")),
         ]
+    }
+
+    /// A PyTorch `Linear` (weight transposed, bias as it is) under two prefixes.
+    pub fn linear(ours: &str, theirs: &str) -> [Mapping; 2] {
+        let [weight, bias] = Mapping::weight_bias(ours, theirs);
+        [Mapping { layout: Layout::Transposed, ..weight }, bias]
     }
 
     /// A PyTorch `LayerNorm` (weight → gamma, bias → beta).

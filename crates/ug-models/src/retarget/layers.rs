@@ -59,6 +59,12 @@ fn masked_uniform(
     (w, b)
 }
 
+/// The 0/1 mask of a skeletal convolution, (out, in, kernel): [`skeletal_mask`] repeated over the
+/// kernel.
+pub fn conv_mask(neighbours: &[Vec<usize>], c_in: usize, c_out: usize, kernel: usize) -> Vec<f32> {
+    skeletal_mask(neighbours, c_in, c_out).iter().flat_map(|&m| std::iter::repeat_n(m, kernel)).collect()
+}
+
 /// A masked 1-D convolution over time with reflection (or no) padding.
 #[derive(Module, Debug)]
 pub struct SkeletalConv {
@@ -84,8 +90,7 @@ impl SkeletalConv {
         let n = neighbours.len();
         let (rows, cols) = (n * c_out, n * c_in);
         let (w, b) = masked_uniform(rng, neighbours, c_in, c_out, kernel);
-        let mask2 = skeletal_mask(neighbours, c_in, c_out);
-        let mask3: Vec<f32> = mask2.iter().flat_map(|&m| std::iter::repeat_n(m, kernel)).collect();
+        let mask3 = conv_mask(neighbours, c_in, c_out, kernel);
         SkeletalConv {
             weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [rows, cols, kernel]), device)),
             bias: bias.then(|| Param::from_tensor(Tensor::from_data(TensorData::new(b, [rows]), device))),

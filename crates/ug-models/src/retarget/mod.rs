@@ -173,11 +173,7 @@ impl RetargetModel {
         let mut skeletons = Vec::with_capacity(specs.len());
         for spec in specs {
             let g = spec.graph(config)?;
-            skeletons.push(SkeletonNets {
-                statics: StaticEncoder::new(&g, config, &mut rng, device),
-                encoder: Encoder::new(&g, config, &mut rng, device),
-                decoder: Decoder::new(&g, config, spec.channels(), &mut rng, device),
-            });
+            skeletons.push(SkeletonNets::new(&g, config, spec.channels(), &mut rng, device));
         }
         Ok(RetargetModel { skeletons })
     }

@@ -182,3 +182,21 @@ pub struct SkeletonNets {
     /// D.
     pub decoder: Decoder,
 }
+
+impl SkeletonNets {
+    /// The three networks of a skeleton graph whose motion has `channels` channels, drawn from
+    /// `rng` in this order: static encoder, encoder, decoder.
+    pub fn new(
+        g: &SkeletonGraph,
+        c: &RetargetConfig,
+        channels: usize,
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
+    ) -> SkeletonNets {
+        SkeletonNets {
+            statics: StaticEncoder::new(g, c, rng, dev),
+            encoder: Encoder::new(g, c, rng, dev),
+            decoder: Decoder::new(g, c, channels, rng, dev),
+        }
+    }
+}
