@@ -16,6 +16,7 @@ use crate::commands::data::{PrepareArgs, SynthArgs};
 use crate::commands::diffusion::{GenerateArgs, TrainDiffusionArgs, TrainReinforceArgs, TrainRewardArgs, TrainVqArgs};
 use crate::commands::eval::{EvalArgs, TrainFgdArgs};
 use crate::commands::ik::IkArgs;
+use crate::commands::import::ImportCommand;
 use crate::commands::profile::ProfileCommand;
 use crate::commands::render::RenderArgs;
 use crate::commands::retarget::{EncodeArgs, EvalRetargetArgs, RetargetNetArgs, TrainRetargetArgs};
@@ -84,6 +85,9 @@ pub enum Command {
     /// Measure throughput and print the figures.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Import models made elsewhere (the reference implementation's released models) as a run.
+    #[command(subcommand)]
+    Import(ImportCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -131,5 +135,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Serve(args) => commands::serve::run(&args, &ctx),
         Command::Profile(c) => commands::profile::run(c, &ctx),
         Command::Bench(c) => commands::bench::run(c, &ctx),
+        Command::Import(c) => commands::import::run(c, &ctx),
     }
 }

@@ -15,7 +15,8 @@ use ug_audio::Fbank96;
 use ug_data::Style;
 use ug_models::ModelError;
 use ug_models::diffusion::{
-    Condition, CosineSchedule, Denoiser, DenoiserConfig, Guidance, Sampler, sample_traced, splice,
+    Condition, CosineSchedule, Denoiser, DenoiserConfig, Guidance, Sampler, sample_traced, splice, splice_compat,
+    window_count,
 };
 
 use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
@@ -182,6 +183,22 @@ pub struct GenerateOptions {
     /// The speech's WavLM features (`frames × dims` at 50 Hz, see [`crate::features`]) when the
     /// run was trained on WavLM; None for FBANK96 runs.
     pub audio_features: Option<std::sync::Arc<Vec<f32>>>,
+    /// The WavLM checkpoint itself, for a compat run: the reference runs WavLM on each window's
+    /// 4.8 s of speech, not on the whole file.
+    pub window_wavlm: Option<WindowWavlm>,
+    /// The reference's hard-coded style (compat, SPEC Q26): the one-hot of Relaxed times 3,
+    /// whatever `style` says. Off by default.
+    pub compat_style_relaxed3: bool,
+}
+
+/// A WavLM checkpoint shared by the windows of a compat generation.
+#[derive(Clone)]
+pub struct WindowWavlm(pub std::sync::Arc<crate::features::WavLmFeatures>);
+
+impl std::fmt::Debug for WindowWavlm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "WindowWavlm({})", self.0.path.display())
+    }
 }
 
 impl Default for GenerateOptions {
@@ -199,6 +216,8 @@ impl Default for GenerateOptions {
             use_vq: true,
             force_codes: Vec::new(),
             audio_features: None,
+            window_wavlm: None,
+            compat_style_relaxed3: false,
         }
     }
 }
@@ -345,7 +364,14 @@ impl DiffusionRun {
 
     /// The number of windows that cover `samples` samples of 16 kHz speech.
     pub fn windows_for(&self, samples: usize) -> usize {
-        latent_frames_for(samples).div_ceil(self.config.model.new_frames())
+        let c = &self.config.model;
+        // compat drops the speech after the last whole window (Q30); at least one window.
+        window_count(c.profile, latent_frames_for(samples), c.new_frames()).max(1)
+    }
+
+    /// Whether the run follows the reference's numerics.
+    pub fn is_compat(&self) -> bool {
+        self.config.model.profile.is_compat()
     }
 
     /// x0 frames (`frames × x_dim`) in the latent's own units (undoing the
@@ -386,7 +412,12 @@ impl DiffusionRun {
         let seconds = audio.len() as f64 / 16_000.0;
         let windows: Vec<Vec<f32>> =
             self.rollout(&self.model, audio, options, on_window)?.into_iter().map(|t| t.x0).collect();
-        let mut x0 = splice(&windows, x_dim, seed_frames, window, latent_frames_for(audio.len()));
+        let mut x0 = if self.is_compat() {
+            // The reference's chaining: each window's first 30 frames, a one-frame blend (Q28, Q29).
+            splice_compat(&windows, x_dim, c.new_frames())
+        } else {
+            splice(&windows, x_dim, seed_frames, window, latent_frames_for(audio.len()))
+        };
         self.unstandardise(&mut x0);
         let l = self.retarget.latent_channels();
         let mut latent: Vec<f32> = x0.chunks_exact(x_dim).flat_map(|f| f[..l].iter().copied()).collect();
@@ -399,7 +430,12 @@ impl DiffusionRun {
         };
         let mut motion = self.retarget.decode(options.skeleton, &latent, None);
         let channels = self.retarget.skeletons[options.skeleton].spec.channels();
-        let frames = ((seconds * 30.0).round() as usize).clamp(1, motion.len() / channels);
+        // compat keeps every decoded frame, as the reference writes them (Q29, Q30).
+        let frames = if self.is_compat() {
+            motion.len() / channels
+        } else {
+            ((seconds * 30.0).round() as usize).clamp(1, motion.len() / channels)
+        };
         motion.truncate(frames * channels);
         Ok(Generated { latent, motion, frames, codes })
     }
@@ -466,6 +502,8 @@ impl<'a> WindowStream<'a> {
         let mut seed: Vec<f32> = match &options.seed_gesture {
             Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
             Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
+            // The reference seeds the first window with zeros (Q32).
+            None if run.is_compat() => vec![0.0; seed_frames * x_dim],
             None => (0..seed_frames).flat_map(|_| run.x0_mean.iter().copied()).collect(),
         };
         // The network works on standardised targets when the run was trained on them.
@@ -475,6 +513,15 @@ impl<'a> WindowStream<'a> {
             }
         }
         let precomputed = match (&run.config.features, &options.audio_features) {
+            _ if run.is_compat() => {
+                if !matches!(run.config.features, FeatureSpec::Wavlm { .. }) || options.window_wavlm.is_none() {
+                    return Err(other(format!(
+                        "this compat run was made on {}: pass the same checkpoint with --features wavlm:PATH",
+                        run.config.features.describe()
+                    )));
+                }
+                None
+            }
             (FeatureSpec::Fbank96, None) => None,
             (FeatureSpec::Wavlm { dims, .. }, Some(f)) => Some((f.clone(), *dims)),
             (FeatureSpec::Fbank96, Some(_)) => {
@@ -525,8 +572,11 @@ impl<'a> WindowStream<'a> {
         // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
         let start = self.start_sample();
         let cut = self.precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
-        let mut features =
-            window_speech(&self.fb, audio, cut, start, window, run.config.pool_audio, run.config.onset_audio);
+        let mut features = match &self.options.window_wavlm {
+            // The reference: WavLM on the window's own 4.8 s, interpolated to its frames.
+            Some(w) if run.is_compat() => w.0.window_features(audio, start, window),
+            _ => window_speech(&self.fb, audio, cut, start, window, run.config.pool_audio, run.config.onset_audio),
+        };
         standardise(&mut features, &run.audio_mean, &run.audio_std);
         let a =
             Tensor::<3>::from_data(TensorData::new(features.clone(), [1, window, run.audio_mean.len()]), &run.device);
@@ -535,10 +585,18 @@ impl<'a> WindowStream<'a> {
             .transpose()
             .unsqueeze_dim::<3>(0);
         let model = self.model;
-        let cond = |style: Style, keep: f32| {
-            model.condition(a.clone(), run.style_tensor(style), s.clone(), run.keep(keep), run.keep(keep))
-        };
         let options = self.options;
+        let style_tensor = |style: Style| {
+            if options.compat_style_relaxed3 {
+                let hot: Vec<f32> = Style::Relaxed.one_hot().iter().map(|v| v * 3.0).collect();
+                Tensor::from_data(TensorData::new(hot, [1, 7]), &run.device)
+            } else {
+                run.style_tensor(style)
+            }
+        };
+        let cond = |style: Style, keep: f32| {
+            model.condition(a.clone(), style_tensor(style), s.clone(), run.keep(keep), run.keep(keep))
+        };
         let main: Condition = cond(options.style, 1.0);
         let guidance = match (options.style_to, options.guidance) {
             (Some((other_style, gamma)), _) => Some(Guidance { other: cond(other_style, 1.0), gamma }),

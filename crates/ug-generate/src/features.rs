@@ -257,6 +257,22 @@ impl WavLmFeatures {
     }
 }
 
+impl WavLmFeatures {
+    /// The features of one window of `frames` latent frames from `start_sample` (zero outside the
+    /// file), computed from the window's own samples and interpolated to its frames with aligned
+    /// corners: what the reference's sampler feeds its denoiser (`frames × dims`).
+    pub fn window_features(&self, audio: &[f32], start_sample: i64, frames: usize) -> Vec<f32> {
+        let samples = window_samples(audio, start_sample, frames);
+        let f = if self.normalize {
+            self.model.features(&normalize_waveform(&samples), self.layer)
+        } else {
+            self.model.features(&samples, self.layer)
+        };
+        let dims = self.model.config().hidden;
+        interpolate_frames(&f, f.len() / dims.max(1), dims, frames)
+    }
+}
+
 /// The cache key of features of `samples` under `spec`.
 pub fn cache_key(spec: &FeatureSpec, samples: &[f32]) -> String {
     let mut h = Sha256::new();

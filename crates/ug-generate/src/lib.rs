@@ -13,6 +13,7 @@
 pub mod demo;
 pub mod diffusion;
 pub mod features;
+pub mod import;
 pub mod latents;
 pub mod pipeline;
 pub mod retarget;

@@ -48,6 +48,10 @@ pub struct RetargetTrainConfig {
     /// Smallest standard deviation of a root-position channel, in cm (0 in older runs).
     #[serde(default)]
     pub root_std_floor: f64,
+    /// The numerics (`compat`: networks imported from the reference's checkpoints, whose static
+    /// encoder reads joint k's offset at node k, SPEC Q17; `paper` otherwise).
+    #[serde(default)]
+    pub profile: ug_models::RunProfile,
 }
 
 impl RetargetTrainConfig {
@@ -71,6 +75,7 @@ impl RetargetTrainConfig {
             corpus: corpus.to_string(),
             quaternion_std_floor: 0.02,
             root_std_floor: 1.0,
+            profile: ug_models::RunProfile::Paper,
         })
     }
 
@@ -187,7 +192,12 @@ impl RetargetRun {
     }
 
     fn statics(&self, k: usize, offsets: &[[f64; 3]]) -> ug_models::retarget::Statics {
-        self.model.skeletons[k].statics.forward(SkeletonSpec::static_input(offsets, &self.device))
+        let input = if self.config.profile.is_compat() {
+            ug_models::reference::static_input(offsets, &self.device)
+        } else {
+            SkeletonSpec::static_input(offsets, &self.device)
+        };
+        self.model.skeletons[k].statics.forward(input)
     }
 
     /// Encodes `frames × channels` raw (denormalised) motion of skeleton `k` (frames a multiple

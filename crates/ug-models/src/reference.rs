@@ -28,6 +28,15 @@ pub const REFERENCE_HEADS: usize = 4;
 pub fn denoiser_config(dict: &StateDict, heads: usize, file: &Path) -> Result<DenoiserConfig, ModelError> {
     let pose = shape(dict, "input_process.poseEmbedding.weight", 2, file)?;
     let (d, x_dim) = (pose[0], pose[1]);
+    if heads == 0 || !d.is_multiple_of(heads) || !(d / heads).is_multiple_of(2) {
+        return Err(fail(
+            file,
+            format!(
+                "{heads} self-attention heads do not split the denoiser's width {d} \
+                 ('input_process.poseEmbedding.weight' {pose:?}) into heads of even width; the released model has {REFERENCE_HEADS}"
+            ),
+        ));
+    }
     let audio = shape(dict, "WavEncoder.audio_feature_map.weight", 2, file)?;
     let style = shape(dict, "embed_style.weight", 2, file)?;
     let seed = shape(dict, "embed_text.weight", 2, file)?;

@@ -148,6 +148,8 @@ fn generated_arm_speed_follows_the_audio_onsets() {
             use_vq: false,
             force_codes: Vec::new(),
             audio_features: None,
+            window_wavlm: None,
+            compat_style_relaxed3: false,
         };
         let speed_of = |audio: &[f32]| {
             let g = run.generate(audio, &options, &|_, _| {}).unwrap();

@@ -46,6 +46,8 @@ fn options(seed: u64, style: Style) -> GenerateOptions {
         use_vq: false,
         force_codes: Vec::new(),
         audio_features: None,
+        window_wavlm: None,
+        compat_style_relaxed3: false,
     }
 }
 

@@ -113,6 +113,8 @@ fn generation_uses_the_vqvae_and_holds_forced_codes() {
         use_vq,
         force_codes,
         audio_features: None,
+        window_wavlm: None,
+        compat_style_relaxed3: false,
     };
     let plain = run.generate(&audio, &options(false, vec![]), &|_, _| {}).unwrap();
     let free = run.generate(&audio, &options(true, vec![]), &|_, _| {}).unwrap();

@@ -133,6 +133,10 @@ pub struct GenerateArgs {
     /// `A:B=codes.json` (positions A to B−1 from that file) or `A:B=c1,c2,…`. Repeatable.
     #[arg(long, value_name = "SPEC")]
     pub force_codes: Vec<String>,
+    /// Condition on the reference implementation's hard-coded style, 3 × Relaxed, instead of
+    /// --style (what its sampler does; for matching its output with an imported run).
+    #[arg(long, conflicts_with_all = ["style_to", "guidance"])]
+    pub compat_style_relaxed3: bool,
 }
 
 /// See [`GenerateArgs::sampler`].
@@ -298,6 +302,8 @@ fn request(args: &GenerateArgs, generator: &Generator, ctx: &Context) -> anyhow:
         use_vq: !args.no_vq,
         force_codes,
         audio_features: None,
+        window_wavlm: None,
+        compat_style_relaxed3: args.compat_style_relaxed3,
     };
     let name = &generator.run().retarget.skeletons[skeleton].spec.name;
     Ok(Request { options, layout: args.layout.into(), ik: args.ik, ik_profile: ctx.profiles.get(name).cloned() })
@@ -334,21 +340,26 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     for path in &args.audio {
         speech.push(Speech::from_wav(path)?);
     }
-    let wavlm = super::wavlm_features(&args.features)?;
     let several = args.audio.len() > 1;
     let mut generator = open_generator(args.run.as_deref())?;
+    let wavlm = super::wavlm_features_for(&args.features, Some(&generator.run().config.features))?;
     if let Some(vq) = &args.vq {
         generator.run_mut().attach_vq(ug_generate::vq::VqRun::open(vq)?)?;
     }
     let mut request = request(args, &generator, ctx)?;
     super::check_features(generator.run(), wavlm.as_ref())?;
+    let wavlm = wavlm.map(std::sync::Arc::new);
+    if generator.run().is_compat() {
+        // The reference featurises each window's own speech.
+        request.options.window_wavlm = wavlm.clone().map(ug_generate::diffusion::WindowWavlm);
+    }
     let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
     let progress = ctx.bar("{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
     for (path, speech) in args.audio.iter().zip(&speech) {
         let out = output_path(several, &args.out, path, "bvh")?;
         progress.set_message(path.display().to_string());
         let clock = std::time::Instant::now();
-        if let Some(w) = &wavlm {
+        if let Some(w) = wavlm.as_ref().filter(|_| !generator.run().is_compat()) {
             let (f, _) = w.features(&speech.samples, &cache)?;
             request.options.audio_features = Some(std::sync::Arc::new(f));
         }

@@ -641,9 +641,25 @@ fn generate_row(
     std::fs::create_dir_all(folder).with_context(|| folder.display().to_string())?;
     let bar = ctx.progress(sec.gt.len(), &format!("{} / {}", sec.skeleton, row.name));
     let mut seqs = Vec::new();
+    // A compat row runs WavLM on each window's speech, with the waveform as it is.
+    let window_wavlm = match wavlm {
+        Some(w) if row.run.run().is_compat() => {
+            let w = ug_generate::features::WavLmFeatures::open(&w.path, None, Some(false))?;
+            anyhow::ensure!(
+                row.run.run().config.features == w.spec(),
+                "row '{}' was made on {}, not on {}",
+                row.name,
+                row.run.run().config.features.describe(),
+                w.spec().describe()
+            );
+            Some(ug_generate::diffusion::WindowWavlm(std::sync::Arc::new(w)))
+        }
+        _ => None,
+    };
     for (g, (speech, style)) in sec.gt.iter().zip(&sec.speech) {
         let audio_features = match (&row.run.run().config.features, wavlm) {
             (ug_generate::features::FeatureSpec::Fbank96, _) => None,
+            _ if window_wavlm.is_some() => None,
             (spec, Some(w)) if *spec == w.spec() => {
                 let cache = args.out.join("features");
                 Some(std::sync::Arc::new(w.features(&speech.samples, &cache)?.0))
@@ -661,6 +677,7 @@ fn generate_row(
             sampler: row.sampler,
             use_vq: row.use_vq,
             audio_features,
+            window_wavlm: window_wavlm.clone(),
             ..GenerateOptions::default()
         };
         let request = Request { options, layout: layout_of(args.layout), ..Request::default() };

@@ -7,6 +7,7 @@ pub mod data;
 pub mod diffusion;
 pub mod eval;
 pub mod ik;
+pub mod import;
 pub mod profile;
 pub mod render;
 pub mod retarget;
@@ -95,7 +96,20 @@ pub struct Context {
 /// The WavLM featuriser `--features wavlm:PATH [--layer N]` asks for (None for the built-in
 /// FBANK96, also spelt `--features fbank96`).
 pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_generate::features::WavLmFeatures>> {
+    wavlm_features_for(args, None)
+}
+
+/// [`wavlm_features`] for a run trained on `trained`: unless --normalize-waveform says
+/// otherwise, the waveform is normalised as it was for the run.
+pub fn wavlm_features_for(
+    args: &FeatureArgs,
+    trained: Option<&ug_generate::features::FeatureSpec>,
+) -> anyhow::Result<Option<ug_generate::features::WavLmFeatures>> {
     let Some(spec) = &args.features else { return Ok(None) };
+    let run_normalizes = match trained {
+        Some(ug_generate::features::FeatureSpec::Wavlm { normalize, .. }) => Some(*normalize),
+        _ => None,
+    };
     if spec == "fbank96" {
         anyhow::ensure!(args.layer.is_none(), "--layer needs --features wavlm:PATH");
         return Ok(None);
@@ -104,7 +118,8 @@ pub fn wavlm_features(args: &FeatureArgs) -> anyhow::Result<Option<ug_generate::
         .strip_prefix("wavlm:")
         .filter(|p| !p.is_empty())
         .with_context(|| format!("--features {spec}: expected wavlm:PATH (or fbank96)"))?;
-    let features = ug_generate::features::WavLmFeatures::open(Path::new(path), args.layer, args.normalize_waveform)
+    let normalize = args.normalize_waveform.or(run_normalizes);
+    let features = ug_generate::features::WavLmFeatures::open(Path::new(path), args.layer, normalize)
         .map_err(|e| if args.layer.is_some() { anyhow::anyhow!("--layer: {e}") } else { anyhow::Error::msg(e) })?;
     Ok(Some(features))
 }

@@ -88,7 +88,7 @@ struct App {
     /// (name, bvh, wav) the page opens with.
     initial: Option<(String, Vec<u8>, Option<Vec<u8>>)>,
     /// WavLM features for runs trained on them.
-    wavlm: Option<ug_generate::features::WavLmFeatures>,
+    wavlm: Option<std::sync::Arc<ug_generate::features::WavLmFeatures>>,
     feature_cache: std::path::PathBuf,
 }
 
@@ -108,8 +108,9 @@ fn bad(msg: impl Into<String>) -> HttpError {
 pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
     let generator = super::diffusion::open_generator(args.run.as_deref())?;
-    let wavlm = super::wavlm_features(&args.features)?;
+    let wavlm = super::wavlm_features_for(&args.features, Some(&generator.run().config.features))?;
     super::check_features(generator.run(), wavlm.as_ref())?;
+    let wavlm = wavlm.map(std::sync::Arc::new);
     // Features of uploads are cached in a folder that goes away with the server.
     let feature_cache = tempfile::tempdir()?;
     let initial = match &args.bvh {
@@ -371,9 +372,17 @@ impl App {
         let (speech, seconds) = self.upload_speech(wav)?;
         let clock = std::time::Instant::now();
         let mut options = options;
-        if let Some(w) = &self.wavlm {
-            let (f, _) = w.features(&speech.samples, &self.feature_cache).map_err(|e| HttpError(500, e.to_string()))?;
-            options.audio_features = Some(std::sync::Arc::new(f));
+        match &self.wavlm {
+            // A compat run featurises each window's own speech, as the reference does.
+            Some(w) if self.generator.run().is_compat() => {
+                options.window_wavlm = Some(ug_generate::diffusion::WindowWavlm(w.clone()));
+            }
+            Some(w) => {
+                let (f, _) =
+                    w.features(&speech.samples, &self.feature_cache).map_err(|e| HttpError(500, e.to_string()))?;
+                options.audio_features = Some(std::sync::Arc::new(f));
+            }
+            None => {}
         }
         let skeleton = self.generator.skeleton_names()[options.skeleton].to_string();
         let request =
