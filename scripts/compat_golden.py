@@ -18,6 +18,12 @@ Nothing of the reference is written out: only the models' numbers, the statistic
 and the reference's outputs (BVH text and latents).
 
     REF=<extracted snapshot> SYNTH=<synth folder> python scripts/compat_golden.py OUT
+    REF=… SYNTH=… PAPER_SIZE=1 python scripts/compat_golden.py OUT   # released/ only
+
+With PAPER_SIZE=1 the models have the released sizes instead (random weights: kernel 15, the
+denoiser of the paper's configuration, the codebook of codebook.yml, a WavLM-Large-sized
+WavLM, 1.3 GB in all) and only `released/` is written: what `unigesture bench released`
+imports and generates with.
 
 SYNTH is a folder made by `unigesture synth` (its trinity/ and zeggs/ takes give the skeleton
 files). OUT receives `released/` (the download's layout) and `golden/` (the reference's outputs).
@@ -42,6 +48,12 @@ CODEBOOK = "codebook/result/train_codebook_upper_lower_root_downsample2/codebook
 RETARGET = "retargeting/my_model_new_3"
 DATASET = "retargeting/datasets/Mixamo_new_2"
 NAMES = ["Trinity", "ZEGGS"]
+PAPER = os.environ.get("PAPER_SIZE") == "1"
+KERNEL = "15" if PAPER else "3"
+WAVLM_LARGE = {"extractor_mode": "layer_norm", "encoder_layers": 24, "encoder_embed_dim": 1024,
+               "encoder_ffn_embed_dim": 4096, "encoder_attention_heads": 16, "layer_norm_first": True,
+               "conv_bias": True, "normalize": True, "relative_position_embedding": True, "num_buckets": 320,
+               "max_distance": 800, "gru_rel_pos": True, "conv_pos": 128, "conv_pos_groups": 16}
 
 
 # ---------------------------------------------------------------- the noise stream (Rust's)
@@ -130,7 +142,7 @@ def retarget_args(argv=()):
 # ---------------------------------------------------------------- phase 1: retargeting models
 def phase_retarget_models(out):
     import torch
-    args = retarget_args(["--kernel_size", "3"])
+    args = retarget_args(["--kernel_size", KERNEL])
     from datasets.bvh_parser import BVH_file
     from models.enc_and_dec import AE, StaticEncoder
     from models.skeleton import build_edge_topology
@@ -150,7 +162,7 @@ def phase_retarget_models(out):
         torch.save(ae.state_dict(), folder / "auto_encoder.pt")
         torch.save(st.state_dict(), folder / "static_encoder.pt")
         torch.save(torch.tensor([[file.get_height()]], dtype=torch.float), folder / "height.pt")
-    (rel / RETARGET / "para.txt").write_text("train.py --kernel_size 3\n")
+    (rel / RETARGET / "para.txt").write_text(f"train.py --kernel_size {KERNEL}\n")
 
 
 # ---------------------------------------------------------------- phase 2: diffusion + codebook
@@ -185,20 +197,27 @@ def phase_diffusion(out):
 
     rel = out / "released"
     # WavLM: the project's small model in Microsoft's format, where the reference reads it.
-    ckpt = torch.load(WAVLM, map_location="cpu", weights_only=False)
-    wavlm = WavLM(WavLMConfig(ckpt["cfg"]))
-    wavlm.load_state_dict(ckpt["model"])
-    wavlm.eval()
-    dims = wavlm.cfg.encoder_embed_dim
     target = rel / "diffusion_latent/wavlm_cache/WavLM-Large.pt"
     target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(WAVLM.read_bytes())
+    if PAPER:
+        torch.manual_seed(29)
+        cfg = WavLMConfig(WAVLM_LARGE)
+        wavlm = WavLM(cfg)
+        torch.save({"cfg": dict(vars(cfg)), "model": wavlm.state_dict()}, target)
+    else:
+        ckpt = torch.load(WAVLM, map_location="cpu", weights_only=False)
+        wavlm = WavLM(WavLMConfig(ckpt["cfg"]))
+        wavlm.load_state_dict(ckpt["model"])
+        target.write_bytes(WAVLM.read_bytes())
+    wavlm.eval()
+    dims = wavlm.cfg.encoder_embed_dim
 
     # The denoiser, its audio map taking the WavLM's width.
     torch.manual_seed(30)
     model = MDM(modeltype="", njoints=X_DIM, nfeats=1, translation=True, pose_rep="rot6d", glob=True,
                 glob_rot=True, cond_mode="cross_local_attention3_style1", action_emb="tensor", audio_feat="wavlm",
-                arch="trans_enc", latent_dim=64, ff_size=128, num_layers=2, n_seed=SEED_FRAMES, cond_mask_prob=0.1)
+                arch="trans_enc", latent_dim=256 if PAPER else 64, ff_size=1024 if PAPER else 128,
+                num_layers=8 if PAPER else 2, n_seed=SEED_FRAMES, cond_mask_prob=0.1)
     model.WavEncoder.audio_feature_map = nn.Linear(dims, 64)
     with torch.no_grad():
         for key, p in model.named_parameters():
@@ -208,6 +227,14 @@ def phase_diffusion(out):
     path = rel / DIFFUSION
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save(model.state_dict(), path)
+    if PAPER:
+        with open(REF / "codebook/configs/codebook.yml") as f:
+            config = EasyDict(yaml.safe_load(f))
+        vq = vqvae.VQVAE_ulr(config.VQVAE, 7 * 16)
+        path = rel / CODEBOOK
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save({"args": config, "epoch": 1, "model_dict": nn.DataParallel(vq).state_dict()}, path)
+        return
 
     # The codebook: VQVAE_ulr of the config's classes, narrow.
     with open(REF / "codebook/configs/codebook.yml") as f:
@@ -319,7 +346,7 @@ def phase_diffusion(out):
 # ---------------------------------------------------------------- phase 3: decode to BVH
 def phase_decode(out):
     import torch
-    args = retarget_args(["--kernel_size", "3"])
+    args = retarget_args(["--kernel_size", KERNEL])
     from datasets.bvh_parser import BVH_file
     from datasets.bvh_writer import BVH_writer
     from models.enc_and_dec import AE, StaticEncoder
@@ -381,8 +408,10 @@ def main():
     out = Path(sys.argv[1]).resolve()
     synth = Path(os.environ["SYNTH"]).resolve()
     write_data_files(out, synth)
-    for phase in ("retarget", "diffusion", "decode"):
+    for phase in ("retarget", "diffusion") if PAPER else ("retarget", "diffusion", "decode"):
         subprocess.run([sys.executable, __file__, f"--phase={phase}", str(out)], check=True)
+    if PAPER:
+        return
     (out / "golden" / "README.json").write_text(json.dumps({"reference": "YoungSeng/UnifiedGesture 8a40541",
                                                              "seed": 123456, "sampler": "ddpm-1000"}, indent=1))
 

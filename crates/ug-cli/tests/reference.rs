@@ -88,6 +88,22 @@ fn generate_on_imported_models_matches_the_reference() {
         println!("{skeleton}: largest joint-position difference from the reference {e:.2e} cm");
         assert!(e <= 1e-3, "{skeleton}: {e} cm");
     }
+    // The imported retargeting run retargets BVH files too, with the reference's unification.
+    let zeggs = fixture("released/retargeting/datasets/Mixamo_new_2/std_bvhs/ZEGGS.bvh");
+    let out = dir.path().join("retargeted.bvh");
+    let retarget_run = run.join("retarget");
+    let o = unigesture(&[
+        "retarget",
+        zeggs.to_str().unwrap(),
+        "--run",
+        retarget_run.to_str().unwrap(),
+        "--to",
+        "trinity",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = read_bvh(&out, &ReadOptions { units: Some(Units::Centimeters) }).unwrap().motion;
+    assert_eq!((m.frames(), m.joints()), (8, 32), "Trinity in the virtual-joint layout");
 }
 
 /// The library path, step by step against the reference's intermediate results: the spliced
@@ -145,6 +161,53 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
         if e.path().is_dir() { out.extend(walk(&e.path())) } else { out.push(e.path()) }
     }
     out
+}
+
+/// `encode` with the imported run reads a corpus prepared with the reference's unification, and
+/// refuses one prepared with the paper's, naming the flag.
+#[test]
+fn encode_with_an_imported_run_needs_the_compat_unification() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let o = import(&fixture("released"), &dir.path().join("run"), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let synth = ["synth", "--profile", "zeggs", "--profile", "trinity", "--minutes", "0.15", "--take-seconds", "4..5"];
+    let o = unigesture(&[&synth[..], &["--speech", "procedural", "--out", &p("synth")]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (zeggs, trinity) = (format!("zeggs={}/zeggs", p("synth")), format!("trinity={}/trinity", p("synth")));
+    for how in ["compat", "paper"] {
+        let corpus = p(&format!("corpus-{how}"));
+        let o = unigesture(&[
+            "prepare",
+            "--skeleton",
+            &zeggs,
+            "--skeleton",
+            &trinity,
+            "--unknown-style",
+            "neutral",
+            "--unification",
+            how,
+            "--out",
+            &corpus,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = unigesture(&[
+            "encode",
+            "--corpus",
+            &corpus,
+            "--run",
+            &p("run/retarget"),
+            "--out",
+            &p(&format!("latents-{how}")),
+        ]);
+        if how == "compat" {
+            assert!(o.status.success(), "{}", stderr(&o));
+            assert!(dir.path().join("latents-compat/latents.json").is_file());
+        } else {
+            assert_eq!(o.status.code(), Some(1));
+            assert!(stderr(&o).contains("--unification compat"), "{}", stderr(&o));
+        }
+    }
 }
 
 /// A broken-download case: its name, what breaks the copy, extra flags, the line's text.

@@ -150,6 +150,10 @@ pub struct CorpusIndex {
     pub takes: Vec<TakeEntry>,
     /// Files left out.
     pub skipped: Vec<SkippedEntry>,
+    /// The rest-pose unification of its motion (SPEC §2.4; `paper` in corpora made before the
+    /// choice existed).
+    #[serde(default)]
+    pub unification: ug_motion::ops::Unification,
 }
 
 /// The tensors of one take.

@@ -16,7 +16,7 @@ use sha2::{Digest, Sha256};
 use ug_audio::{Fbank96, decode_wav, to_16k};
 use ug_motion::bvh::parse_bvh;
 use ug_motion::fsutil::write_atomic;
-use ug_motion::ops::{CONTACT_FEATURES, apply_profile, contact_features, resample, unify};
+use ug_motion::ops::{CONTACT_FEATURES, Unification, apply_profile, contact_features, resample, unify_with};
 use ug_motion::{Motion, Profile, ReadOptions};
 
 use crate::corpus::{
@@ -51,6 +51,9 @@ pub struct PrepareOptions {
     pub out: PathBuf,
     /// Handling of unknown style labels.
     pub unknown_style: UnknownStyle,
+    /// The rest-pose unification: the paper's (default) or the reference's, for the networks of
+    /// an imported compat run (SPEC §2.4).
+    pub unification: Unification,
 }
 
 /// Progress callbacks (a progress bar in the binary).
@@ -145,10 +148,11 @@ pub fn prepare_take(
     wav: Vec<u8>,
     wav_path: &Path,
     profile: &Profile,
+    unification: Unification,
 ) -> Result<PreparedTake, String> {
     let file = parse_bvh(bvh_text, bvh_path, &ReadOptions::default()).map_err(|e| e.to_string())?;
     let kept = apply_profile(&file.motion, profile).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
-    let (unified, _) = unify(&kept, profile).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
+    let (unified, _) = unify_with(&kept, profile, unification).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
     let mut motion = resample(&unified, 30.0).map_err(|e| e.to_string())?;
     let audio = decode_wav(wav, wav_path).map_err(|e| e.to_string())?;
     let mut samples = to_16k(&audio).map_err(|e| format!("{}: {e}", wav_path.display()))?;
@@ -213,9 +217,11 @@ fn discover(skeleton: usize, dir: &Path, skipped: &mut Vec<SkippedEntry>) -> Res
     Ok(jobs)
 }
 
-fn input_hash(profile_toml: &str, stem: &str, bvh: &[u8], wav: &[u8]) -> String {
+fn input_hash(profile_toml: &str, stem: &str, bvh: &[u8], wav: &[u8], unification: Unification) -> String {
     let mut h = Sha256::new();
-    for part in [PREPARE_VERSION.as_bytes(), profile_toml.as_bytes(), stem.as_bytes(), bvh, wav] {
+    // The paper's unification keeps the hashes of corpora made before the choice existed.
+    let how = if unification == Unification::Paper { "" } else { unification.name() };
+    for part in [PREPARE_VERSION.as_bytes(), profile_toml.as_bytes(), stem.as_bytes(), bvh, wav, how.as_bytes()] {
         h.update((part.len() as u64).to_le_bytes());
         h.update(part);
     }
@@ -232,10 +238,16 @@ struct ShardMeta {
 }
 
 /// Prepares one job: from its cached shard when the inputs are unchanged, else from scratch.
-fn run_job(job: &Job, profile: &Profile, profile_toml: &str, out: &Path) -> Result<Done, String> {
+fn run_job(
+    job: &Job,
+    profile: &Profile,
+    profile_toml: &str,
+    out: &Path,
+    unification: Unification,
+) -> Result<Done, String> {
     let bvh = std::fs::read(&job.bvh).map_err(|e| format!("{}: {e}", job.bvh.display()))?;
     let wav = std::fs::read(&job.wav).map_err(|e| format!("{}: {e}", job.wav.display()))?;
-    let hash = input_hash(profile_toml, &job.stem, &bvh, &wav);
+    let hash = input_hash(profile_toml, &job.stem, &bvh, &wav, unification);
     let shard = format!("shards/{}.safetensors", &hash[..32]);
     let path = out.join(&shard);
     let entry = |frames: usize, audio: usize, features: usize, trimmed_s: f64| TakeEntry {
@@ -257,7 +269,7 @@ fn run_job(job: &Job, profile: &Profile, profile_toml: &str, out: &Path) -> Resu
     if let Some(done) = from_cache(&path, profile, &entry) {
         return Ok(done);
     }
-    let take = prepare_take(&String::from_utf8_lossy(&bvh), &job.bvh, wav, &job.wav, profile)?;
+    let take = prepare_take(&String::from_utf8_lossy(&bvh), &job.bvh, wav, &job.wav, profile, unification)?;
     let s = take.motion.skeleton();
     let (frames, c) = (take.motion.frames(), channels(s.len()));
     let flat_offsets: Vec<f32> =
@@ -350,7 +362,7 @@ pub fn prepare(options: &PrepareOptions, progress: &dyn Progress) -> Result<Prep
         .par_iter()
         .enumerate()
         .map(|(i, (job, _, _))| {
-            let r = run_job(job, &options.sources[job.skeleton].0, &toml_of[job.skeleton], out);
+            let r = run_job(job, &options.sources[job.skeleton].0, &toml_of[job.skeleton], out, options.unification);
             progress.done(&job.stem);
             (i, r)
         })
@@ -442,6 +454,7 @@ fn assemble(
         skeletons,
         takes,
         skipped,
+        unification: options.unification,
     };
     let json = serde_json::to_string_pretty(&index).map_err(|e| PrepareError::Shard(e.to_string()))?;
     let index_path = out.join(INDEX_FILE);

@@ -57,6 +57,7 @@ fn real_zeggs_and_its_trinity_retarget_prepare_end_to_end() {
             sources: vec![(zp.clone(), zdir), (tp.clone(), tdir)],
             out: out.clone(),
             unknown_style: UnknownStyle::Neutral,
+            unification: Default::default(),
         },
         &Silent,
     )

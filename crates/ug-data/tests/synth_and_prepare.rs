@@ -113,7 +113,11 @@ fn styles_shape_the_gesture_as_documented() {
 
 fn prepare_dirs(synth: &Path, out: &Path, unknown: UnknownStyle) -> ug_data::PrepareReport {
     let sources = profiles().into_iter().map(|p| (p.clone(), synth.join(&p.name))).collect();
-    prepare(&PrepareOptions { sources, out: out.to_path_buf(), unknown_style: unknown }, &Silent).unwrap()
+    prepare(
+        &PrepareOptions { sources, out: out.to_path_buf(), unknown_style: unknown, unification: Default::default() },
+        &Silent,
+    )
+    .unwrap()
 }
 
 #[test]

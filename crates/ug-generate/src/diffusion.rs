@@ -447,7 +447,8 @@ impl DiffusionRun {
         let l = self.retarget.latent_channels();
         let frames = latent.len() / l;
         let aux: Vec<f32> = (0..frames).flat_map(|i| contact[i * 4 * 27..i * 4 * 27 + 27].to_vec()).collect();
-        ug_models::diffusion::x0_target(&latent, l, &aux)
+        // compat: the reference's negative velocity (Q13), as its denoiser was trained on.
+        ug_models::diffusion::x0_target_for(self.config.model.profile, &latent, l, &aux)
     }
 
     /// The device-independent size of the denoiser.

@@ -161,7 +161,7 @@ pub enum FeatureError {
         message: String,
     },
     /// The WavLM checkpoint could not be loaded.
-    #[error("{path}: {source}", path = path.display())]
+    #[error("{}", named(path, source))]
     Checkpoint {
         /// The checkpoint.
         path: PathBuf,
@@ -195,6 +195,12 @@ pub enum FeatureError {
         /// The cause.
         source: Box<FeatureError>,
     },
+}
+
+/// `error` prefixed with `path` unless it names it already.
+fn named(path: &Path, error: &impl std::fmt::Display) -> String {
+    let (p, e) = (path.display().to_string(), error.to_string());
+    if e.starts_with(&p) { e } else { format!("{p}: {e}") }
 }
 
 fn io_error(path: &Path) -> impl Fn(std::io::Error) -> FeatureError + '_ {

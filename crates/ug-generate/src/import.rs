@@ -16,7 +16,8 @@
 //! The run written (`OUT/`, a diffusion run) holds the denoiser, the upper-body VQ-VAE
 //! (`OUT/vqvae/`, the codebook's `VQVAE_1`) and the retargeting run (`OUT/retarget/`, topology0 =
 //! Trinity, topology1 = ZEGGS), each as safetensors weights beside its TOML configuration.
-//! Every problem found is reported, one line per file, before anything is written.
+//! Every problem found is reported, one line per file, before anything is written; the run is
+//! written beside `OUT` and renamed into place when complete.
 
 use std::path::{Path, PathBuf};
 
@@ -250,9 +251,10 @@ pub fn import_reference(options: &ImportOptions) -> Result<ImportReport, ImportE
     if !dir.is_dir() {
         return Err(ImportError::Files(vec![format!("{}: not a folder", dir.display())]));
     }
-    if options.out.join("config.toml").exists() {
+    let occupied = std::fs::read_dir(&options.out).map(|mut d| d.next().is_some()).unwrap_or(false);
+    if occupied || options.out.is_file() {
         return Err(ImportError::Files(vec![format!(
-            "{}: already holds a run; choose another folder",
+            "{}: exists and is not an empty folder; choose another",
             options.out.display()
         )]));
     }
@@ -323,9 +325,19 @@ pub fn import_reference(options: &ImportOptions) -> Result<ImportReport, ImportE
     };
     let diffusion_file = diffusion_file.unwrap_or_default();
 
-    // Write the run: retargeting, VQ-VAE, then the diffusion run naming them.
-    let out = RunDir::new(&options.out)?;
-    let rt = RunDir::new(options.out.join("retarget"))?;
+    // Write the run into a folder beside OUT, renamed into place when complete: retargeting,
+    // VQ-VAE, then the diffusion run naming them.
+    let parent = match options.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(|source| RunError::Io { path: parent.clone(), source })?;
+    let staging = tempfile::Builder::new()
+        .prefix(".import-")
+        .tempdir_in(&parent)
+        .map_err(|source| RunError::Io { path: parent.clone(), source })?;
+    let out = RunDir::new(staging.path())?;
+    let rt = RunDir::new(staging.path().join("retarget"))?;
     rt.write_toml("config.toml", &retarget.config)?;
     rt.write_json("skeletons.json", &retarget.specs)?;
     rt.write_json("meta.json", &RunMeta::now("retarget", 0))?;
@@ -341,7 +353,7 @@ pub fn import_reference(options: &ImportOptions) -> Result<ImportReport, ImportE
     }
     crate::weights::export(&retarget.model, &rt, 0)?;
 
-    let vq_dir = RunDir::new(options.out.join("vqvae"))?;
+    let vq_dir = RunDir::new(staging.path().join("vqvae"))?;
     let vq_train = VqTrainConfig {
         model: vq_config.clone(),
         latents: String::new(),
@@ -394,6 +406,17 @@ pub fn import_reference(options: &ImportOptions) -> Result<ImportReport, ImportE
     )?;
     out.write_tensors("x0_mean.safetensors", &[("mean", vec![x_dim], &vec![0.0; x_dim])], "compat seeds with zeros")?;
     crate::weights::export(&denoiser, &out, 0)?;
+    if options.out.is_dir() {
+        std::fs::remove_dir(&options.out).map_err(|source| RunError::Io { path: options.out.clone(), source })?;
+    }
+    let staged = staging.keep();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&staged, std::fs::Permissions::from_mode(0o755))
+            .map_err(|source| RunError::Io { path: staged.clone(), source })?;
+    }
+    std::fs::rename(&staged, &options.out).map_err(|source| RunError::Io { path: options.out.clone(), source })?;
     let parameters = [
         burn::module::Module::num_params(&denoiser),
         burn::module::Module::num_params(&vq_net),

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 pub use ug_data::representation::Layout;
 use ug_data::representation::{edge_frames, edge_motion};
-use ug_motion::ops::{FootIkOptions, FootIkReport, apply_profile, contact_features, foot_ik, resample, unify};
+use ug_motion::ops::{FootIkOptions, FootIkReport, apply_profile, contact_features, foot_ik, resample, unify_with};
 use ug_motion::{Motion, Profile, ReadOptions, WriteOptions, read_bvh, write_bvh};
 
 use crate::diffusion::{DiffusionRun, GenerateOptions, Generated};
@@ -221,7 +221,8 @@ impl Generator {
                 ))
             })?;
         let profile = &skeletons[k].spec.profile;
-        let (unified, _) = unify(&apply_profile(&file.motion, profile)?, profile)?;
+        let (unified, _) =
+            unify_with(&apply_profile(&file.motion, profile)?, profile, self.run.retarget.unification())?;
         let mut m = resample(&unified, 30.0)?;
         let frames = m.frames() / 4 * 4;
         if frames < 24 {

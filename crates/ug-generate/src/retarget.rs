@@ -176,6 +176,16 @@ impl RetargetRun {
         Ok(RetargetRun { config, skeletons, step, model, device })
     }
 
+    /// The rest-pose unification its networks expect of a BVH file: the reference's for a compat
+    /// run (SPEC §2.4, Q1, Q3), the paper's otherwise.
+    pub fn unification(&self) -> ug_motion::ops::Unification {
+        if self.config.profile.is_compat() {
+            ug_motion::ops::Unification::Compat
+        } else {
+            ug_motion::ops::Unification::Paper
+        }
+    }
+
     /// The run's skeleton names, comma-separated (for messages).
     pub fn skeleton_names(&self) -> String {
         self.skeletons.iter().map(|s| s.spec.name.as_str()).collect::<Vec<_>>().join(", ")

@@ -140,3 +140,46 @@ fn t3_zeggs_t_pose_exact_conjugation() {
     let (shoulder, _) = t_pose_angles([-90.370065, 0.051974, 5.208683], [0.0; 3], -90.0);
     assert!(close(&shoulder, &[-0.374803, -5.208681, 0.052190], 1e-5), "{shoulder:?}");
 }
+
+/// SPEC §2.4 U1 compat (Q1): the reference's channel permutation gives the shoulder (z − 90, x,
+/// −y) and the joints below it (z, x, −y) for the right side, leaves every joint where it was only
+/// when one of the two swapped angles is zero, and misses the exact rotation by 8.6° at
+/// (80°, 20°, 25°).
+#[test]
+fn t3_zeggs_t_pose_compat_permutation() {
+    use ug_motion::ops::compat_quarter_turn;
+    let build = |shoulder: [f64; 3], arm: [f64; 3]| {
+        let s = Skeleton::new(vec![
+            Joint::new("Hips", None, Vec3::zeros()),
+            Joint::new("Shoulder", Some(0), Vec3::new(2.0, 11.0, 0.0)),
+            Joint::new("Arm", Some(1), Vec3::new(0.0, 10.0, 0.0)),
+            Joint::new("ForeArm", Some(2), Vec3::new(0.0, 28.0, 0.0)),
+        ])
+        .unwrap();
+        let rotations = vec![Quat::identity(), euler_to_quat(Zyx, shoulder), euler_to_quat(Zyx, arm), Quat::identity()];
+        Motion::new(s, vec![Zyx; 4], 1.0 / 30.0, rotations, vec![Some(vec![Vec3::zeros()]), None, None, None]).unwrap()
+    };
+    let mut m = build([80.0, 20.0, 25.0], [30.0, -10.0, 5.0]);
+    compat_quarter_turn(&mut m, 1, Axis::Z, 90.0).unwrap();
+    assert!(close(&quat_to_euler(Zyx, &m.rotation(0, 1)), &[-10.0, 25.0, -20.0], 1e-9));
+    assert!(close(&quat_to_euler(Zyx, &m.rotation(0, 2)), &[30.0, 5.0, 10.0], 1e-9));
+    let exact = euler_to_quat(Zyx, [-19.061594, 23.398962, -21.880233]);
+    let miss = m.rotation(0, 1).angle_to(&exact).to_degrees();
+    assert!((miss - 8.6).abs() < 0.05, "{miss}°");
+    // The offsets below the shoulder turn exactly: (x, y, z) → (−y, x, z).
+    assert!((m.skeleton().joint(2).offset - Vec3::new(-10.0, 0.0, 0.0)).norm() < 1e-12);
+    // With one of the swapped angles zero the permutation is exact: nothing moves.
+    let mut m = build([80.0, 0.0, 25.0], [30.0, 0.0, 5.0]);
+    let before = m.fk();
+    compat_quarter_turn(&mut m, 1, Axis::Z, 90.0).unwrap();
+    let after = m.fk();
+    for j in 0..4 {
+        assert!((before.position(0, j) - after.position(0, j)).norm() < 1e-9, "joint {j} moved");
+    }
+    // The left side: (z + 90, −x, y) and (z, −x, y).
+    let mut m = build([-90.0, 3.0, 4.0], [10.0, 2.0, 1.0]);
+    compat_quarter_turn(&mut m, 1, Axis::Z, -90.0).unwrap();
+    assert!(close(&quat_to_euler(Zyx, &m.rotation(0, 1)), &[0.0, -4.0, 3.0], 1e-9));
+    assert!(close(&quat_to_euler(Zyx, &m.rotation(0, 2)), &[10.0, -1.0, 2.0], 1e-9));
+    assert!(compat_quarter_turn(&mut m, 1, Axis::X, 90.0).is_err());
+}

@@ -24,8 +24,16 @@ pub fn corpus(root: &Path, minutes: f64, seed: u64) -> PathBuf {
     synth_corpus(&options, &Silent).unwrap();
     let out = root.join("corpus");
     let sources = profiles.into_iter().map(|p| (p.clone(), synth.join(&p.name))).collect();
-    ug_data::prepare(&PrepareOptions { sources, out: out.clone(), unknown_style: UnknownStyle::Skip }, &Silent)
-        .unwrap();
+    ug_data::prepare(
+        &PrepareOptions {
+            sources,
+            out: out.clone(),
+            unknown_style: UnknownStyle::Skip,
+            unification: Default::default(),
+        },
+        &Silent,
+    )
+    .unwrap();
     out
 }
 

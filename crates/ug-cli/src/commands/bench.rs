@@ -36,6 +36,20 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
+    /// The reference's released models: the time `import reference` takes on DIR (laid out as
+    /// the download is) and the time to generate speech with the imported run, with DDPM over
+    /// 1000 steps as the reference samples and with DDIM-50. `scripts/compat_golden.py` with
+    /// PAPER_SIZE=1 writes such a folder with random weights of the released sizes.
+    Released {
+        /// The folder (see `unigesture import reference --help`).
+        dir: PathBuf,
+        /// Seconds of procedural speech to generate.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Time DDIM-50 only.
+        #[arg(long)]
+        skip_ddpm: bool,
+    },
     /// BVH parse, forward-kinematics and write throughput on one file.
     Bvh {
         /// The file to measure (default: ../shared/data/zeggs/067_Speech_2_x_1_0.bvh).
@@ -95,6 +109,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Ik { files, seconds } => ik(files, seconds, ctx),
         BenchCommand::Wavlm { seconds, layers, model } => wavlm(seconds, layers, model),
         BenchCommand::Bvh { file, repeat } => bvh(file, repeat.max(1)),
+        BenchCommand::Released { dir, seconds, skip_ddpm } => released(&dir, seconds, skip_ddpm),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
@@ -105,6 +120,50 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
 }
 
 const DEFAULT_WAV: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.wav";
+
+fn released(dir: &Path, seconds: f64, skip_ddpm: bool) -> anyhow::Result<ExitCode> {
+    use ug_generate::import::{ImportOptions, import_reference};
+    use ug_models::diffusion::Sampler;
+    let tmp = tempfile::tempdir()?;
+    let run = tmp.path().join("released");
+    let options = ImportOptions { dir: dir.to_path_buf(), out: run.clone(), heads: 4, diffusion: None, wavlm: None };
+    let t = Instant::now();
+    let report = import_reference(&options)?;
+    let import = t.elapsed().as_secs_f64();
+    let [d, v, r] = report.parameters;
+    println!(
+        "machine  {} logical cores, {} rayon threads\nimport   {import:.1} s (denoiser {d} parameters, VQ-VAE {v}, retargeting {r})",
+        cores(),
+        rayon::current_num_threads()
+    );
+    let t = Instant::now();
+    let generator = ug_generate::Generator::open(&run)?;
+    let wavlm =
+        ug_generate::features::WavLmFeatures::open(&dir.join(ug_generate::import::WAVLM_FILE), None, Some(false))?;
+    let wavlm = ug_generate::diffusion::WindowWavlm(std::sync::Arc::new(wavlm));
+    println!("open     {:.1} s (the run and WavLM)", t.elapsed().as_secs_f64());
+    let voice = ug_data::synth::speech::Voice::new(180.0, ug_data::Style::Neutral);
+    let speech = ug_generate::Speech { samples: ug_data::synth::speech::procedural_speech(seconds, voice, 5) };
+    let mut samplers = Vec::new();
+    if !skip_ddpm {
+        samplers.push(("DDPM-1000", Sampler::Ddpm));
+    }
+    samplers.push(("DDIM-50", Sampler::Ddim { steps: 50, eta: 0.0 }));
+    for (name, sampler) in samplers {
+        let mut request = ug_generate::Request::new(0);
+        request.options.sampler = sampler;
+        request.options.window_wavlm = Some(wavlm.clone());
+        let t = Instant::now();
+        let out = generator.generate(&speech, &request, &|_, _| {})?;
+        let s = t.elapsed().as_secs_f64();
+        println!(
+            "generate {name:<9} {seconds:.0} s of speech → {} frames in {s:.1} s (real-time factor {:.2})",
+            out.generated.frames,
+            s / seconds
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
 
 fn seconds_of(f: impl FnOnce()) -> f64 {
     let t = Instant::now();
@@ -167,6 +226,7 @@ fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
         sources: profiles.iter().map(|p| (p.clone(), synth.out.join(&p.name))).collect(),
         out: dir.path().join("corpus"),
         unknown_style: UnknownStyle::Skip,
+        unification: Default::default(),
     };
     for pass in ["cold", "cached"] {
         let report = ug_data::prepare(&options, &Silent)?;
@@ -272,7 +332,15 @@ fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<
     synth_corpus(&synth, &Silent)?;
     let corpus = dir.path().join("corpus");
     let sources = profiles.iter().map(|p| (p.clone(), synth.out.join(&p.name))).collect();
-    ug_data::prepare(&PrepareOptions { sources, out: corpus.clone(), unknown_style: UnknownStyle::Skip }, &Silent)?;
+    ug_data::prepare(
+        &PrepareOptions {
+            sources,
+            out: corpus.clone(),
+            unknown_style: UnknownStyle::Skip,
+            unification: Default::default(),
+        },
+        &Silent,
+    )?;
     println!(
         "machine  {} logical cores, {} rayon threads; corpus: 1 min synthetic speech per skeleton (zeggs, trinity)",
         cores(),

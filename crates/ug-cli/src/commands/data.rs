@@ -26,8 +26,23 @@ pub struct PrepareArgs {
     /// Angry, Relaxed, Still): skip them (the paper's protocol) or keep them as Neutral.
     #[arg(long, value_enum, default_value_t = UnknownStyleArg::Skip)]
     pub unknown_style: UnknownStyleArg,
+    /// How each take is brought to the common rest pose (SPEC §2.4): the paper's, or the
+    /// reference implementation's, which the networks of a run made by `import reference` expect
+    /// (`encode` with such a run needs a corpus prepared this way).
+    #[arg(long, value_enum, default_value_t = UnificationArg::Paper)]
+    pub unification: UnificationArg,
     #[command(flatten)]
     pub features: FeatureArgs,
+}
+
+/// See [`PrepareArgs::unification`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum UnificationArg {
+    /// Exact T-pose turns, feet on the ground, the root re-centred.
+    Paper,
+    /// The reference's: T-pose turns by permuting Euler channels, the file's root height,
+    /// absolute root positions.
+    Compat,
 }
 
 /// See [`PrepareArgs::unknown_style`].
@@ -103,7 +118,11 @@ pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     };
     // A bad checkpoint fails before any take is prepared.
     let wavlm = super::wavlm_features(&args.features)?;
-    let options = PrepareOptions { sources, out: args.out.clone(), unknown_style };
+    let unification = match args.unification {
+        UnificationArg::Paper => ug_motion::ops::Unification::Paper,
+        UnificationArg::Compat => ug_motion::ops::Unification::Compat,
+    };
+    let options = PrepareOptions { sources, out: args.out.clone(), unknown_style, unification };
     let bar = Bar(ctx.progress(0, "preparing"));
     let report = run_prepare(&options, &bar);
     bar.0.finish_and_clear();

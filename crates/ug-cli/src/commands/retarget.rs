@@ -9,7 +9,7 @@ use indicatif::ProgressBar;
 use ug_data::Corpus;
 use ug_data::representation::{edge_frames, edge_motion};
 use ug_generate::retarget::RetargetRun;
-use ug_motion::ops::{apply_profile, resample, unify};
+use ug_motion::ops::{apply_profile, resample, unify_with};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
 use ug_train::retarget::encode::encode_corpus;
 use ug_train::retarget::eval::{PARTS, PartErrors, RetargetEval, evaluate};
@@ -199,7 +199,7 @@ pub fn retarget(args: &RetargetNetArgs, _ctx: &Context) -> anyhow::Result<ExitCo
     };
     let profile = &run.skeletons[src].spec.profile;
     let kept = apply_profile(&file.motion, profile)?;
-    let (unified, _) = unify(&kept, profile)?;
+    let (unified, _) = unify_with(&kept, profile, run.unification())?;
     let mut motion = resample(&unified, 30.0)?;
     let frames = motion.frames() / 4 * 4;
     anyhow::ensure!(

@@ -14,4 +14,6 @@ pub use ik::{FootIkOptions, FootIkReport, IkError, foot_ik};
 pub use resample::resample;
 pub use retarget::{RetargetOptions, retarget_classic};
 pub use subset::{apply_profile, select_joints};
-pub use unify::{UnifyReport, arm_elevation, rotate_rest_below, rotate_world, unify};
+pub use unify::{
+    Unification, UnifyReport, arm_elevation, compat_quarter_turn, rotate_rest_below, rotate_world, unify, unify_with,
+};

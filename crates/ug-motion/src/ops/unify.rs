@@ -71,6 +71,31 @@ pub fn rotate_world(motion: &mut Motion, s: Quat) {
 /// h_hip is the height of the root above the lower of the two foot end effectors in the rest
 /// pose, so those touch y = 0.
 pub fn unify(motion: &Motion, profile: &Profile) -> Result<(Motion, UnifyReport), ProfileError> {
+    unify_with(motion, profile, Unification::Paper)
+}
+
+/// Which rest-pose unification (SPEC §2.4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Unification {
+    /// The paper's: exact T-pose conjugation, root OFFSET (0, h_hip, 0), the root re-centred
+    /// where the profile asks for it.
+    #[default]
+    Paper,
+    /// The reference implementation's, which its released networks were trained on: the T-pose
+    /// quarter turns about z applied to the file's ZYX Euler angles by permuting and negating
+    /// channels (Q1; approximate), the root OFFSET's x and z set to 0 with y kept as in the file
+    /// (Q3), no re-centring (U4).
+    Compat,
+}
+
+/// [`unify`] with the paper's or the reference's rules.
+///
+/// In `Compat`, the Euler angles permuted are those of each rotation in ZYX order with the
+/// middle angle within ±90°: the file's own angles whenever they are in that range.
+pub fn unify_with(motion: &Motion, profile: &Profile, how: Unification) -> Result<(Motion, UnifyReport), ProfileError> {
+    let compat = how == Unification::Compat;
+    let file_root_y = motion.skeleton.joints()[0].offset.y;
     let mut out = motion.clone();
     let find = |m: &Motion, name: &str| {
         m.skeleton
@@ -82,7 +107,10 @@ pub fn unify(motion: &Motion, profile: &Profile) -> Result<(Motion, UnifyReport)
         let (joint, end) = (find(&out, &rule.joint)?, find(&out, &rule.end)?);
         let degrees = t_pose_turn(&out.skeleton, joint, end, rule)
             .ok_or_else(|| invalid(profile, format!("[unify.t_pose] '{}' is not below '{}'", rule.end, rule.joint)))?;
-        if degrees != 0.0 {
+        if degrees != 0.0 && compat {
+            compat_quarter_turn(&mut out, joint, rule.axis, degrees)
+                .map_err(|m| invalid(profile, format!("[unify.t_pose] '{}': {m}", rule.joint)))?;
+        } else if degrees != 0.0 {
             rotate_rest_below(&mut out, joint, rule.axis.rotation(degrees));
         }
         t_pose_degrees.push((rule.joint.clone(), degrees));
@@ -105,9 +133,10 @@ pub fn unify(motion: &Motion, profile: &Profile) -> Result<(Motion, UnifyReport)
         return Err(invalid(profile, msg.into()));
     }
     out.ensure_translation_track(0);
-    out.skeleton.joints_mut()[0].offset = Vec3::new(0.0, hip_height, 0.0);
+    out.skeleton.joints_mut()[0].offset = Vec3::new(0.0, if compat { file_root_y } else { hip_height }, 0.0);
     let mut recentred_by = Vec3::zeros();
     if profile.unify.recenter
+        && !compat
         && let Some(track) = &mut out.translations[0]
         && let Some(first) = track.first().copied()
     {
@@ -118,6 +147,59 @@ pub fn unify(motion: &Motion, profile: &Profile) -> Result<(Motion, UnifyReport)
     let report =
         UnifyReport { hip_height, t_pose_degrees, heading_degrees: heading, recentred_by, arm_elevation_degrees };
     Ok((out, report))
+}
+
+/// The reference's approximation of a quarter turn `degrees` = ±90° about z below `joint` (SPEC
+/// §2.4 U1, compat): the rest offsets (and end sites and translation tracks) below the joint turn
+/// exactly as in [`rotate_rest_below`], but the rotations are re-expressed by permuting the ZYX
+/// Euler channels (z, y, x): for +90° the joint gets (z − 90, x, −y) and each joint below it
+/// (z, x, −y); for −90°, (z + 90, −x, y) and (z, −x, y).
+pub fn compat_quarter_turn(motion: &mut Motion, joint: usize, axis: Axis, degrees: f64) -> Result<(), String> {
+    if axis != Axis::Z || (degrees.abs() - 90.0).abs() > 1e-9 {
+        return Err(format!("the reference's rule is a quarter turn about z, not {degrees}° about {}", axis.letter()));
+    }
+    use crate::rotation::{RotationOrder, euler_to_quat, quat_to_euler};
+    let sign = degrees.signum();
+    let n = motion.joints();
+    let below: Vec<bool> = (0..n).map(|j| motion.skeleton.is_ancestor(joint, j)).collect();
+    // The offsets move as the exact turn moves them.
+    let exact = axis.rotation(degrees);
+    for (j, joint_data) in motion.skeleton.joints_mut().iter_mut().enumerate() {
+        if below[j] {
+            joint_data.offset = exact * joint_data.offset;
+        }
+        if below[j] || j == joint {
+            joint_data.end_sites.iter_mut().for_each(|e| *e = exact * *e);
+        }
+    }
+    for (j, track) in motion.translations.iter_mut().enumerate() {
+        if let (true, Some(track)) = (below[j], track) {
+            track.iter_mut().for_each(|t| *t = exact * *t);
+        }
+    }
+    let permute = |q: &crate::rotation::Quat, shoulder: bool| {
+        let [z, y, x] = quat_to_euler(RotationOrder::Zyx, q);
+        let z = if shoulder { z - degrees } else { z };
+        euler_to_quat(RotationOrder::Zyx, [z, sign * x, -sign * y])
+    };
+    for f in 0..motion.frames() {
+        let rotations = motion.frame_rotations_mut(f);
+        rotations[joint] = permute(&rotations[joint], true);
+        for (r, _) in rotations.iter_mut().zip(&below).filter(|(_, b)| **b) {
+            *r = permute(r, false);
+        }
+    }
+    Ok(())
+}
+
+impl Unification {
+    /// Its name in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Unification::Paper => "paper",
+            Unification::Compat => "compat",
+        }
+    }
 }
 
 fn invalid(profile: &Profile, message: String) -> ProfileError {

@@ -36,6 +36,17 @@ pub fn encode_corpus(
             })
         })
         .collect::<Result<Vec<usize>, RunError>>()?;
+    if corpus.index.unification != run.unification() {
+        return Err(RunError::Other(format!(
+            "{} expects motion brought to the rest pose by the {} unification, but {} was prepared with the {}: \
+             prepare it again with --unification {}",
+            run_path.display(),
+            run.unification().name(),
+            corpus.dir.display(),
+            corpus.index.unification.name(),
+            run.unification().name()
+        )));
+    }
     std::fs::create_dir_all(out).map_err(|e| RunError::Other(format!("{}: {e}", out.display())))?;
     let node = run.latent_channels() / 7;
     let mut takes = Vec::new();
