@@ -297,7 +297,7 @@ pub fn import_reference(options: &ImportOptions) -> Result<ImportReport, ImportE
     {
         p.0.push(format!(
             "{}: VQVAE_1 takes {} channels, expected {} (the upper body of the 112-d latent)",
-            CODEBOOK_FILE,
+            dir.join(CODEBOOK_FILE).display(),
             c.channels,
             UPPER[1] - UPPER[0]
         ));
