@@ -200,6 +200,42 @@ fn kind_is_typed() {
     }
 }
 
+/// Frames are read in parallel chunks; with bad lines in several chunks the one reported is
+/// the first in the file, and a bad line comes before a short frame count.
+#[test]
+fn the_first_bad_frame_line_is_reported() {
+    let mut text = String::from(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 600\nFrame Time: 0.1\n",
+    );
+    let header = text.lines().count();
+    for f in 0..500 {
+        text.push_str(match f {
+            130 => "1 2 x3\n",
+            420 => "1 2\n",
+            _ => "1 2 3\n",
+        });
+    }
+    match parse(&text) {
+        Err(BvhError::Parse { kind: ParseErrorKind::Number(t), line, .. }) => {
+            assert_eq!((t.as_str(), line), ("x3", header + 131));
+        }
+        other => panic!("{other:?}"),
+    }
+    let text = text.replace("1 2 x3", "1 2 3");
+    match parse(&text) {
+        Err(BvhError::Parse { kind: ParseErrorKind::FrameLength { frame, found, expected }, line, .. }) => {
+            assert_eq!((frame, found, expected, line), (420, 2, 3, header + 421));
+        }
+        other => panic!("{other:?}"),
+    }
+    match parse(&text.replace("\n1 2\n", "\n1 2 3\n")) {
+        Err(BvhError::Parse { kind: ParseErrorKind::Truncated { declared, found }, .. }) => {
+            assert_eq!((declared, found), (600, 500));
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
 

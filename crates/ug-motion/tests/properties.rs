@@ -94,6 +94,52 @@ proptest! {
         prop_assert!(max_position_gap(&r, &m) < 1e-9);
     }
 
+    /// The frame reader's number parser (fast_float2) against `str::parse`, bit for bit, in the
+    /// forms BVH writers use.
+    #[test]
+    fn fast_number_parsing_is_str_parse(x in any::<f64>().prop_filter("finite", |x| x.is_finite()), form in 0usize..5) {
+        let text = match form {
+            0 => format!("{x}"),
+            1 => format!("{x:.6}"),
+            2 => format!("{x:e}"),
+            3 => format!("{:.3}", x / 1e300),
+            _ => format!("{x:+.9E}"),
+        };
+        let fast: f64 = fast_float2::parse(&text).unwrap();
+        prop_assert_eq!(fast.to_bits(), text.parse::<f64>().unwrap().to_bits(), "{}", text);
+    }
+
+    /// Frames read in parallel are the frames a plain sequential reading gives: every channel
+    /// value parsed by `str::parse` and composed in the file's channel order.
+    #[test]
+    fn parallel_frame_reading_matches_sequential_reading(seed in any::<u64>(), frames in 1usize..300) {
+        let mut rng = Rng(seed);
+        let mut text = String::from(
+            "HIERARCHY\nROOT Hips\n{\n OFFSET 0 90 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n \
+             JOINT Spine\n {\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 5 0\n  }\n }\n}\n",
+        );
+        text.push_str(&format!("MOTION\nFrames: {frames}\nFrame Time: 0.0333333\n"));
+        let mut rows = Vec::new();
+        for f in 0..frames {
+            let row: Vec<String> = (0..9).map(|_| format!("{:.6}", rng.uniform(-180.0, 180.0))).collect();
+            text.push_str(&row.join(if f % 3 == 0 { "\t" } else { " " }));
+            text.push_str(if f % 5 == 0 { " \r\n" } else { "\n" });
+            if f % 7 == 0 {
+                text.push_str("   \n");
+            }
+            rows.push(row);
+        }
+        let m = parse_bvh(&text, std::path::Path::new("t.bvh"), &ReadOptions { units: Some(Units::Centimeters) }).unwrap().motion;
+        prop_assert_eq!(m.frames(), frames);
+        for (f, row) in rows.iter().enumerate() {
+            let v: Vec<f64> = row.iter().map(|t| t.parse().unwrap()).collect();
+            let root = euler_to_quat(RotationOrder::Zxy, [v[3], v[4], v[5]]);
+            let spine = euler_to_quat(RotationOrder::Zyx, [v[6], v[7], v[8]]);
+            prop_assert!(m.rotation(f, 0).angle_to(&root) < 1e-12 && m.rotation(f, 1).angle_to(&spine) < 1e-12);
+            prop_assert!((m.translation(f, 0) - Vec3::new(v[0], v[1], v[2])).norm() < 1e-12);
+        }
+    }
+
     #[test]
     fn write_read_round_trip(seed in any::<u64>(), joints in 1usize..20, standard in any::<bool>()) {
         let m = random_motion(&mut Rng(seed), joints, 5);

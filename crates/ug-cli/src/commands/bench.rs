@@ -272,7 +272,7 @@ fn bvh(file: Option<PathBuf>, repeat: usize) -> anyhow::Result<ExitCode> {
         m.frames()
     );
     println!("machine  {} logical cores, {} threads available to rayon", cores(), rayon::current_num_threads());
-    println!("timing   median of {repeat} runs, single-threaded");
+    println!("timing   median of {repeat} runs (parse and write use every rayon thread; --threads 1 for one)");
 
     let parse = median(repeat, || parse_bvh(&text, Path::new("bench.bvh"), &options).map(drop).map_err(Into::into))?;
     let s = parse.as_secs_f64();

@@ -299,7 +299,17 @@ impl<'a> Parser<'a> {
     }
 }
 
-/// Reads the frame lines: one frame per non-blank line, exactly `width` numbers each.
+/// The runs of bytes between ASCII whitespace (what `split_ascii_whitespace` yields, on bytes).
+fn ascii_tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
+    line.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty())
+}
+
+/// Frames parsed per parallel task.
+const FRAMES_PER_TASK: usize = 64;
+
+/// Reads the frame lines: one frame per non-blank line, exactly `width` numbers each. The lines
+/// are found in one pass, then parsed in parallel (numbers by `fast_float2`, correctly rounded
+/// like `str::parse`); the first bad line in file order is the one reported.
 fn parse_frames(
     text: &str,
     first_line: usize,
@@ -307,37 +317,61 @@ fn parse_frames(
     declared: usize,
     path: &Path,
 ) -> Result<Vec<f64>, BvhError> {
+    use rayon::prelude::*;
     let error = |line, kind| BvhError::Parse { path: path.into(), line, kind };
     // The declared count is untrusted: reserve no more than the text could hold.
-    let mut values = Vec::with_capacity(declared.saturating_mul(width).min(text.len() / 2 + 1));
-    let (mut frames, mut extra, mut last_line) = (0usize, 0usize, first_line);
+    let mut lines: Vec<(usize, &str)> = Vec::with_capacity(declared.min(text.len() / (2 * width.max(1)) + 1));
+    let (mut extra, mut last_line) = (0usize, first_line);
     for (i, line) in text.split('\n').enumerate() {
-        let line_no = first_line + i;
-        last_line = line_no;
-        if line.trim().is_empty() {
+        last_line = first_line + i;
+        if line.bytes().all(|b| b.is_ascii_whitespace()) {
             continue;
         }
-        if frames == declared {
+        if lines.len() == declared {
             extra += 1;
             continue;
         }
-        let start = values.len();
-        for tok in line.split_ascii_whitespace() {
-            let v: f64 = tok.parse().map_err(|_| error(line_no, ParseErrorKind::Number(tok.into())))?;
-            if !v.is_finite() {
-                let what = format!("value {} of frame {frames}", values.len() - start + 1);
-                return Err(error(line_no, ParseErrorKind::NonFinite { what, text: tok.into() }));
-            }
-            values.push(v);
-        }
-        let found = values.len() - start;
-        if found != width {
-            return Err(error(line_no, ParseErrorKind::FrameLength { frame: frames, found, expected: width }));
-        }
-        frames += 1;
+        lines.push((first_line + i, line));
     }
-    if frames < declared {
-        return Err(error(last_line, ParseErrorKind::Truncated { declared, found: frames }));
+    let mut values = vec![0.0; lines.len() * width];
+    let parse_line = |frame: usize, (line_no, line): (usize, &str), out: &mut [f64]| -> Result<(), BvhError> {
+        let mut found = 0;
+        for tok in ascii_tokens(line.as_bytes()) {
+            let v: f64 = fast_float2::parse(tok)
+                .map_err(|_| error(line_no, ParseErrorKind::Number(String::from_utf8_lossy(tok).into_owned())))?;
+            if !v.is_finite() {
+                let what = format!("value {} of frame {frame}", found + 1);
+                let text = String::from_utf8_lossy(tok).into_owned();
+                return Err(error(line_no, ParseErrorKind::NonFinite { what, text }));
+            }
+            if let Some(slot) = out.get_mut(found) {
+                *slot = v;
+            }
+            found += 1;
+        }
+        if found != width {
+            return Err(error(line_no, ParseErrorKind::FrameLength { frame, found, expected: width }));
+        }
+        Ok(())
+    };
+    let failures: Vec<BvhError> = values
+        .par_chunks_mut((width * FRAMES_PER_TASK).max(1))
+        .zip(lines.par_chunks(FRAMES_PER_TASK))
+        .enumerate()
+        .filter_map(|(task, (out, group))| {
+            group
+                .iter()
+                .zip(out.chunks_mut(width.max(1)))
+                .enumerate()
+                .find_map(|(k, (line, row))| parse_line(task * FRAMES_PER_TASK + k, *line, row).err())
+        })
+        .collect();
+    // Tasks are in file order, so the first failure is the file's first bad line.
+    if let Some(first) = failures.into_iter().next() {
+        return Err(first);
+    }
+    if lines.len() < declared {
+        return Err(error(last_line, ParseErrorKind::Truncated { declared, found: lines.len() }));
     }
     if extra > 0 {
         tracing::warn!("{}: ignoring {extra} lines after the {declared} declared frames", path.display());
@@ -372,25 +406,42 @@ fn build_motion(
             Some(s)
         })
         .collect();
-    let mut rotations = Vec::with_capacity(frames * joints);
-    let mut translations: Vec<Option<Vec<Vec3>>> =
-        channels.iter().map(|chs| chs.iter().any(|c| !c.is_rotation()).then(|| Vec::with_capacity(frames))).collect();
-    for row in values.chunks_exact(width) {
-        for j in 0..joints {
-            let mut q = Quat::identity();
-            let mut t = skeleton.joint(j).offset;
-            for (k, ch) in channels[j].iter().enumerate() {
-                let v = row[starts[j] + k];
-                match (rotation_axis(*ch), position_axis(*ch)) {
-                    (Some(axis), _) => q *= axis.rotation(v),
-                    (_, Some(i)) => t[i] = v * scale,
-                    _ => {}
+    use rayon::prelude::*;
+    let tracked: Vec<bool> = channels.iter().map(|chs| chs.iter().any(|c| !c.is_rotation())).collect();
+    let moving = tracked.iter().filter(|&&t| t).count();
+    // Frame by frame in parallel: every joint's rotation, then the translations of the joints
+    // with position channels.
+    let mut rotations = vec![Quat::identity(); frames * joints];
+    let mut moved = vec![Vec3::zeros(); frames * moving.max(1)];
+    rotations
+        .par_chunks_mut(joints.max(1))
+        .zip(moved.par_chunks_mut(moving.max(1)))
+        .zip(values.par_chunks_exact(width.max(1)))
+        .for_each(|((rot, tr), row)| {
+            let mut m = 0;
+            for j in 0..joints {
+                let mut q = Quat::identity();
+                let mut t = skeleton.joint(j).offset;
+                for (k, ch) in channels[j].iter().enumerate() {
+                    let v = row[starts[j] + k];
+                    match (rotation_axis(*ch), position_axis(*ch)) {
+                        (Some(axis), _) => q *= axis.rotation(v),
+                        (_, Some(i)) => t[i] = v * scale,
+                        _ => {}
+                    }
+                }
+                rot[j] = q;
+                if tracked[j] {
+                    tr[m] = t;
+                    m += 1;
                 }
             }
-            rotations.push(q);
-            if let Some(track) = &mut translations[j] {
-                track.push(t);
-            }
+        });
+    let mut translations: Vec<Option<Vec<Vec3>>> =
+        tracked.iter().map(|&t| t.then(|| Vec::with_capacity(frames))).collect();
+    for frame in moved.chunks_exact(moving.max(1)).take(if moving == 0 { 0 } else { frames }) {
+        for (track, t) in translations.iter_mut().flatten().zip(frame) {
+            track.push(*t);
         }
     }
     Motion::new(skeleton, orders, frame_time, rotations, translations)

@@ -82,23 +82,46 @@ pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) 
     writeln!(w, "MOTION")?;
     writeln!(w, "Frames: {}", motion.frames())?;
     writeln!(w, "Frame Time: {:.*}", d + 2, motion.frame_time())?;
-    let mut previous = vec![[0.0; 3]; motion.joints()];
-    let mut line = String::new();
-    for f in 0..motion.frames() {
-        line.clear();
-        for &j in &plan.order {
-            if plan.translated[j] {
-                let t = motion.translation(f, j) * scale;
-                let _ = write!(line, "{:.*} {:.*} {:.*} ", d, t.x, d, t.y, d, t.z);
-            }
-            let angles = quat_to_euler(plan.rotation_orders[j], &motion.rotation(f, j));
-            let angles = unwrap_degrees(angles, previous[j]);
-            previous[j] = angles;
-            let _ = write!(line, "{:.*} {:.*} {:.*} ", d, angles[0], d, angles[1], d, angles[2]);
+    // Euler angles of every written joint in every frame (in parallel), made continuous along
+    // each joint's curve (in order), then the frame lines formatted in parallel chunks.
+    use rayon::prelude::*;
+    let joints = &plan.order;
+    let n = joints.len();
+    let mut angles = vec![[0.0; 3]; motion.frames() * n];
+    angles.par_chunks_mut(n.max(1)).enumerate().for_each(|(f, row)| {
+        for (slot, &j) in row.iter_mut().zip(joints) {
+            *slot = quat_to_euler(plan.rotation_orders[j], &motion.rotation(f, j));
         }
-        line.pop();
-        line.push('\n');
-        w.write_all(line.as_bytes())?;
+    });
+    let mut previous = vec![[0.0; 3]; n];
+    for row in angles.chunks_mut(n.max(1)) {
+        for (a, p) in row.iter_mut().zip(previous.iter_mut()) {
+            *a = unwrap_degrees(*a, *p);
+            *p = *a;
+        }
+    }
+    const FRAMES_PER_TASK: usize = 64;
+    let chunks: Vec<String> = (0..motion.frames().div_ceil(FRAMES_PER_TASK))
+        .into_par_iter()
+        .map(|task| {
+            let mut text = String::new();
+            for f in task * FRAMES_PER_TASK..((task + 1) * FRAMES_PER_TASK).min(motion.frames()) {
+                for (k, &j) in joints.iter().enumerate() {
+                    if plan.translated[j] {
+                        let t = motion.translation(f, j) * scale;
+                        let _ = write!(text, "{:.*} {:.*} {:.*} ", d, t.x, d, t.y, d, t.z);
+                    }
+                    let a = angles[f * n + k];
+                    let _ = write!(text, "{:.*} {:.*} {:.*} ", d, a[0], d, a[1], d, a[2]);
+                }
+                text.pop();
+                text.push('\n');
+            }
+            text
+        })
+        .collect();
+    for chunk in chunks {
+        w.write_all(chunk.as_bytes())?;
     }
     Ok(())
 }
