@@ -12,7 +12,7 @@ Prints one JSON object per figure: {"figure", "ms", "runs"} (the median of the r
 - training step: the same model, batch 64, forward, the reference's MSE on x0, backward, AdamW;
 - WavLM Large (the reference's `WavLM` class, WavLM-Large configuration), 10 s of speech;
 - BVH parse and forward kinematics of a take with the reference's loader
-  (`utils/BVH_mod.load`, `Animation.positions_global`).
+  (`utils/BVH_mod.load`; `Animation.positions_global` of `utils/BVH.load`'s animation).
 """
 import json
 import os
@@ -102,10 +102,11 @@ def main():
     if not bvh.is_file():
         bvh = Path("/work/shared/data/zeggs/067_Speech_2_x_1_0.bvh")
     if bvh.is_file():
-        import BVH_mod
         import Animation
+        import BVH
+        import BVH_mod
         report(f"BVH parse, {bvh.name}", median_ms(lambda: BVH_mod.load(str(bvh)), 5, 1), 5)
-        anim = BVH_mod.load(str(bvh))[0]
+        anim = BVH.load(str(bvh))[0]  # BVH_mod keeps Euler arrays; BVH gives the Quaternions FK needs
         report(f"forward kinematics, {bvh.name}", median_ms(lambda: Animation.positions_global(anim), 5, 1), 5)
 
 
