@@ -15,8 +15,8 @@ use ug_audio::Fbank96;
 use ug_data::Style;
 use ug_models::ModelError;
 use ug_models::diffusion::{
-    Condition, CosineSchedule, Denoiser, DenoiserConfig, Guidance, Sampler, sample_traced, splice, splice_compat,
-    window_count,
+    Condition, CosineSchedule, Denoiser, DenoiserConfig, DenoiserEngine, Guidance, Network, Sampler, sample_traced_on,
+    splice, splice_compat, window_count,
 };
 
 use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
@@ -149,6 +149,8 @@ pub struct DiffusionRun {
     /// The step of the loaded weights.
     pub step: usize,
     model: Denoiser,
+    /// The CPU inference engine sampling with [`Self::model`] uses (`None`: burn's forward).
+    engine: Option<DenoiserEngine>,
     audio_mean: Vec<f32>,
     audio_std: Vec<f32>,
     x0_mean: Vec<f32>,
@@ -282,8 +284,20 @@ impl DiffusionRun {
         };
         let vq_path = path.join("vqvae");
         let vq = if vq_path.join("config.toml").is_file() { Some(VqRun::open(&vq_path)?) } else { None };
-        let mut run =
-            DiffusionRun { retarget, step, model, audio_mean, audio_std, x0_mean, x0_scale, config, device, vq: None };
+        let engine = ug_models::engine_wanted().then(|| model.engine(&config.model));
+        let mut run = DiffusionRun {
+            retarget,
+            step,
+            model,
+            engine,
+            audio_mean,
+            audio_std,
+            x0_mean,
+            x0_scale,
+            config,
+            device,
+            vq: None,
+        };
         if let Some(vq) = vq {
             run.attach_vq(vq)?;
         }
@@ -398,6 +412,18 @@ impl DiffusionRun {
     /// The run's denoiser.
     pub fn model(&self) -> &Denoiser {
         &self.model
+    }
+
+    /// Whether sampling with the run's own network uses the CPU inference engine
+    /// ([`DenoiserEngine`], the default on the CPU; `UNIGESTURE_ENGINE=burn` turns it off) rather
+    /// than burn's forward pass.
+    pub fn uses_engine(&self) -> bool {
+        self.engine.is_some()
+    }
+
+    /// Switches the CPU inference engine on or off for this run.
+    pub fn set_engine(&mut self, on: bool) {
+        self.engine = on.then(|| self.model.engine(&self.config.model));
     }
 
     /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
@@ -604,8 +630,13 @@ impl<'a> WindowStream<'a> {
             (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
             (None, None) => None,
         };
-        let t = sample_traced(
-            model,
+        // The run's own network samples on the inference engine; a policy being fine-tuned on burn.
+        let net = match &run.engine {
+            Some(e) if std::ptr::eq(model, &run.model) => Network::Engine(e),
+            _ => Network::Burn(model),
+        };
+        let t = sample_traced_on(
+            net,
             &self.schedule,
             options.sampler,
             &main,

@@ -10,6 +10,7 @@ mod error;
 pub mod fgd;
 pub mod fk;
 mod init;
+pub mod kernels;
 mod profile;
 pub mod reference;
 pub mod retarget;
@@ -30,4 +31,14 @@ pub fn default_device() -> burn::tensor::Device {
         return burn::tensor::Device::cuda(0);
     }
     burn::tensor::Device::flex()
+}
+
+/// Whether sampling runs on the CPU inference engine ([`diffusion::DenoiserEngine`]): yes on
+/// the CPU device, unless `UNIGESTURE_ENGINE=burn` asks for burn's own forward pass.
+pub fn engine_wanted() -> bool {
+    #[cfg(feature = "cuda")]
+    if std::env::var("UNIGESTURE_DEVICE").is_ok_and(|v| v == "cuda") {
+        return false;
+    }
+    !std::env::var("UNIGESTURE_ENGINE").is_ok_and(|v| v.eq_ignore_ascii_case("burn"))
 }

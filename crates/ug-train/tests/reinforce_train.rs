@@ -38,8 +38,12 @@ fn reinforce_raises_the_held_out_reward() {
     (r.steps, r.checkpoint_every, r.seed) = (200, 200, 4);
     train_reward(&root.join("reward"), &r, false, &Quiet).unwrap();
 
+    // A learning rate 30× the paper's and a validation every 3 updates: large enough to move
+    // the tiny policy in 39 updates, small enough that its first steps follow the gradient
+    // (at 5e-4 the held-out reward collapses within 6 updates, and whether it first rises
+    // depends on float rounding).
     let mut rl = ReinforceConfig::paper(diffusion.to_str().unwrap(), root.join("reward").to_str().unwrap());
-    (rl.epochs, rl.learning_rate, rl.sampler_steps, rl.checkpoint_every) = (3, 5e-4, 10, 6);
+    (rl.epochs, rl.learning_rate, rl.sampler_steps, rl.checkpoint_every) = (3, 3e-5, 10, 3);
     let out = root.join("rl");
     let report = train_reinforce(&out, &rl, &Quiet).unwrap();
     let start = report.validation[0].1;

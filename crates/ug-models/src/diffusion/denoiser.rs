@@ -7,8 +7,10 @@ use burn::tensor::activation::silu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::DenoiserConfig;
+use super::engine::{DenoiserEngine, EngineLayer, values};
 use super::layers::{EncoderLayer, LocalAttention, merge_heads, rope, rope_tables, split_heads, timestep_encoding};
 use super::schedule::STEPS;
+use crate::kernels::Dense;
 
 /// The parts of the conditioning that do not depend on x_t or the step: computed once per window
 /// and reused at every sampling step.
@@ -127,5 +129,70 @@ impl Denoiser {
             v = layer.forward(v, &self.cos, &self.sin);
         }
         self.output.forward(v.narrow(1, 1, t)).swap_dims(1, 2)
+    }
+
+    /// The network's CPU inference engine for sampling ([`DenoiserEngine`]): its weights copied
+    /// (later changes to `self` are not seen). `c` is the configuration it was built from.
+    pub fn engine(&self, c: &DenoiserConfig) -> DenoiserEngine {
+        let dense = |l: &Linear| {
+            let [input, output] = l.weight.val().dims();
+            let bias = l.bias.as_ref().map_or_else(|| vec![0.0; output], |b| values(b.val()));
+            Dense { weight: values(l.weight.val()), bias, input, output }
+        };
+        let rows = |l: &Linear, from: usize, to: usize, bias: bool| {
+            let full = dense(l);
+            let o = full.output;
+            Dense {
+                weight: full.weight[from * o..to * o].to_vec(),
+                bias: if bias { full.bias } else { vec![0.0; o] },
+                input: to - from,
+                output: o,
+            }
+        };
+        let d = c.d_model;
+        let compat = c.profile.is_compat();
+        let norm = |n: &burn::nn::LayerNorm| {
+            let g = values(n.gamma.val());
+            let b = n.beta.as_ref().map_or_else(|| vec![0.0; g.len()], |b| values(b.val()));
+            (g, b)
+        };
+        let table = |t: &Tensor<2>| values(t.clone());
+        let (local_cos, local_sin) = rope_tables(c.window, d / c.local_heads, &self.cos.device());
+        DenoiserEngine {
+            d,
+            x_dim: c.x_dim,
+            window: c.window,
+            heads: c.heads,
+            local_heads: c.local_heads,
+            local_window: c.local_window,
+            rope_in_layers: !compat,
+            rotate_values: compat,
+            rotate_blocks: self.rotate_blocks,
+            time1: dense(&self.time1),
+            time2: dense(&self.time2),
+            pose: dense(&self.pose),
+            fusion_c: rows(&self.fusion, 0, d, true),
+            fusion_h: rows(&self.fusion, d, 2 * d, false),
+            fusion_a: rows(&self.fusion, 2 * d, 2 * d + c.audio_emb, false),
+            output: dense(&self.output),
+            layers: self
+                .layers
+                .iter()
+                .map(|l| EngineLayer {
+                    in_proj: dense(&l.in_proj),
+                    out_proj: dense(&l.out_proj),
+                    linear1: dense(&l.linear1),
+                    linear2: dense(&l.linear2),
+                    norm1: norm(&l.norm1),
+                    norm2: norm(&l.norm2),
+                })
+                .collect(),
+            timestep_table: table(&self.timestep_table),
+            local_cos: table(&local_cos),
+            local_sin: table(&local_sin),
+            stack_cos: table(&self.cos),
+            stack_sin: table(&self.sin),
+            stack_width: if compat { d / c.local_heads } else { d / c.heads },
+        }
     }
 }

@@ -2,6 +2,7 @@
 //! its samplers (DDPM, DDIM), classifier-free combination and clip splicing.
 
 pub mod denoiser;
+pub mod engine;
 pub mod layers;
 pub mod sampler;
 pub mod schedule;
@@ -9,7 +10,8 @@ pub mod schedule;
 use serde::{Deserialize, Serialize};
 
 pub use denoiser::{Condition, Denoiser};
-pub use sampler::{Guidance, Sampler, Traced, sample, sample_traced};
+pub use engine::{DenoiserEngine, EngineCondition};
+pub use sampler::{Guidance, Network, Sampler, Traced, sample, sample_traced, sample_traced_on};
 pub use schedule::CosineSchedule;
 
 /// Sizes of the denoiser.

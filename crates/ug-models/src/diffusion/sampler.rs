@@ -7,6 +7,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use super::denoiser::{Condition, Denoiser};
+use super::engine::{DenoiserEngine, EngineCondition, values};
 use super::schedule::{CosineSchedule, STEPS};
 
 /// Which sampler.
@@ -50,7 +51,41 @@ fn noise(rng: &mut ChaCha8Rng, shape: [usize; 3], device: &Device) -> Tensor<3> 
     Tensor::from_data(TensorData::new(normal(rng, shape.iter().product()), shape), device)
 }
 
-fn predict(model: &Denoiser, x: &Tensor<3>, step: usize, cond: &Condition, guidance: Option<&Guidance>) -> Tensor<3> {
+/// The network a sampling loop calls: burn's module, or its CPU inference engine (the same
+/// function, faster; no gradients).
+#[derive(Clone, Copy, Debug)]
+pub enum Network<'a> {
+    /// [`Denoiser::forward`].
+    Burn(&'a Denoiser),
+    /// [`DenoiserEngine::forward`].
+    Engine(&'a DenoiserEngine),
+}
+
+fn predict(
+    net: Network<'_>,
+    x: &Tensor<3>,
+    step: usize,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    engine_cond: Option<&EngineCondition>,
+) -> Tensor<3> {
+    let model = match (net, engine_cond) {
+        (Network::Engine(e), Some(ec)) => {
+            let (dims, xv) = (x.dims(), values(x.clone()));
+            let out = match guidance {
+                None => e.forward(&xv, &[step], ec),
+                Some(g) => {
+                    let both: Vec<f32> = xv.iter().chain(&xv).copied().collect();
+                    let y = e.forward(&both, &[step, step], ec);
+                    let (n, gamma) = (xv.len(), g.gamma as f32);
+                    (0..n).map(|i| y[i] * gamma + y[n + i] * (1.0 - gamma)).collect()
+                }
+            };
+            return Tensor::from_data(TensorData::new(out, dims), &x.device());
+        }
+        (Network::Burn(m), _) => m,
+        (Network::Engine(_), None) => unreachable!("the engine's condition is made before the loop"),
+    };
     match guidance {
         None => model.forward(x.clone(), &[step], cond),
         Some(g) => {
@@ -100,6 +135,28 @@ pub fn sample_traced(
     shape: [usize; 2],
     rng: &mut ChaCha8Rng,
 ) -> Traced {
+    sample_traced_on(Network::Burn(model), schedule, sampler, cond, guidance, shape, rng)
+}
+
+/// [`sample_traced`] on either form of the network: the same noise stream and arithmetic, so
+/// both give the same motion to float rounding.
+pub fn sample_traced_on(
+    net: Network<'_>,
+    schedule: &CosineSchedule,
+    sampler: Sampler,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    shape: [usize; 2],
+    rng: &mut ChaCha8Rng,
+) -> Traced {
+    let engine_cond = match net {
+        Network::Engine(e) => Some(match guidance {
+            None => e.condition(cond),
+            Some(g) => EngineCondition::cat(&[&e.condition(cond), &e.condition(&g.other)]),
+        }),
+        Network::Burn(_) => None,
+    };
+    let ec = engine_cond.as_ref();
     let device = &cond.audio.device();
     let shape = [1, shape[0], shape[1]];
     let mut x = noise(rng, shape, device);
@@ -108,7 +165,7 @@ pub fn sample_traced(
         Sampler::Ddpm => {
             for i in (0..STEPS).rev() {
                 (last_input, last_step) = (x.clone(), i);
-                let x0 = predict(model, &x, i, cond, guidance);
+                let x0 = predict(net, &x, i, cond, guidance, ec);
                 let st = schedule.ddpm(i);
                 x = x0 * st.c1 + x * st.c2;
                 if st.sigma > 0.0 {
@@ -120,7 +177,7 @@ pub fn sample_traced(
             let taus = CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect());
             for k in (0..taus.len()).rev() {
                 (last_input, last_step) = (x.clone(), taus[k]);
-                let x0 = predict(model, &x, taus[k], cond, guidance);
+                let x0 = predict(net, &x, taus[k], cond, guidance, ec);
                 let st = schedule.ddim(taus[k], k.checked_sub(1).map(|p| taus[p]), eta);
                 x = x0 * st.a + x * st.b;
                 if st.sigma > 0.0 {
