@@ -2,7 +2,8 @@
 //! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
 //! diffusion denoiser with its schedule and samplers, the VQ-VAE of upper-body gesture units, the
 //! reward transformer, the FGD feature autoencoder, and WavLM for speech features loaded from
-//! published checkpoints.
+//! published checkpoints; and the denoiser's CPU inference engine for sampling
+//! ([`diffusion::DenoiserEngine`], on [`kernels`]).
 
 pub mod checkpoint;
 pub mod diffusion;

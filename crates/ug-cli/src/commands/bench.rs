@@ -91,6 +91,10 @@ pub enum BenchCommand {
         /// Skip DDPM-1000 (slow on a CPU).
         #[arg(long)]
         skip_ddpm: bool,
+        /// Windows per timed training step (forward, Huber loss, backward, AdamW) at the
+        /// reference's sizes; 0 skips it.
+        #[arg(long, default_value_t = 64)]
+        train_batch: usize,
         /// Print each timed figure as one JSON object per line, `{"figure", "ms", "runs"}` (the
         /// median's milliseconds), in the shape `scripts/time_reference.py` prints the reference's.
         #[arg(long)]
@@ -127,7 +131,9 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
-        BenchCommand::Diffusion { seconds, skip_ddpm, json } => diffusion(seconds, skip_ddpm, Out { json }),
+        BenchCommand::Diffusion { seconds, skip_ddpm, train_batch, json } => {
+            diffusion(seconds, skip_ddpm, train_batch, Out { json })
+        }
         BenchCommand::Quality(args) => super::eval::quality(&args, ctx),
         BenchCommand::Metrics { minutes, joints } => super::eval::bench_metrics(minutes, joints),
     }
@@ -481,7 +487,7 @@ fn time_denoiser(
     Ok(())
 }
 
-fn diffusion(seconds: f64, skip_ddpm: bool, out: Out) -> anyhow::Result<ExitCode> {
+fn diffusion(seconds: f64, skip_ddpm: bool, train_batch: usize, out: Out) -> anyhow::Result<ExitCode> {
     use burn::tensor::{Tensor, TensorData};
     use rand::SeedableRng;
     use ug_generate::diffusion::window_start_sample;
@@ -501,6 +507,18 @@ fn diffusion(seconds: f64, skip_ddpm: bool, out: Out) -> anyhow::Result<ExitCode
         reference.window
     ));
     time_denoiser(&model, &reference, out)?;
+    if train_batch > 0 {
+        const RUNS: usize = 5;
+        let mut times = ug_train::diffusion::time_training_steps(&reference, train_batch, RUNS)?;
+        times.sort_by(f64::total_cmp);
+        let ms = times[times.len() / 2] * 1e3;
+        out.figure(
+            &format!("training step, paper size, batch {train_batch} (forward, Huber, backward, AdamW)"),
+            ms,
+            RUNS,
+            format!("train    batch {train_batch}: {ms:8.0} ms per step (forward, Huber loss on x0, backward, AdamW; median of {RUNS})"),
+        );
+    }
     let c = DenoiserConfig::paper(363, 96);
     let model = Denoiser::new(&c, &device)?;
     let engine = ug_models::engine_wanted().then(|| model.engine(&c));

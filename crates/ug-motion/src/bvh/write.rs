@@ -1,7 +1,6 @@
 //! The BVH writer. Output follows the layout Blender's importer expects: one keyword per line,
 //! `OFFSET` then `CHANNELS` right after each joint's opening brace, an `End Site` on every leaf.
 
-use std::fmt::Write as _;
 use std::io::Write;
 use std::path::Path;
 
@@ -109,10 +108,15 @@ pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) 
                 for (k, &j) in joints.iter().enumerate() {
                     if plan.translated[j] {
                         let t = motion.translation(f, j) * scale;
-                        let _ = write!(text, "{:.*} {:.*} {:.*} ", d, t.x, d, t.y, d, t.z);
+                        for v in [t.x, t.y, t.z] {
+                            push_fixed(&mut text, v, d);
+                            text.push(' ');
+                        }
                     }
-                    let a = angles[f * n + k];
-                    let _ = write!(text, "{:.*} {:.*} {:.*} ", d, a[0], d, a[1], d, a[2]);
+                    for v in angles[f * n + k] {
+                        push_fixed(&mut text, v, d);
+                        text.push(' ');
+                    }
                 }
                 text.pop();
                 text.push('\n');
@@ -170,4 +174,99 @@ fn write_hierarchy(w: &mut dyn Write, motion: &Motion, plan: &Plan, scale: f64, 
         }
     }
     Ok(())
+}
+
+/// Appends `v` with `d` decimals exactly as `format!("{v:.d$}")` writes it. Most values take an
+/// integer path (v·10^d rounded, its digits written out); a value whose rounding the scaled
+/// product cannot decide (within its rounding error of a tie), a large one, or a non-finite
+/// one goes through `std::fmt`.
+pub(crate) fn push_fixed(out: &mut String, v: f64, d: usize) {
+    const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+    let fallback = |out: &mut String| {
+        use std::fmt::Write as _;
+        let _ = write!(out, "{v:.d$}");
+    };
+    if d >= POW10.len() || !v.is_finite() || v.abs() >= 1e9 {
+        return fallback(out);
+    }
+    let scaled = v.abs() * POW10[d];
+    let floor = scaled.floor();
+    let frac = scaled - floor;
+    // The product is within half an ulp of v·10^d; keep well clear of a tie.
+    if (frac - 0.5).abs() <= scaled * 1e-15 + 1e-300 {
+        return fallback(out);
+    }
+    let n = floor as u64 + u64::from(frac > 0.5);
+    if v.is_sign_negative() {
+        out.push('-');
+    }
+    let unit = 10u64.pow(d as u32);
+    push_digits(out, n / unit, 1);
+    if d > 0 {
+        out.push('.');
+        push_digits(out, n % unit, d);
+    }
+}
+
+/// Appends the decimal digits of `n`, zero-padded to at least `width`.
+fn push_digits(out: &mut String, mut n: u64, width: usize) {
+    let mut buf = [b'0'; 20];
+    let mut i = buf.len();
+    while n > 0 || buf.len() - i < width {
+        i -= 1;
+        buf[i] = b'0' + (n % 10) as u8;
+        n /= 10;
+    }
+    for &b in &buf[i..] {
+        out.push(char::from(b));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::push_fixed;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any finite value, of any magnitude, and values a hair from a rounding tie.
+        #[test]
+        fn fixed_is_std_formatting(x in any::<f64>(), m in -1e6f64..1e6, k in -1_000_000i64..1_000_000, d in 0usize..10) {
+            let tie = (k as f64 + 0.5) / 10f64.powi(d as i32);
+            for v in [x, m, tie, tie.next_up(), tie.next_down(), m / 1e7] {
+                prop_assert_eq!(fixed(v, d), format!("{v:.d$}"));
+            }
+        }
+    }
+
+    fn fixed(v: f64, d: usize) -> String {
+        let mut s = String::new();
+        push_fixed(&mut s, v, d);
+        s
+    }
+
+    #[test]
+    fn fixed_matches_std_formatting() {
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.5,
+            0.5,
+            2.5,
+            0.125,
+            0.0000004,
+            -0.0000004,
+            0.0000005,
+            123.4567895,
+            1e9,
+            -1e12,
+            f64::NAN,
+            f64::INFINITY,
+            1e-300,
+        ] {
+            for d in [0, 1, 2, 6, 8, 9, 12] {
+                assert_eq!(fixed(v, d), format!("{v:.d$}"), "{v} with {d} decimals");
+            }
+        }
+    }
 }

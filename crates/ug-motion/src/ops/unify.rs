@@ -27,9 +27,22 @@ pub struct UnifyReport {
 /// rotations so that every world position is unchanged: `joint` gets `R·s⁻¹`, each joint below it
 /// `s·R·s⁻¹`, and translation tracks and End Sites below it are rotated like the offsets.
 pub fn rotate_rest_below(motion: &mut Motion, joint: usize, s: Quat) {
-    let n = motion.joints();
-    let below: Vec<bool> = (0..n).map(|j| motion.skeleton.is_ancestor(joint, j)).collect();
+    let below = turn_rest_vectors_below(motion, joint, s);
     let s_inv = s.inverse();
+    for f in 0..motion.frames() {
+        let rotations = motion.frame_rotations_mut(f);
+        rotations[joint] *= s_inv;
+        for (r, _) in rotations.iter_mut().zip(&below).filter(|(_, b)| **b) {
+            *r = s * *r * s_inv;
+        }
+    }
+}
+
+/// Turns by `s` the rest vectors hanging below `joint`: the offsets and translation tracks of
+/// its descendants and the end sites of it and its descendants. Returns which joints are
+/// descendants.
+fn turn_rest_vectors_below(motion: &mut Motion, joint: usize, s: Quat) -> Vec<bool> {
+    let below: Vec<bool> = (0..motion.joints()).map(|j| motion.skeleton.is_ancestor(joint, j)).collect();
     for (j, joint_data) in motion.skeleton.joints_mut().iter_mut().enumerate() {
         if below[j] {
             joint_data.offset = s * joint_data.offset;
@@ -43,13 +56,7 @@ pub fn rotate_rest_below(motion: &mut Motion, joint: usize, s: Quat) {
             track.iter_mut().for_each(|t| *t = s * *t);
         }
     }
-    for f in 0..motion.frames() {
-        let rotations = motion.frame_rotations_mut(f);
-        rotations[joint] *= s_inv;
-        for (r, _) in rotations.iter_mut().zip(&below).filter(|(_, b)| **b) {
-            *r = s * *r * s_inv;
-        }
-    }
+    below
 }
 
 /// Rotates the whole motion by `s` about the world origin: the root's rotation becomes `s·R` and
@@ -160,23 +167,8 @@ pub fn compat_quarter_turn(motion: &mut Motion, joint: usize, axis: Axis, degree
     }
     use crate::rotation::{RotationOrder, euler_to_quat, quat_to_euler};
     let sign = degrees.signum();
-    let n = motion.joints();
-    let below: Vec<bool> = (0..n).map(|j| motion.skeleton.is_ancestor(joint, j)).collect();
     // The offsets move as the exact turn moves them.
-    let exact = axis.rotation(degrees);
-    for (j, joint_data) in motion.skeleton.joints_mut().iter_mut().enumerate() {
-        if below[j] {
-            joint_data.offset = exact * joint_data.offset;
-        }
-        if below[j] || j == joint {
-            joint_data.end_sites.iter_mut().for_each(|e| *e = exact * *e);
-        }
-    }
-    for (j, track) in motion.translations.iter_mut().enumerate() {
-        if let (true, Some(track)) = (below[j], track) {
-            track.iter_mut().for_each(|t| *t = exact * *t);
-        }
-    }
+    let below = turn_rest_vectors_below(motion, joint, axis.rotation(degrees));
     let permute = |q: &crate::rotation::Quat, shoulder: bool| {
         let [z, y, x] = quat_to_euler(RotationOrder::Zyx, q);
         let z = if shoulder { z - degrees } else { z };

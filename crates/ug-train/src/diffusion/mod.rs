@@ -4,5 +4,5 @@
 pub mod data;
 mod train;
 
-pub use train::{DiffusionReport, train_diffusion, validation_loss};
+pub use train::{DiffusionReport, time_training_steps, train_diffusion, validation_loss};
 pub use ug_generate::diffusion::DiffusionTrainConfig;

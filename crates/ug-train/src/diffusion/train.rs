@@ -117,6 +117,47 @@ fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
     )
 }
 
+/// Seconds of each of `runs` training steps (after one untimed) of a freshly initialised
+/// denoiser of `model` sizes on random windows of `batch`: forward, Huber loss on x0, backward and
+/// AdamW, exactly as [`train_diffusion`] steps. For benchmarks.
+pub fn time_training_steps(
+    model: &ug_models::diffusion::DenoiserConfig,
+    batch_size: usize,
+    runs: usize,
+) -> Result<Vec<f64>, RunError> {
+    let device = ug_models::default_device().autodiff();
+    device.seed(1);
+    let schedule = CosineSchedule::new();
+    let mut net = Some(Denoiser::new(model, &device).map_err(other)?);
+    let mut optim: ModuleOptimizer = AdamWConfig::new().init();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (b, x, t) = (batch_size, model.x_dim, model.window);
+    let random = |rng: &mut ChaCha8Rng, shape: [usize; 3]| {
+        Tensor::<3>::from_data(TensorData::new(normal(rng, shape.iter().product()), shape), &device)
+    };
+    let mut times = Vec::with_capacity(runs);
+    for run in 0..=runs {
+        let x0 = random(&mut rng, [b, x, t]);
+        let batch = Batch {
+            seed: x0.clone().narrow(2, 0, model.seed_frames),
+            x0,
+            audio: random(&mut rng, [b, t, model.audio_dim]),
+            style: Tensor::<3>::ones([b, 7, 1], &device).reshape([b, 7]) / 7.0,
+        };
+        let steps: Vec<usize> = (0..b).map(|_| rng.random_range(0..1000)).collect();
+        let noise = normal(&mut rng, b * x * t);
+        let clock = std::time::Instant::now();
+        let m = net.take().ok_or_else(|| other("the model was lost in a failed step"))?;
+        let l = loss(&m, &batch, &steps, noise, (vec![1.0; b], vec![1.0; b]), &schedule, &device);
+        let grads = GradientsParams::from_grads(l.backward(), &m);
+        net = Some(optim.step(1e-4, m, grads));
+        if run > 0 {
+            times.push(clock.elapsed().as_secs_f64());
+        }
+    }
+    Ok(times)
+}
+
 /// The validation loss (fixed noise and steps, as logged during training) of `model` on the
 /// held-out windows of the run's latents.
 pub fn validation_loss(model: &Denoiser, config: &DiffusionTrainConfig) -> Result<f64, RunError> {
