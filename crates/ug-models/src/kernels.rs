@@ -5,7 +5,7 @@
 //!
 //! `gemm` exposes raw pointers only; [`matmul`] is its one safe entry point, checking every
 //! slice length against the shapes before the call. The element-wise loops run inside
-//! [`simd`], which compiles them for the widest vector extension this CPU has (AVX-512,
+//! `simd!`, which compiles them for the widest vector extension this CPU has (AVX-512,
 //! AVX2+FMA, or the baseline) and picks one at run time.
 
 use gemm::Parallelism;

@@ -1,4 +1,4 @@
-//! The denoiser's inference engine on the CPU: the same network as [`Denoiser`] with its weights
+//! The denoiser's inference engine on the CPU: the same network as [`Denoiser`](super::Denoiser) with its weights
 //! copied into plain row-major buffers, run layer by layer on [`crate::kernels`] — one GEMM per
 //! projection over the whole batch (bias folded into the product, the fusion layer split so
 //! that its audio part is computed once per window), attention per head on contiguous copies,
