@@ -335,19 +335,36 @@ fn parse_frames(
     }
     let mut values = vec![0.0; lines.len() * width];
     let parse_line = |frame: usize, (line_no, line): (usize, &str), out: &mut [f64]| -> Result<(), BvhError> {
-        let mut found = 0;
-        for tok in ascii_tokens(line.as_bytes()) {
-            let v: f64 = fast_float2::parse(tok)
-                .map_err(|_| error(line_no, ParseErrorKind::Number(String::from_utf8_lossy(tok).into_owned())))?;
+        // One pass over the line: skip whitespace, parse a number where it starts, check that
+        // it ends at whitespace (so `1.5abc` is reported whole, as a bad number).
+        let bytes = line.as_bytes();
+        let (mut at, mut found) = (0, 0);
+        loop {
+            while at < bytes.len() && bytes[at].is_ascii_whitespace() {
+                at += 1;
+            }
+            if at == bytes.len() {
+                break;
+            }
+            let rest = &bytes[at..];
+            let parsed: Option<(f64, usize)> = fast_float2::parse_partial(rest).ok();
+            let (v, len) = match parsed {
+                Some((v, len)) if rest.get(len).is_none_or(u8::is_ascii_whitespace) => (v, len),
+                _ => {
+                    let tok = ascii_tokens(rest).next().unwrap_or(rest);
+                    return Err(error(line_no, ParseErrorKind::Number(String::from_utf8_lossy(tok).into_owned())));
+                }
+            };
             if !v.is_finite() {
                 let what = format!("value {} of frame {frame}", found + 1);
-                let text = String::from_utf8_lossy(tok).into_owned();
+                let text = String::from_utf8_lossy(&rest[..len]).into_owned();
                 return Err(error(line_no, ParseErrorKind::NonFinite { what, text }));
             }
             if let Some(slot) = out.get_mut(found) {
                 *slot = v;
             }
             found += 1;
+            at += len;
         }
         if found != width {
             return Err(error(line_no, ParseErrorKind::FrameLength { frame, found, expected: width }));
