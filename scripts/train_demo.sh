@@ -33,9 +33,12 @@ mkdir -p "$WORK"
 "$ug" train diffusion --latents "$WORK/latents" --run "$WORK/diffusion" --preset small \
     --steps "$DIFFUSION_STEPS" --batch 32 --lr 5e-4 --checkpoint-every 500
 
+# The few-step sampler: progressive distillation 16 → 8 → 4 trailing DDIM steps (about 15 min).
+"$ug" train distill --run "$WORK/diffusion" --teacher-steps 16 --student-steps 4
+
 # Install only what inference reads; the diffusion run finds its retargeting run at ../retarget.
 rm -rf "$OUT"
-mkdir -p "$OUT/retarget/stats" "$OUT/diffusion"
+mkdir -p "$OUT/retarget/stats" "$OUT/diffusion/distilled"
 for f in config.toml meta.json skeletons.json weights.safetensors weights.toml losses.csv; do
     cp "$WORK/retarget/$f" "$OUT/retarget/"
 done
@@ -43,6 +46,10 @@ cp "$WORK"/retarget/stats/*.safetensors "$OUT/retarget/stats/"
 for f in config.toml meta.json weights.safetensors weights.toml audio_stats.safetensors x0_mean.safetensors losses.csv; do
     cp "$WORK/diffusion/$f" "$OUT/diffusion/"
 done
+for f in config.toml meta.json weights.safetensors weights.toml losses.csv; do
+    cp "$WORK/diffusion/distilled/$f" "$OUT/diffusion/distilled/"
+done
+sed -i -e 's|^latents = .*|latents = "synthetic latents (not shipped; scripts/train_demo.sh)"|' "$OUT/diffusion/distilled/config.toml"
 sed -i -e 's|^retarget_run = .*|retarget_run = "../retarget"|' \
     -e 's|^latents = .*|latents = "latents (not shipped)"|' \
     -e 's|^corpus = .*|corpus = "synthetic corpus (not shipped; scripts/train_demo.sh)"|' "$OUT/diffusion/config.toml"

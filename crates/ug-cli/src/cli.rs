@@ -13,7 +13,9 @@ use crate::commands;
 use crate::commands::bench::BenchCommand;
 use crate::commands::bvh::BvhCommand;
 use crate::commands::data::{PrepareArgs, SynthArgs};
-use crate::commands::diffusion::{GenerateArgs, TrainDiffusionArgs, TrainReinforceArgs, TrainRewardArgs, TrainVqArgs};
+use crate::commands::diffusion::{
+    GenerateArgs, TrainDiffusionArgs, TrainDistillArgs, TrainReinforceArgs, TrainRewardArgs, TrainVqArgs,
+};
 use crate::commands::eval::{EvalArgs, TrainFgdArgs};
 use crate::commands::ik::IkArgs;
 use crate::commands::import::ImportCommand;
@@ -96,6 +98,9 @@ pub enum TrainCommand {
     Retarget(TrainRetargetArgs),
     /// Train the speech-driven denoiser on latents made by `unigesture encode`.
     Diffusion(TrainDiffusionArgs),
+    /// Distil a diffusion run into a few-step student (progressive distillation), sampled by
+    /// `generate --sampler distilled` with 1–8 network evaluations per window.
+    Distill(TrainDistillArgs),
     /// Train the VQ-VAE of upper-body gesture units on latents made by `unigesture encode`.
     Vqvae(TrainVqArgs),
     /// Train the reward model on demonstrations ranked by corruption of the gesture units.
@@ -121,6 +126,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => commands::data::synth(&args, &ctx),
         Command::Train(TrainCommand::Retarget(args)) => commands::retarget::train(&args, &ctx),
         Command::Train(TrainCommand::Diffusion(args)) => commands::diffusion::train(&args, &ctx),
+        Command::Train(TrainCommand::Distill(args)) => commands::diffusion::train_distill(&args, &ctx),
         Command::Train(TrainCommand::Fgd(args)) => commands::eval::train_fgd(&args, &ctx),
         Command::Train(TrainCommand::Vqvae(args)) => commands::diffusion::train_vq(&args, &ctx),
         Command::Train(TrainCommand::Reward(args)) => commands::diffusion::train_reward(&args, &ctx),

@@ -498,13 +498,17 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     let not_wav = dir.path().join("notes.wav");
     std::fs::write(&not_wav, "these are notes, not audio").unwrap();
     let missing = dir.path().join("missing.wav");
-    let cases: [(Vec<&str>, &str); 6] = [
+    let cases: [(Vec<&str>, &str); 7] = [
         (vec!["generate", "--audio", s(&missing), "--run", s(&diffusion)], "missing.wav"),
         (vec!["generate", "--audio", s(&not_wav), "--run", s(&diffusion)], "notes.wav"),
         (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--skeleton", "beat"], "unknown skeleton 'beat'"),
         (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--style", "Bored"], "unknown style 'Bored'"),
         (vec!["generate", "--audio", s(&wav), "--run", s(&run_dir)], "not a diffusion run"),
         (vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--steps", "7"], "must divide 1000"),
+        (
+            vec!["generate", "--audio", s(&wav), "--run", s(&diffusion), "--sampler", "distilled"],
+            "no distilled sampler: make one with `unigesture train distill",
+        ),
     ];
     for (args, expect) in cases {
         let bad = dir.path().join("bad.bvh");
@@ -515,6 +519,31 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
         assert!(!bad.exists(), "{args:?} left an output file");
     }
+    // The few-step sampler: distil (a step ratio that is not a power of two is refused first),
+    // then generate with it.
+    let distill =
+        ["train", "distill", "--run", s(&diffusion), "--batch", "2", "--steps", "3", "--checkpoint-every", "3"];
+    let out = run(&[&distill[..], &["--teacher-steps", "6", "--student-steps", "4"]].concat());
+    assert!(
+        !out.status.success() && text(&out).1.contains("must be the student's 4 times 2, 4, 8"),
+        "{}",
+        text(&out).1
+    );
+    assert!(!diffusion.join("distilled").exists());
+    let out = run(&[&distill[..], &["--teacher-steps", "4", "--student-steps", "2"]].concat());
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stdout.contains("distilling 4 steps into 2 in 1 round of 3 steps") && stdout.contains("3 steps from step 0"),
+        "{stdout}"
+    );
+    let fast = dir.path().join("fast.bvh");
+    let out = generate(&fast, &["--skeleton", "trinity", "--seed", "7", "--sampler", "distilled"]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let v: serde_json::Value = serde_json::from_slice(&run(&["bvh", "info", "--json", s(&fast)]).stdout).unwrap();
+    assert_eq!(v[0]["frames"].as_u64(), Some(75), "{v}");
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&fast).unwrap(), "the student samples its own motion");
+
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
         .flatten()

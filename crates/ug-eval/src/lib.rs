@@ -11,6 +11,7 @@
 //! | Beat Align Score | [`beat`] | higher |
 //! | foot skating | [`skating`] | closer to the ground truth's |
 //! | lower-body posture (feet distance, hip height, knee angle) | [`posture`] | within the ground truth's range |
+//! | hand speed following a known true hand speed (synthetic speech) | [`follow`] | higher |
 //!
 //! [`suite`] computes all of them for a set of (prediction, ground truth) pairs with bootstrap
 //! confidence intervals; [`report`] prints the paper's tables and writes Markdown, CSV and JSON.
@@ -22,6 +23,7 @@
 pub mod beat;
 pub mod cca;
 pub mod fgd;
+pub mod follow;
 pub mod frechet;
 pub mod hellinger;
 pub mod kinetic;

@@ -28,6 +28,10 @@ const FILES: &[(&str, &[u8])] = embed!(
     "diffusion/x0_mean.safetensors",
     "diffusion/weights.safetensors",
     "diffusion/weights.toml",
+    "diffusion/distilled/config.toml",
+    "diffusion/distilled/meta.json",
+    "diffusion/distilled/weights.safetensors",
+    "diffusion/distilled/weights.toml",
 );
 
 /// Unpacks the demo model into a temporary folder; returns it (the folder is removed when it is

@@ -132,6 +132,97 @@ impl DiffusionTrainConfig {
     }
 }
 
+/// The folder of a diffusion run that holds its distilled few-step student.
+pub const DISTILLED_DIR: &str = "distilled";
+
+/// Progressive distillation of a diffusion run into a few-step student (`RUN/distilled/config.toml`).
+///
+/// Round r trains a student, initialised from its teacher, so that one deterministic DDIM step
+/// of the student on the trailing grid of N steps lands where two DDIM steps of the teacher on
+/// the grid of 2N land; the student then teaches the next round. Round 0's teacher is the run's
+/// own network sampling `teacher_steps` trailing steps; rounds halve the steps until
+/// `student_steps`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DistillConfig {
+    /// Trailing DDIM steps of the run's own network, the first teacher.
+    pub teacher_steps: usize,
+    /// Steps of the final student (`teacher_steps` divided by a power of two).
+    pub student_steps: usize,
+    /// Training steps per round (so `rounds × steps` in all).
+    pub steps: usize,
+    /// Windows per step.
+    pub batch_size: usize,
+    /// AdamW learning rate (the optimiser restarts each round).
+    pub learning_rate: f64,
+    /// Steps between checkpoints (and validation).
+    pub checkpoint_every: usize,
+    /// Checkpoints kept.
+    pub keep_checkpoints: usize,
+    /// Seed of batches, noise and condition dropout.
+    pub seed: u64,
+    /// Probability of dropping the style and (independently) the seed of a sample, as in
+    /// training, so that guidance still works with the student.
+    pub condition_dropout: f64,
+    /// The encoded latents to distil on (empty: the diffusion run's own).
+    pub latents: String,
+}
+
+impl DistillConfig {
+    /// Defaults for a run trained with `train`: 16 teacher steps to a 4-step student, 600
+    /// steps per round at the run's batch size and a tenth of a `small` run's learning rate.
+    pub fn for_run(train: &DiffusionTrainConfig) -> DistillConfig {
+        DistillConfig {
+            teacher_steps: 16,
+            student_steps: 4,
+            steps: 600,
+            batch_size: train.batch_size,
+            learning_rate: 1e-4,
+            checkpoint_every: 200,
+            keep_checkpoints: 2,
+            seed: 0,
+            condition_dropout: train.condition_dropout,
+            latents: String::new(),
+        }
+    }
+
+    /// Halvings from the teacher's steps to the student's.
+    pub fn rounds(&self) -> usize {
+        (self.teacher_steps / self.student_steps.max(1)).trailing_zeros() as usize
+    }
+
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let ratio = self.teacher_steps / self.student_steps.max(1);
+        if self.student_steps == 0
+            || self.teacher_steps > 1000
+            || !self.teacher_steps.is_multiple_of(self.student_steps)
+            || !ratio.is_power_of_two()
+            || ratio < 2
+        {
+            return Err(ModelError::Config(format!(
+                "teacher steps {} must be the student's {} times 2, 4, 8, …, and at most 1000",
+                self.teacher_steps, self.student_steps
+            )));
+        }
+        if self.batch_size == 0 || self.checkpoint_every == 0 || self.steps == 0 {
+            return Err(ModelError::Config("batch_size, checkpoint_every and steps must be positive".into()));
+        }
+        if !(0.0..1.0).contains(&self.condition_dropout) {
+            return Err(ModelError::Config("condition_dropout must be in [0, 1)".into()));
+        }
+        Ok(())
+    }
+}
+
+/// A diffusion run's distilled few-step student, sampled by [`Sampler::Distilled`].
+struct Student {
+    /// Network evaluations per window it was distilled for.
+    steps: usize,
+    model: Denoiser,
+    engine: Option<DenoiserEngine>,
+}
+
 /// Standardises `frames × dims` features in place.
 pub fn standardise(features: &mut [f32], mean: &[f32], std: &[f32]) {
     let d = mean.len();
@@ -159,6 +250,8 @@ pub struct DiffusionRun {
     device: Device,
     /// The VQ-VAE that re-quantises the upper body after diffusion (`RUN/vqvae`, or attached).
     pub vq: Option<VqRun>,
+    /// The distilled few-step student (`RUN/distilled`), when the run has one.
+    student: Option<Student>,
 }
 
 /// How to generate.
@@ -285,6 +378,17 @@ impl DiffusionRun {
         let vq_path = path.join("vqvae");
         let vq = if vq_path.join("config.toml").is_file() { Some(VqRun::open(&vq_path)?) } else { None };
         let engine = ug_models::engine_wanted().then(|| model.engine(&config.model));
+        let student_path = path.join(DISTILLED_DIR);
+        let student = if student_path.join("config.toml").is_file() {
+            let dir = RunDir::open_stage(&student_path, "distill", "a distilled sampler")?;
+            let distill: DistillConfig = dir.read_toml("config.toml")?;
+            let fresh = Denoiser::new(&config.model, &device)?;
+            let (model, _) = crate::weights::load_latest(fresh, &dir, "student.bpk")?;
+            let engine = ug_models::engine_wanted().then(|| model.engine(&config.model));
+            Some(Student { steps: distill.student_steps, model, engine })
+        } else {
+            None
+        };
         let mut run = DiffusionRun {
             retarget,
             step,
@@ -297,6 +401,7 @@ impl DiffusionRun {
             config,
             device,
             vq: None,
+            student,
         };
         if let Some(vq) = vq {
             run.attach_vq(vq)?;
@@ -424,6 +529,23 @@ impl DiffusionRun {
     /// Switches the CPU inference engine on or off for this run.
     pub fn set_engine(&mut self, on: bool) {
         self.engine = on.then(|| self.model.engine(&self.config.model));
+        if let Some(s) = &mut self.student {
+            s.engine = on.then(|| s.model.engine(&self.config.model));
+        }
+    }
+
+    /// The network evaluations per window of the run's distilled student
+    /// ([`Sampler::Distilled`]), when it has one (`unigesture train distill`).
+    pub fn distilled_steps(&self) -> Option<usize> {
+        self.student.as_ref().map(|s| s.steps)
+    }
+
+    /// The sampler `--sampler distilled` means for this run: its student's, or an error that
+    /// says how to make one.
+    pub fn distilled_sampler(&self) -> Result<Sampler, RunError> {
+        self.distilled_steps().map(|steps| Sampler::Distilled { steps }).ok_or_else(|| {
+            other("this diffusion run has no distilled sampler: make one with `unigesture train distill --run RUN`")
+        })
     }
 
     /// Generates motion for 16 kHz mono `audio`. `on_window(i, of)` reports progress.
@@ -526,6 +648,16 @@ impl<'a> WindowStream<'a> {
     ) -> Result<WindowStream<'a>, RunError> {
         let c = &run.config.model;
         let (x_dim, seed_frames) = (c.x_dim, c.seed_frames);
+        if let Sampler::Distilled { steps } = options.sampler
+            && std::ptr::eq(model, &run.model)
+        {
+            let have = run.distilled_sampler()?.evaluations();
+            if have != steps {
+                return Err(other(format!(
+                    "this run's distilled sampler takes {have} steps, not {steps}: distil again with --student-steps {steps}"
+                )));
+            }
+        }
         let mut seed: Vec<f32> = match &options.seed_gesture {
             Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
             Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
@@ -611,8 +743,15 @@ impl<'a> WindowStream<'a> {
         let s = Tensor::<2>::from_data(TensorData::new(self.seed.clone(), [seed_frames, x_dim]), &run.device)
             .transpose()
             .unsqueeze_dim::<3>(0);
-        let model = self.model;
         let options = self.options;
+        // The run's own network: the distilled student for its sampler, on the inference engine
+        // where it is on; any other network (a policy being fine-tuned) on burn.
+        let own = std::ptr::eq(self.model, &run.model);
+        let (model, engine) = match (&run.student, options.sampler) {
+            (Some(st), Sampler::Distilled { .. }) if own => (&st.model, st.engine.as_ref()),
+            _ if own => (self.model, run.engine.as_ref()),
+            _ => (self.model, None),
+        };
         let style_tensor = |style: Style| {
             if options.compat_style_relaxed3 {
                 let hot: Vec<f32> = Style::Relaxed.one_hot().iter().map(|v| v * 3.0).collect();
@@ -630,11 +769,7 @@ impl<'a> WindowStream<'a> {
             (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
             (None, None) => None,
         };
-        // The run's own network samples on the inference engine; a policy being fine-tuned on burn.
-        let net = match &run.engine {
-            Some(e) if std::ptr::eq(model, &run.model) => Network::Engine(e),
-            _ => Network::Burn(model),
-        };
+        let net = engine.map_or(Network::Burn(model), Network::Engine);
         let t = sample_traced_on(
             net,
             &self.schedule,

@@ -184,6 +184,7 @@ macro_rules! session_config {
 
 session_config!(
     ug_generate::diffusion::DiffusionTrainConfig,
+    ug_generate::diffusion::DistillConfig,
     ug_generate::retarget::RetargetTrainConfig,
     ug_generate::vq::VqTrainConfig,
     ug_models::fgd::FgdConfig

@@ -535,6 +535,8 @@ fn diffusion(seconds: f64, skip_ddpm: bool, train_batch: usize, out: Out) -> any
     }
     samplers.push(("DDIM-50", Sampler::Ddim { steps: 50, eta: 0.0 }));
     samplers.push(("DDIM-25", Sampler::Ddim { steps: 25, eta: 0.0 }));
+    // A distilled student has the network's sizes: its cost is that of 4 trailing steps.
+    samplers.push(("distilled-4", Sampler::Distilled { steps: 4 }));
     out.say(format!(
         "generate {seconds:.0} s of speech = {windows} windows of {} new latent frames (paper preset)",
         new

@@ -10,7 +10,7 @@ use ug_generate::diffusion::GenerateOptions;
 use ug_generate::latents::LatentIndex;
 use ug_generate::{Generator, Output, Request, Speech};
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
+use ug_train::diffusion::{DiffusionTrainConfig, DistillConfig, distill, train_diffusion};
 
 use super::Context;
 use super::{FeatureArgs, OutputLayout, TrainingArgs};
@@ -146,6 +146,77 @@ pub enum SamplerArg {
     Ddim,
     /// DDPM ancestral sampling over all 1000 steps (the paper's sampler).
     Ddpm,
+    /// The run's distilled few-step student (made by `unigesture train distill`; its own step
+    /// count, one network evaluation per step).
+    Distilled,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainDistillArgs {
+    /// The diffusion run to distil; the student is written to its `distilled/` folder, which
+    /// `generate --sampler distilled` then uses.
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The latents folder to distil on (default: the run's own, as its config.toml names it).
+    #[arg(long, value_name = "DIR")]
+    pub latents: Option<PathBuf>,
+    /// Trailing DDIM steps of the run's network, the first teacher.
+    #[arg(long, default_value_t = 16)]
+    pub teacher_steps: usize,
+    /// Steps of the final student: the teacher's halved once per round (4 → two rounds from 16).
+    #[arg(long, default_value_t = 4)]
+    pub student_steps: usize,
+    /// Training steps per round (default 600).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Windows per step (default: the run's batch).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// AdamW learning rate (default 1e-4; the optimiser restarts each round).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Steps between checkpoints and validation (default 200).
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Seed of batches, noise and condition dropout.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue a stopped distillation from its newest checkpoint, with its saved configuration.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+pub fn train_distill(args: &TrainDistillArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let run = ug_generate::run::RunDir::open_stage(&args.run, "diffusion", "a diffusion run")?;
+    let train: DiffusionTrainConfig = run.read_toml("config.toml")?;
+    let mut config = DistillConfig::for_run(&train);
+    config.teacher_steps = args.teacher_steps;
+    config.student_steps = args.student_steps;
+    super::set(&mut config.steps, args.steps);
+    super::set(&mut config.batch_size, args.batch);
+    super::set(&mut config.learning_rate, args.lr);
+    super::set(&mut config.checkpoint_every, args.checkpoint_every);
+    super::set(&mut config.seed, args.seed);
+    if let Some(l) = &args.latents {
+        config.latents = l.display().to_string();
+    }
+    config.validate()?;
+    if !ctx.quiet && !args.resume {
+        println!(
+            "distilling {} steps into {} in {} round{} of {} steps",
+            config.teacher_steps,
+            config.student_steps,
+            config.rounds(),
+            if config.rounds() == 1 { "" } else { "s" },
+            config.steps
+        );
+    }
+    let report = ctx.with_step_bar(|bar| distill(&args.run, &config, args.resume, bar))?;
+    if !ctx.quiet {
+        let out = args.run.join(ug_generate::diffusion::DISTILLED_DIR);
+        println!("{}", super::training_summary(&out, &report));
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(Debug, Args)]
@@ -254,10 +325,15 @@ pub(super) fn open_generator(run: Option<&Path>) -> anyhow::Result<Generator> {
     })
 }
 
-/// `--sampler`, `--steps` and `--eta` as a sampler.
-fn sampler(args: &GenerateArgs) -> anyhow::Result<Sampler> {
+/// `--sampler`, `--steps` and `--eta` as a sampler (for `distilled`, the run's student; without
+/// a run, only the arguments are checked).
+fn sampler(args: &GenerateArgs, run: Option<&ug_generate::diffusion::DiffusionRun>) -> anyhow::Result<Sampler> {
     Ok(match args.sampler {
         SamplerArg::Ddpm => Sampler::Ddpm,
+        SamplerArg::Distilled => match run {
+            Some(r) => r.distilled_sampler()?,
+            None => Sampler::Distilled { steps: 1 },
+        },
         SamplerArg::Ddim => {
             anyhow::ensure!(
                 args.steps > 0 && 1000 % args.steps == 0,
@@ -297,7 +373,7 @@ fn request(args: &GenerateArgs, generator: &Generator, ctx: &Context) -> anyhow:
         style_to,
         guidance: args.guidance,
         seed: args.seed,
-        sampler: sampler(args)?,
+        sampler: sampler(args, Some(generator.run()))?,
         seed_gesture,
         use_vq: !args.no_vq,
         force_codes,
@@ -335,7 +411,7 @@ fn write_codes(path: &Path, codes: &[usize], generator: &Generator, audio: &Path
 pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     // Check every input before generating anything.
     style(&args.style)?;
-    sampler(args)?;
+    sampler(args, None)?;
     let mut speech = Vec::new();
     for path in &args.audio {
         speech.push(Speech::from_wav(path)?);

@@ -557,20 +557,25 @@ fn parse_sampler(s: &str) -> anyhow::Result<Sampler> {
     if t == "ddpm" || t == "ddpm1000" {
         return Ok(Sampler::Ddpm);
     }
+    if let Some(r) = t.strip_prefix("distilled") {
+        let k: usize = r
+            .trim_start_matches(['-', ':'])
+            .parse()
+            .with_context(|| format!("--samplers: '{s}' is not distilledK (for example distilled4)"))?;
+        anyhow::ensure!((1..=1000).contains(&k), "--samplers: distilled steps {k} must be 1 to 1000");
+        return Ok(Sampler::Distilled { steps: k });
+    }
     let k: usize = t
         .strip_prefix("ddim")
         .map(|r| r.trim_start_matches(['-', ':']))
         .and_then(|r| r.parse().ok())
-        .with_context(|| format!("--samplers: '{s}' is not ddpm or ddimK (for example ddim50)"))?;
+        .with_context(|| format!("--samplers: '{s}' is not ddpm, ddimK or distilledK (for example ddim50)"))?;
     anyhow::ensure!(k > 0 && 1000 % k == 0, "--samplers: DDIM steps {k} must divide 1000");
     Ok(Sampler::Ddim { steps: k, eta: 0.0 })
 }
 
 fn sampler_name(s: &Sampler) -> String {
-    match s {
-        Sampler::Ddpm => "DDPM-1000".into(),
-        Sampler::Ddim { steps, .. } => format!("DDIM-{steps}"),
-    }
+    s.label()
 }
 
 /// One row of `bench quality`: a run, with or without its VQ-VAE, sampled one way.

@@ -22,6 +22,33 @@ pub enum Sampler {
         /// η (0: deterministic).
         eta: f64,
     },
+    /// A distilled student's sampler: deterministic DDIM over the `steps` trailing steps
+    /// ([`CosineSchedule::trailing_steps`], the first from pure noise at step 999), one network
+    /// evaluation each. Meant for a network distilled for exactly these steps
+    /// (`unigesture train distill`); with the base network it is plain few-step DDIM.
+    Distilled {
+        /// Network evaluations per window (1 ≤ steps ≤ 1000).
+        steps: usize,
+    },
+}
+
+impl Sampler {
+    /// Network evaluations per window.
+    pub fn evaluations(&self) -> usize {
+        match *self {
+            Sampler::Ddpm => STEPS,
+            Sampler::Ddim { steps, .. } | Sampler::Distilled { steps } => steps,
+        }
+    }
+
+    /// A short name: `DDPM-1000`, `DDIM-50`, `distilled-4`.
+    pub fn label(&self) -> String {
+        match *self {
+            Sampler::Ddpm => "DDPM-1000".into(),
+            Sampler::Ddim { steps, .. } => format!("DDIM-{steps}"),
+            Sampler::Distilled { steps } => format!("distilled-{steps}"),
+        }
+    }
 }
 
 /// Classifier-free combination with a second condition.
@@ -173,8 +200,16 @@ pub fn sample_traced_on(
                 }
             }
         }
-        Sampler::Ddim { steps, eta } => {
-            let taus = CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect());
+        Sampler::Ddim { .. } | Sampler::Distilled { .. } => {
+            let (taus, eta) = match sampler {
+                Sampler::Ddim { steps, eta } => {
+                    (CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect()), eta)
+                }
+                Sampler::Distilled { steps } => {
+                    (CosineSchedule::trailing_steps(steps).unwrap_or_else(|| (0..STEPS).collect()), 0.0)
+                }
+                Sampler::Ddpm => unreachable!("DDPM is the other branch"),
+            };
             for k in (0..taus.len()).rev() {
                 (last_input, last_step) = (x.clone(), taus[k]);
                 let x0 = predict(net, &x, taus[k], cond, guidance, ec);

@@ -87,6 +87,15 @@ impl CosineSchedule {
     pub fn ddim_steps(s: usize) -> Option<Vec<usize>> {
         (s > 0 && STEPS.is_multiple_of(s)).then(|| (0..s).map(|k| k * (STEPS / s)).collect())
     }
+
+    /// The "trailing" step list for S steps (1 ≤ S ≤ 1000): τ_k = round(1000·(k+1)/S) − 1,
+    /// k = 0 … S−1, so the first step is always 999 (pure noise) and the list for S is every
+    /// other entry (τ_1, τ_3, …) of the list for 2S. A distilled student samples on it.
+    pub fn trailing_steps(s: usize) -> Option<Vec<usize>> {
+        (1..=STEPS)
+            .contains(&s)
+            .then(|| (0..s).map(|k| ((STEPS * (k + 1)) as f64 / s as f64).round() as usize - 1).collect())
+    }
 }
 
 /// Coefficients of one DDPM step.
@@ -177,5 +186,19 @@ mod tests {
         let steps = CosineSchedule::ddim_steps(50).unwrap();
         assert_eq!((steps.len(), steps[1], steps[49]), (50, 20, 980));
         assert!(CosineSchedule::ddim_steps(30).is_none());
+    }
+
+    #[test]
+    fn trailing_steps_start_at_pure_noise_and_nest() {
+        assert_eq!(CosineSchedule::trailing_steps(4).unwrap(), vec![249, 499, 749, 999]);
+        assert_eq!(CosineSchedule::trailing_steps(1).unwrap(), vec![999]);
+        assert_eq!(CosineSchedule::trailing_steps(3).unwrap(), vec![332, 666, 999]);
+        assert_eq!(CosineSchedule::trailing_steps(1000).unwrap(), (0..1000).collect::<Vec<_>>());
+        for s in [1, 2, 3, 4, 8, 16, 24, 64, 125] {
+            let (n, d) = (CosineSchedule::trailing_steps(s).unwrap(), CosineSchedule::trailing_steps(2 * s).unwrap());
+            let odd: Vec<usize> = d.iter().skip(1).step_by(2).copied().collect();
+            assert_eq!(n, odd, "S = {s}");
+        }
+        assert!(CosineSchedule::trailing_steps(0).is_none() && CosineSchedule::trailing_steps(1001).is_none());
     }
 }

@@ -2,7 +2,9 @@
 //! trained run is used through `ug_generate::diffusion::DiffusionRun`.
 
 pub mod data;
+mod distill;
 mod train;
 
+pub use distill::{DistillReport, distill};
 pub use train::{DiffusionReport, time_training_steps, train_diffusion, validation_loss};
-pub use ug_generate::diffusion::DiffusionTrainConfig;
+pub use ug_generate::diffusion::{DiffusionTrainConfig, DistillConfig};

@@ -3,7 +3,8 @@
 //! synthetic rules start an arm stroke at every audio onset, so the true hand speed is a train of
 //! stroke-shaped peaks following the onsets. A generated motion's hand-speed peaks must follow
 //! the onsets of its own audio better than those of a motion generated for the same audio
-//! cut into pieces and shuffled (same sounds, onsets elsewhere).
+//! cut into pieces and shuffled (same sounds, onsets elsewhere). Its distilled 4-step sampler
+//! must keep the quality of the paper's DDPM-1000 by that measure and by FGD.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
@@ -13,13 +14,30 @@ use rand::seq::SliceRandom;
 use ug_data::Style;
 use ug_data::representation::{edge_frames, positions_from_edges};
 use ug_data::synth::gesture::gesture_for_audio;
-use ug_data::synth::speech::{Voice, espeak_available, espeak_speech};
+use ug_data::synth::speech::{Voice, espeak_available, espeak_speech, procedural_speech};
+use ug_eval::Positions;
+use ug_eval::fgd::{FgdConfig, FgdRun};
+use ug_eval::follow::{self, onset_following, peak_precision};
 use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
 use ug_motion::RotationOrder;
+use ug_train::Silent;
+use ug_train::fgd::{FgdData, train_fgd};
 
 fn demo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo/diffusion")
+}
+
+/// The joint positions of `frames × channels` representation rows of skeleton `k`.
+fn positions(rows: &[f32], run: &DiffusionRun, k: usize) -> Positions {
+    let spec = &run.retarget.skeletons[k].spec;
+    let skeleton = spec.skeleton().unwrap();
+    let names = (0..skeleton.len()).map(|j| skeleton.name(j).to_string()).collect();
+    let data = rows
+        .chunks_exact(spec.channels())
+        .flat_map(|f| positions_from_edges(f, &skeleton).into_iter().flat_map(|v| [v.x, v.y, v.z]))
+        .collect();
+    Positions::new(30.0, names, data)
 }
 
 /// Summed speed (cm/s) of both hands per frame of `frames × channels` representation rows.
@@ -28,57 +46,7 @@ fn hand_speed(rows: &[f32], run: &DiffusionRun, k: usize) -> Vec<f64> {
     let skeleton = spec.skeleton().unwrap();
     let ends = &spec.profile.end_effectors;
     let hands = [skeleton.find(&ends.left_hand).unwrap(), skeleton.find(&ends.right_hand).unwrap()];
-    let positions: Vec<_> = rows.chunks_exact(spec.channels()).map(|f| positions_from_edges(f, &skeleton)).collect();
-    let mut speed: Vec<f64> =
-        positions.windows(2).map(|w| hands.iter().map(|&h| (w[1][h] - w[0][h]).norm() * 30.0).sum()).collect();
-    speed.push(*speed.last().unwrap_or(&0.0));
-    speed
-}
-
-/// Pearson correlation of `a` and `b` shifted by `lag` frames (b later), over their overlap.
-fn correlation(a: &[f64], b: &[f64], lag: isize) -> f64 {
-    let pairs: Vec<(f64, f64)> = (0..a.len())
-        .filter_map(|i| {
-            let j = i as isize + lag;
-            (j >= 0 && (j as usize) < b.len()).then(|| (a[i], b[j as usize]))
-        })
-        .collect();
-    let n = pairs.len() as f64;
-    let (ma, mb) = (pairs.iter().map(|p| p.0).sum::<f64>() / n, pairs.iter().map(|p| p.1).sum::<f64>() / n);
-    let cov: f64 = pairs.iter().map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = pairs.iter().map(|(x, _)| (x - ma).powi(2)).sum();
-    let vb: f64 = pairs.iter().map(|(_, y)| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt().max(1e-12)
-}
-
-/// How well the hand speed `generated` follows the onset-driven true hand speed `truth`: the best
-/// correlation over lags of up to ±0.2 s.
-fn onset_following(generated: &[f64], truth: &[f64]) -> f64 {
-    (-6..=6).map(|lag| correlation(truth, generated, lag)).fold(f64::NEG_INFINITY, f64::max)
-}
-
-/// The fraction of the generated motion's hand-speed peaks that land on a true stroke peak
-/// (within 0.1 s). Generated peaks: local maxima of the 3-frame moving average above its upper
-/// quartile; true peaks: local maxima above a quarter of the true maximum.
-fn peak_precision(generated: &[f64], truth: &[f64]) -> f64 {
-    let smooth: Vec<f64> = (0..generated.len())
-        .map(|i| {
-            let (lo, hi) = (i.saturating_sub(1), (i + 2).min(generated.len()));
-            generated[lo..hi].iter().sum::<f64>() / (hi - lo) as f64
-        })
-        .collect();
-    let peaks = |s: &[f64], floor: f64| -> Vec<usize> {
-        (1..s.len() - 1).filter(|&i| s[i] > s[i - 1] && s[i] >= s[i + 1] && s[i] > floor).collect()
-    };
-    let quartile = {
-        let mut g = smooth.clone();
-        g.sort_by(f64::total_cmp);
-        g[g.len() * 3 / 4]
-    };
-    let top = truth.iter().copied().fold(0.0, f64::max);
-    let (t, g) = (peaks(truth, 0.25 * top), peaks(&smooth, quartile));
-    let hits = g.iter().filter(|&&j| t.iter().any(|&i| i.abs_diff(j) <= 3)).count();
-    hits as f64 / g.len().max(1) as f64
+    follow::hand_speed(&positions(rows, run, k), &hands)
 }
 
 /// `audio` cut into 0.6 s pieces in a fixed random order.
@@ -186,4 +154,99 @@ fn generated_arm_speed_follows_the_audio_onsets() {
     assert!(wins >= 7, "the real audio's motion follows its onsets better in only {wins} of 8 clips");
     assert!(mean(&real) > mean(&shuf) + 0.1, "correlation {:.3} vs {:.3} for shuffled audio", mean(&real), mean(&shuf));
     assert!(mean(&hits_real) > mean(&hits_shuf) + 0.05, "peaks {:.2} vs {:.2}", mean(&hits_real), mean(&hits_shuf));
+}
+
+/// The demo model's distilled sampler (`unigesture train distill`: 4 network evaluations per
+/// window) against the paper's DDPM-1000 (1000) on new synthetic speech whose true gestures the
+/// rules give, on the ZEGGS skeleton: how the hand speed follows the true hand speed (as above),
+/// and FGD to the true motion with an FGD network trained on other synthetic mocap of the
+/// skeleton. The first must be within 5% of DDPM-1000's, FGD within 10%.
+#[test]
+fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
+    if !demo().join("weights.safetensors").is_file() || !espeak_available() {
+        eprintln!("skipping: needs the demo model and espeak-ng (see the test above)");
+        return;
+    }
+    let run = DiffusionRun::open(&demo()).unwrap();
+    let Ok(distilled) = run.distilled_sampler() else {
+        panic!("the demo model has no distilled sampler: scripts/train_demo.sh makes it");
+    };
+    let k = run.retarget.skeleton_index("zeggs").unwrap();
+    let spec = &run.retarget.skeletons[k].spec;
+    let skeleton = spec.skeleton().unwrap();
+    let truth_of = |audio: &[f32], style: Style, seed: u64| {
+        let m = gesture_for_audio(audio, style, &skeleton, &spec.profile, RotationOrder::Zyx, seed).unwrap();
+        edge_frames(&m)
+    };
+    // The FGD network, on synthetic mocap of other speech.
+    let train: Vec<Positions> = (0..24)
+        .map(|i| {
+            let style = Style::ALL[i % Style::ALL.len()];
+            let audio = procedural_speech(12.0, Voice::new([200.0, 115.0][i % 2], style), 100 + i as u64);
+            positions(&truth_of(&audio, style, 100 + i as u64), &run, k)
+        })
+        .collect();
+    let mut config = FgdConfig::paper(train[0].names.clone());
+    config.joints = train[0].joints();
+    config.fit_input(&train);
+    (config.steps, config.checkpoint_every, config.seed) = (200, 200, 1);
+    let scratch = tempfile::tempdir().unwrap();
+    train_fgd(&scratch.path().join("fgd"), &config, false, &FgdData::from_sequences(&train, &[], &config), &Silent)
+        .unwrap();
+    let fgd_net = FgdRun::open(&scratch.path().join("fgd")).unwrap();
+    let features =
+        |ps: &[Positions]| -> Vec<Vec<f64>> { ps.iter().flat_map(|p| fgd_net.features(p).unwrap()).collect() };
+
+    // Held-out speech: its true motion, and another draw of the rules for the spread of the truth.
+    let styles = [Style::Neutral, Style::Happy, Style::Angry, Style::Relaxed, Style::Sad, Style::Old];
+    let clips: Vec<(Vec<f32>, Style)> = styles
+        .iter()
+        .enumerate()
+        .map(|(c, &style)| {
+            let voice = Voice::new(110.0 + 20.0 * c as f64, style);
+            (espeak_speech(12.0, voice, c % 2 == 0, 700 + c as u64, scratch.path()).unwrap(), style)
+        })
+        .collect();
+    let truth: Vec<Vec<f32>> = clips.iter().map(|(a, s)| truth_of(a, *s, 1)).collect();
+    let truth_positions: Vec<Positions> = truth.iter().map(|t| positions(t, &run, k)).collect();
+    let truth_features = features(&truth_positions);
+    let redraw: Vec<Positions> = clips.iter().map(|(a, s)| positions(&truth_of(a, *s, 2), &run, k)).collect();
+    let spread = ug_eval::frechet::frechet_of_features(&truth_features, &features(&redraw));
+    let ends = &spec.profile.end_effectors;
+    let hands = [skeleton.find(&ends.left_hand).unwrap(), skeleton.find(&ends.right_hand).unwrap()];
+    let measure = |sampler: Sampler| -> (f64, f64) {
+        let mut generated = Vec::new();
+        let mut following = 0.0;
+        for (c, (audio, style)) in clips.iter().enumerate() {
+            let options = GenerateOptions {
+                skeleton: k,
+                style: *style,
+                seed: c as u64,
+                sampler,
+                use_vq: false,
+                ..GenerateOptions::default()
+            };
+            let g = run.generate(audio, &options, &|_, _| {}).unwrap();
+            let p = positions(&g.motion, &run, k).truncated(truth_positions[c].frames());
+            let true_speed = follow::hand_speed(&truth_positions[c], &hands);
+            following += onset_following(&follow::hand_speed(&p, &hands), &true_speed) / clips.len() as f64;
+            generated.push(p);
+        }
+        (following, ug_eval::frechet::frechet_of_features(&truth_features, &features(&generated)))
+    };
+    let (ddpm, fast) = (measure(Sampler::Ddpm), measure(distilled));
+    println!(
+        "hand speed follows the truth: DDPM-1000 {:.3}, {} {:.3}; FGD to the truth: DDPM-1000 {:.2}, {} {:.2} (another draw of the rules: {spread:.2})",
+        ddpm.0,
+        distilled.label(),
+        fast.0,
+        ddpm.1,
+        distilled.label(),
+        fast.1
+    );
+    // Measured with the shipped model (16 → 4 steps, 2 × 600 steps): following 0.380 vs 0.379,
+    // FGD 35.7 vs 33.5 (+6.6%). The undistilled network on the same 4 trailing steps: 0.384,
+    // 36.3; on the reference's evenly spaced DDIM-4 grid, 0.301, 37.5.
+    assert!(fast.0 >= 0.95 * ddpm.0, "hand speed following {:.3} vs DDPM-1000's {:.3}", fast.0, ddpm.0);
+    assert!(fast.1 <= 1.10 * ddpm.1, "FGD {:.2} vs DDPM-1000's {:.2}", fast.1, ddpm.1);
 }
