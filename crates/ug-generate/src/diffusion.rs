@@ -132,6 +132,35 @@ impl DiffusionTrainConfig {
     }
 }
 
+/// A diffusion run's standardisation statistics (`audio_stats.safetensors`,
+/// `x0_mean.safetensors`): what its network's inputs were standardised with in training.
+#[derive(Clone, Debug)]
+pub struct Standardisation {
+    /// Per-dimension audio feature mean.
+    pub audio_mean: Vec<f32>,
+    /// Per-dimension audio feature standard deviation.
+    pub audio_std: Vec<f32>,
+    /// The average gesture.
+    pub x0_mean: Vec<f32>,
+    /// The per-dimension target scale, for a run with standardised targets.
+    pub x0_scale: Option<Vec<f32>>,
+}
+
+impl Standardisation {
+    /// Reads the statistics of the run in `run` configured by `config`.
+    pub fn read(run: &RunDir, config: &DiffusionTrainConfig) -> Result<Standardisation, RunError> {
+        let [audio_mean, audio_std] = run.read_tensors("audio_stats.safetensors", ["mean", "std"])?;
+        let (x0_mean, x0_scale) = if config.standardise_target {
+            let [mean, scale] = run.read_tensors("x0_mean.safetensors", ["mean", "scale"])?;
+            (mean, Some(scale))
+        } else {
+            let [mean] = run.read_tensors("x0_mean.safetensors", ["mean"])?;
+            (mean, None)
+        };
+        Ok(Standardisation { audio_mean, audio_std, x0_mean, x0_scale })
+    }
+}
+
 /// The folder of a diffusion run that holds its distilled few-step student.
 pub const DISTILLED_DIR: &str = "distilled";
 
@@ -367,14 +396,7 @@ impl DiffusionRun {
         let device = ug_models::default_device();
         let fresh = Denoiser::new(&config.model, &device)?;
         let (model, step) = crate::weights::load_latest(fresh, &run, "denoiser.bpk")?;
-        let [audio_mean, audio_std] = run.read_tensors("audio_stats.safetensors", ["mean", "std"])?;
-        let (x0_mean, x0_scale) = if config.standardise_target {
-            let [mean, scale] = run.read_tensors("x0_mean.safetensors", ["mean", "scale"])?;
-            (mean, Some(scale))
-        } else {
-            let [mean] = run.read_tensors("x0_mean.safetensors", ["mean"])?;
-            (mean, None)
-        };
+        let Standardisation { audio_mean, audio_std, x0_mean, x0_scale } = Standardisation::read(&run, &config)?;
         let vq_path = path.join("vqvae");
         let vq = if vq_path.join("config.toml").is_file() { Some(VqRun::open(&vq_path)?) } else { None };
         let engine = ug_models::engine_wanted().then(|| model.engine(&config.model));

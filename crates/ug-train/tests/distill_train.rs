@@ -120,7 +120,7 @@ fn a_distilled_student_samples_like_its_teacher_in_a_quarter_of_the_steps() {
     // The student's 2 steps against the teacher's 8 (trailing DDIM on the run's own network),
     // from the same noise, on held-out windows; the undistilled network's own 2 steps as the
     // baseline.
-    let d = data::load(&latents, train.model.window, train.stride, true, true, false, &train.features).unwrap();
+    let d = data::load(&latents, &train, None).unwrap();
     assert!(d.val.len() >= 4, "{} held-out windows", d.val.len());
     let base = base_run.model();
     let student = student_of(&run, &train);

@@ -574,10 +574,6 @@ fn parse_sampler(s: &str) -> anyhow::Result<Sampler> {
     Ok(Sampler::Ddim { steps: k, eta: 0.0 })
 }
 
-fn sampler_name(s: &Sampler) -> String {
-    s.label()
-}
-
 /// One row of `bench quality`: a run, with or without its VQ-VAE, sampled one way.
 struct QualityRow<'a> {
     name: String,
@@ -596,7 +592,7 @@ fn quality_rows<'a>(runs: &'a [(String, Generator)], samplers: &[Sampler], defau
         if i == 0 && !samplers.is_empty() {
             let what = if has_vq { "without RL" } else { "without RL and VQ-VAE" };
             for s in samplers {
-                rows.push(row(format!("{name} ({what}, {})", sampler_name(s)), has_vq, *s));
+                rows.push(row(format!("{name} ({what}, {})", s.label()), has_vq, *s));
             }
             continue;
         }

@@ -95,7 +95,9 @@ pub fn standardise_window(w: &mut [f32], mean: &[f32], scale: &[f32]) {
     }
 }
 
-/// Loads the windows of every take in a latents folder.
+/// Loads the windows of every take in a latents folder as `config` reads them (its window,
+/// stride and features), standardised with `given` statistics or, without them, with the
+/// training windows' own.
 /// With `standardise_target`, the targets are standardised per block (see
 /// [`super::DiffusionTrainConfig::standardise_target`]).
 /// With `pool_audio`, features are pooled rather than interpolated
@@ -104,13 +106,12 @@ pub fn standardise_window(w: &mut [f32], mean: &[f32], scale: &[f32]) {
 /// ([`crate::features::onset_columns`]).
 pub fn load(
     latents_dir: &Path,
-    window: usize,
-    stride: usize,
-    standardise_target: bool,
-    pool_audio: bool,
-    onset_audio: bool,
-    features: &FeatureSpec,
+    config: &super::DiffusionTrainConfig,
+    given: Option<&ug_generate::diffusion::Standardisation>,
 ) -> Result<DiffusionData, RunError> {
+    let (window, stride, features) = (config.model.window, config.stride, &config.features);
+    let (standardise_target, pool_audio, onset_audio) =
+        (config.standardise_target, config.pool_audio, config.onset_audio);
     let index = LatentIndex::read(latents_dir)?;
     let corpus = Corpus::open(&index.corpus).map_err(|e| RunError::Other(e.to_string()))?;
     // Generation computes the features from speech, so training uses the same built-in
@@ -215,20 +216,42 @@ pub fn load(
             window as f64 / 7.5
         )));
     }
-    let (audio_mean, audio_std) = column_stats(&train.audio, crate::features::conditioning_dims(dims, onset_audio));
+    let audio_dims = crate::features::conditioning_dims(dims, onset_audio);
+    if let Some(g) = given
+        && (g.audio_mean.len() != audio_dims
+            || g.x0_mean.len() != x_dim
+            || (standardise_target && g.x0_scale.as_ref().is_none_or(|s| s.len() != x_dim)))
+    {
+        return Err(RunError::Other(format!(
+            "the latents give x0 width {x_dim} and audio width {audio_dims}, the run's statistics {} and {}{}",
+            g.x0_mean.len(),
+            g.audio_mean.len(),
+            if standardise_target && g.x0_scale.is_none() { " without a target scale" } else { "" }
+        )));
+    }
+    let (audio_mean, audio_std) = match given {
+        Some(g) => (g.audio_mean.clone(), g.audio_std.clone()),
+        None => column_stats(&train.audio, audio_dims),
+    };
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
         standardise(features, &audio_mean, &audio_std);
     }
-    let (x0_mean, x0_std) =
-        column_stats_raw(&train.x0.iter().map(|w| transpose(w, x_dim, window)).collect::<Vec<_>>(), x_dim);
-    let x0_scale = if standardise_target {
-        let scale = block_scale(&x0_std, l);
-        for w in train.x0.iter_mut().chain(val.x0.iter_mut()) {
-            standardise_window(w, &x0_mean, &scale);
+    let (x0_mean, x0_scale) = match given {
+        Some(g) => (g.x0_mean.clone(), g.x0_scale.clone().filter(|_| standardise_target)),
+        None => {
+            let (mean, std) =
+                column_stats_raw(&train.x0.iter().map(|w| transpose(w, x_dim, window)).collect::<Vec<_>>(), x_dim);
+            (mean, standardise_target.then(|| block_scale(&std, l)))
         }
-        scale
-    } else {
-        vec![1.0; x_dim]
+    };
+    let x0_scale = match x0_scale {
+        Some(scale) => {
+            for w in train.x0.iter_mut().chain(val.x0.iter_mut()) {
+                standardise_window(w, &x0_mean, &scale);
+            }
+            scale
+        }
+        None => vec![1.0; x_dim],
     };
     Ok(DiffusionData { x_dim, latent_channels: l, train, val, audio_mean, audio_std, x0_mean, x0_scale })
 }

@@ -17,7 +17,7 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use ug_generate::diffusion::{DISTILLED_DIR, DistillConfig};
+use ug_generate::diffusion::{DISTILLED_DIR, DistillConfig, Standardisation};
 use ug_models::diffusion::sampler::normal;
 use ug_models::diffusion::{CosineSchedule, Denoiser, DenoiserEngine};
 
@@ -160,55 +160,7 @@ fn teacher_steps(config: &DistillConfig, round: usize) -> usize {
 /// The data of a distillation, standardised with the diffusion run's own statistics.
 fn data_of(run: &RunDir, train: &DiffusionTrainConfig, config: &DistillConfig) -> Result<DiffusionData, RunError> {
     let latents = if config.latents.is_empty() { &train.latents } else { &config.latents };
-    let mut data = load(
-        Path::new(latents),
-        train.model.window,
-        train.stride,
-        train.standardise_target,
-        train.pool_audio,
-        train.onset_audio,
-        &train.features,
-    )?;
-    if data.x_dim != train.model.x_dim || data.audio_mean.len() != train.model.audio_dim {
-        return Err(other(format!(
-            "the latents {latents} give x0 width {} and audio width {}, the run's network expects {} and {}",
-            data.x_dim,
-            data.audio_mean.len(),
-            train.model.x_dim,
-            train.model.audio_dim
-        )));
-    }
-    // The windows were standardised with their own statistics; the network knows the run's.
-    let [audio_mean, audio_std] = run.read_tensors("audio_stats.safetensors", ["mean", "std"])?;
-    let d = audio_mean.len();
-    for set in [&mut data.train, &mut data.val] {
-        for w in &mut set.audio {
-            for (i, v) in w.iter_mut().enumerate() {
-                let raw = *v * data.audio_std[i % d] + data.audio_mean[i % d];
-                *v = (raw - audio_mean[i % d]) / audio_std[i % d];
-            }
-        }
-    }
-    if train.standardise_target {
-        let [mean, scale] = run.read_tensors("x0_mean.safetensors", ["mean", "scale"])?;
-        let t = train.model.window;
-        for set in [&mut data.train, &mut data.val] {
-            for w in &mut set.x0 {
-                for (c, row) in w.chunks_exact_mut(t).enumerate() {
-                    for v in row {
-                        let raw = *v * data.x0_scale[c] + data.x0_mean[c];
-                        *v = (raw - mean[c]) / scale[c];
-                    }
-                }
-            }
-        }
-        (data.x0_mean, data.x0_scale) = (mean, scale);
-    }
-    (data.audio_mean, data.audio_std) = (audio_mean, audio_std);
-    if data.train.is_empty() {
-        return Err(other(format!("the latents {latents} hold no training window")));
-    }
-    Ok(data)
+    load(Path::new(latents), train, Some(&Standardisation::read(run, train)?))
 }
 
 fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {

@@ -106,15 +106,7 @@ fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
 
 /// The training and validation windows a configuration describes.
 fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
-    load(
-        Path::new(&config.latents),
-        config.model.window,
-        config.stride,
-        config.standardise_target,
-        config.pool_audio,
-        config.onset_audio,
-        &config.features,
-    )
+    load(Path::new(&config.latents), config, None)
 }
 
 /// Seconds of each of `runs` training steps (after one untimed) of a freshly initialised
