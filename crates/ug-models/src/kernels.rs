@@ -37,42 +37,55 @@ const PARALLEL_MACS: usize = 1 << 18;
 /// # Panics
 /// When a slice is shorter than its shape says.
 pub fn matmul(out: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, accumulate: bool) {
-    let threads = rayon::current_num_threads();
-    let parallelism =
-        if m * n * k >= PARALLEL_MACS && threads > 1 { Parallelism::Rayon(threads) } else { Parallelism::None };
-    gemm_rows(out, a, b, m, k, n, accumulate, parallelism);
+    matmul_strided(out, n, a, k, b, m, k, n, accumulate, true);
 }
 
 /// [`matmul`] on the calling thread.
 pub fn matmul_serial(out: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, accumulate: bool) {
-    gemm_rows(out, a, b, m, k, n, accumulate, Parallelism::None);
+    matmul_strided(out, n, a, k, b, m, k, n, accumulate, false);
 }
 
+/// `out ← [out +] a · b` with `a`'s rows `lda` apart and `out`'s rows `ldo` apart (both at least
+/// the row's width; `a`'s rows may overlap, as the sliding windows of a strided convolution do),
+/// `b` `(k × n)` contiguous. With `parallel`, on all threads when the product is large.
+///
+/// # Panics
+/// When a slice is shorter than its shape and strides say, or a stride is below its width.
 #[allow(clippy::too_many_arguments)]
-fn gemm_rows(
+pub fn matmul_strided(
     out: &mut [f32],
+    ldo: usize,
     a: &[f32],
+    lda: usize,
     b: &[f32],
     m: usize,
     k: usize,
     n: usize,
     accumulate: bool,
-    parallelism: Parallelism,
+    parallel: bool,
 ) {
-    assert!(out.len() >= m * n && a.len() >= m * k && b.len() >= k * n, "matmul: slices shorter than {m}×{k}·{k}×{n}");
     if m == 0 || n == 0 {
         return;
     }
+    assert!(
+        ldo >= n && out.len() >= (m - 1) * ldo + n && a.len() >= (m - 1) * lda + k && b.len() >= k * n,
+        "matmul: slices shorter than {m}×{k}·{k}×{n} with row strides {lda} and {ldo}"
+    );
     if k == 0 {
         if !accumulate {
-            out[..m * n].fill(0.0);
+            out.chunks_mut(ldo).take(m).for_each(|r| r[..n].fill(0.0));
         }
         return;
     }
-    let (n_i, k_i) = (n as isize, k as isize);
-    // SAFETY: the destination holds m×n and the operands m×k and k×n elements (checked above),
-    // addressed row-major with unit column stride; `out` is borrowed mutably, so it aliases
-    // neither operand.
+    let threads = rayon::current_num_threads();
+    let parallelism = if parallel && m * n * k >= PARALLEL_MACS && threads > 1 {
+        Parallelism::Rayon(threads)
+    } else {
+        Parallelism::None
+    };
+    // SAFETY: the bounds above cover every element addressed (rows of `out` `ldo` apart, of `a`
+    // `lda` apart, unit column strides); `out` is borrowed mutably, so it aliases neither
+    // operand, and its rows do not overlap (ldo ≥ n).
     #[allow(unsafe_code)]
     unsafe {
         gemm::gemm(
@@ -81,14 +94,14 @@ fn gemm_rows(
             k,
             out.as_mut_ptr(),
             1,
-            n_i,
+            ldo as isize,
             accumulate,
             a.as_ptr(),
             1,
-            k_i,
+            lda as isize,
             b.as_ptr(),
             1,
-            n_i,
+            n as isize,
             1.0,
             1.0,
             false,
@@ -127,6 +140,17 @@ impl Dense {
         let mut out = vec![0.0; rows * self.output];
         self.forward_into(x, rows, &mut out);
         out
+    }
+}
+
+/// Runs `f` on whole `width`-wide rows of `x`, in parallel blocks of 64 rows when there are more.
+pub fn rows_par(x: &mut [f32], width: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
+    use rayon::prelude::*;
+    const ROWS: usize = 64;
+    if x.len() <= ROWS * width {
+        f(x);
+    } else {
+        x.par_chunks_mut(ROWS * width).for_each(f);
     }
 }
 
@@ -292,6 +316,23 @@ mod tests {
             matmul(&mut out, &a, &b, m, k, n, false);
             let want0 = (0..k).map(|p| f64::from(a[p]) * f64::from(b[p * n])).sum::<f64>();
             assert!((f64::from(out[0]) - want0).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn strided_matmul_matches_the_triple_loop() {
+        // Overlapping rows of `a` (a stride-2 window of width 5) into every third row of `out`.
+        let (m, k, n, lda, ldo) = (9, 5, 4, 2, 7);
+        let a: Vec<f32> = (0..(m - 1) * lda + k).map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| ((i * 5 % 11) as f32 - 5.0) * 0.1).collect();
+        let mut out = vec![0.5; (m - 1) * ldo + n];
+        matmul_strided(&mut out, ldo, &a, lda, &b, m, k, n, true, true);
+        for i in 0..m {
+            for j in 0..ldo.min(out.len() - i * ldo) {
+                let got = out[i * ldo + j];
+                let want = if j < n { 0.5 + (0..k).map(|p| a[i * lda + p] * b[p * n + j]).sum::<f32>() } else { 0.5 };
+                assert!((got - want).abs() < 1e-5, "row {i} column {j}: {got} vs {want}");
+            }
         }
     }
 

@@ -54,6 +54,13 @@ impl Axis {
         Quat::from_axis_angle(&self.unit(), degrees.to_radians())
     }
 
+    /// The rotation whose half angle has sine `s` and cosine `c` (see [`half_angle_sin_cos`]).
+    pub fn rotation_from_half(self, s: f64, c: f64) -> Quat {
+        let mut v = [0.0; 3];
+        v[self.index()] = s;
+        Quat::new_unchecked(nalgebra::Quaternion::new(c, v[0], v[1], v[2]))
+    }
+
     /// Upper-case letter, as in channel names.
     pub fn letter(self) -> char {
         match self {
@@ -348,9 +355,90 @@ pub fn shortest_arc(a: &Vec3, b: &Vec3) -> Quat {
     })
 }
 
+/// sin and cos of half of `degrees` — a rotation quaternion's components — without a call into
+/// libm and without branches, so that a loop over many angles vectorises (BVH reading computes
+/// one per rotation channel value).
+///
+/// The angle is reduced exactly in degrees (to a quadrant and a remainder within ±45°), the
+/// remainder turned to radians with one rounding, then Cephes' minimax polynomials for sin and
+/// cos on [−π/4, π/4]: within 2 units in the last place of the correctly rounded values. Valid for
+/// |degrees| < 2⁵⁰; [`half_angle_sin_cos_all`] falls back to libm beyond.
+#[inline(always)]
+pub fn half_angle_sin_cos(degrees: f64) -> (f64, f64) {
+    const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding and subtracting it rounds to an integer.
+    const S: [f64; 6] = [
+        1.5896230157654656e-10,
+        -2.5050747762857807e-08,
+        2.7557313621385722e-06,
+        -0.0001984126982958954,
+        0.008333333333322118,
+        -0.1666666666666663,
+    ];
+    const C: [f64; 6] = [
+        -1.1358536521387682e-11,
+        2.087570084197473e-09,
+        -2.755731417929674e-07,
+        2.4801587288851704e-05,
+        -0.0013888888888873056,
+        0.041666666666666595,
+    ];
+    let half = degrees * 0.5;
+    let q = (half * (1.0 / 90.0) + ROUND) - ROUND;
+    // Exact: q·90 is, and half lies within 45 of it (Sterbenz).
+    let r = (half - q * 90.0) * (std::f64::consts::PI / 180.0);
+    let z = r * r;
+    let poly = |c: &[f64; 6]| c.iter().fold(0.0, |acc, k| acc * z + k);
+    let sin = r + r * z * poly(&S);
+    let cos = 1.0 - 0.5 * z + z * z * poly(&C);
+    // The quadrant q mod 4, as m ∈ {−2, −1, 0, 1, 2}.
+    let m = q - 4.0 * ((q * 0.25 + ROUND) - ROUND);
+    let odd = m.abs() == 1.0;
+    let (s, c) = if odd { (cos, sin) } else { (sin, cos) };
+    let s = if (0.0..=1.5).contains(&m) { s } else { -s };
+    let c = if (-1.5..=0.5).contains(&m) { c } else { -c };
+    (s, c)
+}
+
+/// [`half_angle_sin_cos`] of every value of `degrees` into `sin` and `cos`.
+pub fn half_angle_sin_cos_all(degrees: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    for ((d, s), c) in degrees.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+        (*s, *c) = half_angle_sin_cos(*d);
+    }
+    for ((d, s), c) in degrees.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+        if d.abs() >= 1e15 {
+            (*s, *c) = (d.to_radians() / 2.0).sin_cos();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn half_angle_sin_cos_matches_libm() {
+        let mut worst = 0.0f64;
+        let mut angles: Vec<f64> = (-200_000..200_000).map(|i| f64::from(i) * 0.0137).collect();
+        angles.extend([0.0, -0.0, 90.0, 180.0, -180.0, 270.0, 360.0, 720.0, -45.0, 1e6 + 0.3, 3e15, -1e300]);
+        let (mut s, mut c) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
+        half_angle_sin_cos_all(&angles, &mut s, &mut c);
+        for ((d, s), c) in angles.iter().zip(&s).zip(&c) {
+            let (ws, wc) = (d.to_radians() / 2.0).sin_cos();
+            // libm's own reduction of d·π/180 errs by about |d|·1e-18.
+            let bound = 3e-16 + d.abs() * 4e-18;
+            let e = (s - ws).abs().max((c - wc).abs());
+            assert!(e <= bound, "{d}°: ({s}, {c}) vs ({ws}, {wc})");
+            if d.abs() <= 360.0 {
+                worst = worst.max(e);
+            }
+        }
+        assert!(worst < 5e-16, "{worst}");
+        // Quadrant boundaries exactly.
+        assert_eq!(half_angle_sin_cos(180.0), (1.0, 0.0));
+        assert_eq!(half_angle_sin_cos(-180.0), (-1.0, 0.0));
+        assert_eq!(half_angle_sin_cos(360.0).1, -1.0);
+        assert_eq!(half_angle_sin_cos(0.0), (0.0, 1.0));
+    }
 
     #[test]
     fn order_names_round_trip() {

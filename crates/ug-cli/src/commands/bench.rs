@@ -14,7 +14,8 @@ use super::eval::QualityArgs;
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// WavLM feature speed (seconds of audio per second) with a WavLM-Large-sized model of
-    /// random weights (or --model), beside the built-in FBANK96 featuriser.
+    /// random weights (or --model), on the inference engine (median of 3 after a warm-up) and on
+    /// burn (one run), beside the built-in FBANK96 featuriser.
     Wavlm {
         /// Seconds of procedural speech to featurise.
         #[arg(long, default_value_t = 30.0)]
@@ -655,18 +656,36 @@ fn wavlm(seconds: f64, layers: usize, model: Option<PathBuf>, out: Out) -> anyho
     };
     out.say(format!("wavlm    {what}, built in {:.1} s", clock.elapsed().as_secs_f64()));
     let c = net.config();
-    let t = seconds_of(|| drop(std::hint::black_box(net.features(&samples, None))));
+    let what =
+        format!("last layer, {} frames × {}, chunks of 20 s with 4 s context", c.frames(samples.len()), c.hidden);
+    let t = seconds_of(|| {
+        let _ = std::hint::black_box(net.engine());
+    });
+    out.say(format!("engine   weights copied in {t:.2} s"));
+    // As `scripts/time_reference.py` times the reference: one run to warm up, the median of 3.
+    const RUNS: usize = 3;
+    drop(std::hint::black_box(net.features_on_engine(&samples, None, 1000, 200)));
+    let t = median(RUNS, || {
+        drop(std::hint::black_box(net.features_on_engine(&samples, None, 1000, 200)));
+        Ok(())
+    })?
+    .as_secs_f64();
     out.figure(
         &format!("WavLM Large, {seconds} s of speech"),
         t * 1e3,
-        1,
+        RUNS,
         format!(
-            "wavlm    {:8.2} s  {:10.2} s of audio per second (last layer, {} frames × {}, chunks of 20 s with 4 s context)",
+            "wavlm    {:8.2} s  {:10.2} s of audio per second, inference engine, median of {RUNS} after one warm-up ({what})",
             t,
-            seconds / t,
-            c.frames(samples.len()),
-            c.hidden
+            seconds / t
         ),
+    );
+    let t = seconds_of(|| drop(std::hint::black_box(net.features_on_burn(&samples, None, 1000, 200))));
+    out.figure(
+        &format!("WavLM Large on burn, {seconds} s of speech"),
+        t * 1e3,
+        1,
+        format!("wavlm    {:8.2} s  {:10.2} s of audio per second, burn (one run)", t, seconds / t),
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 
 use super::denoiser::Condition;
-use crate::kernels::{self, Dense};
+use crate::kernels::{self, Dense, rows_par};
 
 /// Layer-norm ε of the stack (burn's and PyTorch's default, which the denoiser uses).
 const LN_EPS: f32 = 1e-5;
@@ -289,16 +289,6 @@ impl DenoiserEngine {
             }
         }
         out
-    }
-}
-
-/// Runs `f` on whole `width`-wide rows of `x`, in parallel when there are many.
-fn rows_par(x: &mut [f32], width: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
-    const ROWS: usize = 64;
-    if x.len() <= ROWS * width {
-        f(x);
-    } else {
-        x.par_chunks_mut(ROWS * width).for_each(f);
     }
 }
 

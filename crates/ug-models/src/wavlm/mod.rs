@@ -22,6 +22,7 @@
 //! The model is frozen: tensors, not trainable modules.
 
 mod config;
+mod engine;
 pub mod weights;
 
 use std::path::Path;
@@ -31,6 +32,7 @@ use burn::tensor::module::conv1d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 pub use config::{ExtractorNorm, MicrosoftConfig, WavLmConfig, parse_conv_layers};
+pub use engine::WavLmEngine;
 use weights::{Entry, StateDict};
 
 /// Why a WavLM checkpoint could not be used.
@@ -165,6 +167,8 @@ pub struct WavLm {
     /// The relative-position embedding `(buckets, heads)`, kept on the host to build biases.
     rel_embed: Vec<f32>,
     device: Device,
+    /// The CPU inference engine's copy of the weights, made on first use.
+    engine: std::sync::OnceLock<WavLmEngine>,
 }
 
 /// Takes tensors out of a canonical state dict, checking shapes, or (with `random`) makes them:
@@ -281,7 +285,19 @@ impl WavLm {
         if !t.dict.is_empty() {
             return Err(WavLmError::Unexpected(t.dict.into_keys().collect()));
         }
-        Ok(WavLm { config, conv, proj_norm, proj, pos_weight, pos_bias, encoder_norm, layers, rel_embed, device })
+        Ok(WavLm {
+            config,
+            conv,
+            proj_norm,
+            proj,
+            pos_weight,
+            pos_bias,
+            encoder_norm,
+            layers,
+            rel_embed,
+            device,
+            engine: std::sync::OnceLock::new(),
+        })
     }
 
     /// Opens a checkpoint: a folder in the model-hub layout (`config.json` with
@@ -432,12 +448,20 @@ impl WavLm {
         l.out.forward(y)
     }
 
+    /// The model's CPU inference engine (a copy of the weights, made on first call).
+    pub fn engine(&self) -> &WavLmEngine {
+        self.engine.get_or_init(|| WavLmEngine::new(self))
+    }
+
     /// Features of one mono 16 kHz waveform from hidden state `layer` (default: the last
     /// hidden state, after the final layer norm of a pre-LN model),
     /// `frames × hidden` row-major. Long input is processed in chunks of `chunk` frames, each
     /// run with `context` frames of audio on both sides whose outputs are discarded, so memory
     /// is bounded by the chunk, not the file; within `context` frames of a chunk boundary the
     /// transformer sees less than the whole file (see [`WavLm::features_with`]).
+    ///
+    /// Runs on the CPU inference engine ([`WavLmEngine`]) unless `UNIGESTURE_ENGINE=burn` (or
+    /// a GPU device) asks for burn's forward pass.
     pub fn features(&self, samples: &[f32], layer: Option<usize>) -> Vec<f32> {
         self.features_with(samples, layer, 1000, 200)
     }
@@ -451,27 +475,59 @@ impl WavLm {
     /// attention and the positional convolution see only the chunk and its context, and, in the
     /// group-norm (Base) layout, that the first layer's normalisation statistics are the chunk's.
     pub fn features_with(&self, samples: &[f32], layer: Option<usize>, chunk: usize, context: usize) -> Vec<f32> {
+        if crate::engine_wanted() {
+            self.features_on_engine(samples, layer, chunk, context)
+        } else {
+            self.features_on_burn(samples, layer, chunk, context)
+        }
+    }
+
+    /// [`WavLm::features_with`] on the inference engine, whatever the environment says.
+    pub fn features_on_engine(&self, samples: &[f32], layer: Option<usize>, chunk: usize, context: usize) -> Vec<f32> {
+        let engine = self.engine();
+        self.chunked(samples, chunk, context, |input| engine.run(input, layer))
+    }
+
+    /// [`WavLm::features_with`] on burn's forward pass, whatever the environment says.
+    pub fn features_on_burn(&self, samples: &[f32], layer: Option<usize>, chunk: usize, context: usize) -> Vec<f32> {
+        self.chunked(samples, chunk, context, |input| self.burn_features(input, layer))
+    }
+
+    fn burn_features(&self, input: &[f32], layer: Option<usize>) -> (Vec<f32>, usize) {
+        let x = Tensor::<1>::from_data(TensorData::new(input.to_vec(), [input.len()]), &self.device).unsqueeze::<2>();
+        let result = self.forward(x, layer);
+        let state = result.state(layer).unwrap_or(result.extract_features);
+        let width = state.dims()[2];
+        (state.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default(), width)
+    }
+
+    /// The chunking of [`WavLm::features_with`] around `run`, which gives `(frames, width)`
+    /// row-major features of a piece of audio and the width.
+    fn chunked(
+        &self,
+        samples: &[f32],
+        chunk: usize,
+        context: usize,
+        run: impl Fn(&[f32]) -> (Vec<f32>, usize),
+    ) -> Vec<f32> {
         let hop = self.config.hop();
         let field = self.config.receptive_field();
         let total = self.config.frames(samples.len());
         let chunk = chunk.max(1);
-        let run = |input: &[f32]| -> Tensor<3> {
-            let x =
-                Tensor::<1>::from_data(TensorData::new(input.to_vec(), [input.len()]), &self.device).unsqueeze::<2>();
-            let result = self.forward(x, layer);
-            result.state(layer).unwrap_or(result.extract_features)
-        };
-        let host = |t: Tensor<3>| t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default();
-        if total <= chunk + 2 * context {
-            return if total == 0 { Vec::new() } else { host(run(samples)) };
+        if total == 0 {
+            return Vec::new();
         }
-        let mut out = Vec::with_capacity(total * self.config.hidden);
+        if total <= chunk + 2 * context {
+            return run(samples).0;
+        }
+        let mut out = Vec::new();
         let mut start = 0;
         while start < total {
             let end = (start + chunk).min(total);
             let (a, b) = (start.saturating_sub(context), (end + context).min(total));
             let input = &samples[a * hop..((b - 1) * hop + field).min(samples.len())];
-            out.extend(host(run(input).narrow(1, start - a, end - start)));
+            let (f, width) = run(input);
+            out.extend_from_slice(&f[(start - a) * width..(end - a) * width]);
             start = end;
         }
         out

@@ -304,12 +304,58 @@ fn ascii_tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
     line.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty())
 }
 
+/// A plain decimal (`[+-]digits[.digits]`, at most 19 significant digits and 22 after the point)
+/// at the start of `b`, with the bytes it took; `None` for anything else (exponents, long
+/// mantissas, words), which the general parser then reads. Correctly rounded, as the general
+/// parser is: the digits form an integer below 2⁵³ and 10ᵏ (k ≤ 22) is exact in f64, so the one
+/// division rounds once (Clinger's fast path). BVH frame values are almost all of this form.
+#[inline]
+fn plain_decimal(b: &[u8]) -> Option<(f64, usize)> {
+    const POW10: [f64; 23] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
+        1e20, 1e21, 1e22,
+    ];
+    let mut i = 0;
+    let negative = match b.first() {
+        Some(b'-') => {
+            i = 1;
+            true
+        }
+        Some(b'+') => {
+            i = 1;
+            false
+        }
+        _ => false,
+    };
+    let (mut mantissa, mut digits, mut fraction) = (0u64, 0usize, 0usize);
+    while let Some(d) = b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|d| *d < 10) {
+        mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
+        digits += 1;
+        i += 1;
+    }
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        while let Some(d) = b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|d| *d < 10) {
+            mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
+            digits += 1;
+            fraction += 1;
+            i += 1;
+        }
+    }
+    if digits == 0 || digits > 19 || fraction > 22 || mantissa >= 1 << 53 || matches!(b.get(i), Some(b'e' | b'E')) {
+        return None;
+    }
+    let v = mantissa as f64 / POW10[fraction];
+    Some((if negative { -v } else { v }, i))
+}
+
 /// Frames parsed per parallel task.
 const FRAMES_PER_TASK: usize = 64;
 
 /// Reads the frame lines: one frame per non-blank line, exactly `width` numbers each. The lines
-/// are found in one pass, then parsed in parallel (numbers by `fast_float2`, correctly rounded
-/// like `str::parse`); the first bad line in file order is the one reported.
+/// are found in one pass, then parsed in parallel (plain decimals by [`plain_decimal`], the rest
+/// by `fast_float2`, both correctly rounded like `str::parse`); the first bad line in file order
+/// is the one reported.
 fn parse_frames(
     text: &str,
     first_line: usize,
@@ -347,7 +393,7 @@ fn parse_frames(
                 break;
             }
             let rest = &bytes[at..];
-            let parsed: Option<(f64, usize)> = fast_float2::parse_partial(rest).ok();
+            let parsed: Option<(f64, usize)> = plain_decimal(rest).or_else(|| fast_float2::parse_partial(rest).ok());
             let (v, len) = match parsed {
                 Some((v, len)) if rest.get(len).is_none_or(u8::is_ascii_whitespace) => (v, len),
                 _ => {
@@ -434,26 +480,32 @@ fn build_motion(
         .par_chunks_mut(joints.max(1))
         .zip(moved.par_chunks_mut(moving.max(1)))
         .zip(values.par_chunks_exact(width.max(1)))
-        .for_each(|((rot, tr), row)| {
-            let mut m = 0;
-            for j in 0..joints {
-                let mut q = Quat::identity();
-                let mut t = skeleton.joint(j).offset;
-                for (k, ch) in channels[j].iter().enumerate() {
-                    let v = row[starts[j] + k];
-                    match (rotation_axis(*ch), position_axis(*ch)) {
-                        (Some(axis), _) => q *= axis.rotation(v),
-                        (_, Some(i)) => t[i] = v * scale,
-                        _ => {}
+        .for_each_init(
+            || (vec![0.0; width], vec![0.0; width]),
+            |(sin, cos), ((rot, tr), row)| {
+                // The half-angle sines and cosines of the whole frame in one vectorised pass
+                // (position channels included: cheaper than picking the rotations out).
+                crate::rotation::half_angle_sin_cos_all(row, sin, cos);
+                let mut m = 0;
+                for j in 0..joints {
+                    let mut q = Quat::identity();
+                    let mut t = skeleton.joint(j).offset;
+                    for (k, ch) in channels[j].iter().enumerate() {
+                        let at = starts[j] + k;
+                        match (rotation_axis(*ch), position_axis(*ch)) {
+                            (Some(axis), _) => q *= axis.rotation_from_half(sin[at], cos[at]),
+                            (_, Some(i)) => t[i] = row[at] * scale,
+                            _ => {}
+                        }
+                    }
+                    rot[j] = q;
+                    if tracked[j] {
+                        tr[m] = t;
+                        m += 1;
                     }
                 }
-                rot[j] = q;
-                if tracked[j] {
-                    tr[m] = t;
-                    m += 1;
-                }
-            }
-        });
+            },
+        );
     let mut translations: Vec<Option<Vec<Vec3>>> =
         tracked.iter().map(|&t| t.then(|| Vec::with_capacity(frames))).collect();
     for frame in moved.chunks_exact(moving.max(1)).take(if moving == 0 { 0 } else { frames }) {
@@ -479,5 +531,59 @@ fn position_axis(c: Channel) -> Option<usize> {
         Channel::Yposition => Some(1),
         Channel::Zposition => Some(2),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::plain_decimal;
+
+    /// The fast path against the general parser, bit for bit, on decimals of every length the
+    /// fast path takes and on the forms it leaves to the general parser.
+    #[test]
+    fn plain_decimals_parse_as_the_general_parser_does() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = |n: u64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) % n
+        };
+        let mut taken = 0;
+        for _ in 0..200_000 {
+            let mut s = String::new();
+            match next(3) {
+                0 => s.push('-'),
+                1 => s.push('+'),
+                _ => {}
+            }
+            for _ in 0..next(12) {
+                s.push(char::from(b'0' + next(10) as u8));
+            }
+            if next(4) > 0 {
+                s.push('.');
+                for _ in 0..next(16) {
+                    s.push(char::from(b'0' + next(10) as u8));
+                }
+            }
+            let want = fast_float2::parse_partial::<f64, _>(s.as_bytes()).ok();
+            match plain_decimal(s.as_bytes()) {
+                Some((v, len)) => {
+                    let (w, wlen) = want.unwrap_or_else(|| panic!("{s}: the general parser rejects it"));
+                    assert_eq!((v.to_bits(), len), (w.to_bits(), wlen), "{s}");
+                    taken += 1;
+                }
+                None => {
+                    let digits: String = s.chars().filter(char::is_ascii_digit).collect();
+                    let big = digits.len() > 19 || digits.parse::<u64>().is_ok_and(|m| m >= 1 << 53);
+                    assert!(digits.is_empty() || big, "{s}: left to the general parser");
+                }
+            }
+        }
+        assert!(taken > 150_000, "{taken}");
+        for s in ["1e5", "-2.5E-3", "inf", "nan", "-", ".", "", "12345678901234567890.5", "9007199254740993"] {
+            assert_eq!(plain_decimal(s.as_bytes()), None, "{s}");
+        }
+        assert_eq!(plain_decimal(b"-0.000000 1"), Some((-0.0, 9)));
+        assert_eq!(plain_decimal(b"12.5abc"), Some((12.5, 4)));
+        assert_eq!(plain_decimal(b"0.1").map(|p| p.0), Some(0.1));
     }
 }

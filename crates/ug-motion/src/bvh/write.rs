@@ -100,32 +100,32 @@ pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) 
         }
     }
     const FRAMES_PER_TASK: usize = 64;
-    let chunks: Vec<String> = (0..motion.frames().div_ceil(FRAMES_PER_TASK))
+    let chunks: Vec<Vec<u8>> = (0..motion.frames().div_ceil(FRAMES_PER_TASK))
         .into_par_iter()
         .map(|task| {
-            let mut text = String::new();
+            let mut text = Vec::new();
             for f in task * FRAMES_PER_TASK..((task + 1) * FRAMES_PER_TASK).min(motion.frames()) {
                 for (k, &j) in joints.iter().enumerate() {
                     if plan.translated[j] {
                         let t = motion.translation(f, j) * scale;
                         for v in [t.x, t.y, t.z] {
                             push_fixed(&mut text, v, d);
-                            text.push(' ');
+                            text.push(b' ');
                         }
                     }
                     for v in angles[f * n + k] {
                         push_fixed(&mut text, v, d);
-                        text.push(' ');
+                        text.push(b' ');
                     }
                 }
                 text.pop();
-                text.push('\n');
+                text.push(b'\n');
             }
             text
         })
         .collect();
     for chunk in chunks {
-        w.write_all(chunk.as_bytes())?;
+        w.write_all(&chunk)?;
     }
     Ok(())
 }
@@ -180,46 +180,69 @@ fn write_hierarchy(w: &mut dyn Write, motion: &Motion, plan: &Plan, scale: f64, 
 /// integer path (v·10^d rounded, its digits written out); a value whose rounding the scaled
 /// product cannot decide (within its rounding error of a tie), a large one, or a non-finite
 /// one goes through `std::fmt`.
-pub(crate) fn push_fixed(out: &mut String, v: f64, d: usize) {
+pub(crate) fn push_fixed(out: &mut Vec<u8>, v: f64, d: usize) {
     const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
-    let fallback = |out: &mut String| {
-        use std::fmt::Write as _;
+    let fallback = |out: &mut Vec<u8>| {
+        use std::io::Write as _;
         let _ = write!(out, "{v:.d$}");
     };
     if d >= POW10.len() || !v.is_finite() || v.abs() >= 1e9 {
         return fallback(out);
     }
     let scaled = v.abs() * POW10[d];
-    let floor = scaled.floor();
-    let frac = scaled - floor;
+    // scaled < 10¹⁸, so the truncation is the floor; above 2⁵³ scaled is an integer already and
+    // the difference is exactly 0.
+    let floor = scaled as u64;
+    let frac = scaled - floor as f64;
     // The product is within half an ulp of v·10^d; keep well clear of a tie.
     if (frac - 0.5).abs() <= scaled * 1e-15 + 1e-300 {
         return fallback(out);
     }
-    let n = floor as u64 + u64::from(frac > 0.5);
-    if v.is_sign_negative() {
-        out.push('-');
-    }
+    let n = floor + u64::from(frac > 0.5);
+    // Digits right to left into one buffer, two at a time: the fraction's d (zero-padded), the
+    // point, then the integer part (at least one digit) and the sign.
+    let mut buf = [b'0'; 32];
+    let mut i = buf.len();
     let unit = 10u64.pow(d as u32);
-    push_digits(out, n / unit, 1);
+    let (int, fraction) = (n / unit, n % unit);
     if d > 0 {
-        out.push('.');
-        push_digits(out, n % unit, d);
+        let start = i - d;
+        write_digits(&mut buf[..i], fraction);
+        i = start - 1;
+        buf[i] = b'.';
     }
+    i -= write_digits(&mut buf[..i], int).max(1);
+    if v.is_sign_negative() {
+        i -= 1;
+        buf[i] = b'-';
+    }
+    out.extend_from_slice(&buf[i..]);
 }
 
-/// Appends the decimal digits of `n`, zero-padded to at least `width`.
-fn push_digits(out: &mut String, mut n: u64, width: usize) {
-    let mut buf = [b'0'; 20];
+/// Writes the decimal digits of `n` right-aligned at the end of `buf` (which must hold them and
+/// is left as it was above them), two at a time; returns how many were written (0 for 0).
+fn write_digits(buf: &mut [u8], mut n: u64) -> usize {
+    const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+        2021222324252627282930313233343536373839\
+        4041424344454647484950515253545556575859\
+        6061626364656667686970717273747576777879\
+        8081828384858687888990919293949596979899";
     let mut i = buf.len();
-    while n > 0 || buf.len() - i < width {
+    while n >= 100 {
+        let p = (n % 100) as usize * 2;
+        n /= 100;
+        i -= 2;
+        buf[i..i + 2].copy_from_slice(&PAIRS[p..p + 2]);
+    }
+    if n >= 10 {
+        let p = n as usize * 2;
+        i -= 2;
+        buf[i..i + 2].copy_from_slice(&PAIRS[p..p + 2]);
+    } else if n > 0 {
         i -= 1;
-        buf[i] = b'0' + (n % 10) as u8;
-        n /= 10;
+        buf[i] = b'0' + n as u8;
     }
-    for &b in &buf[i..] {
-        out.push(char::from(b));
-    }
+    buf.len() - i
 }
 
 #[cfg(test)]
@@ -239,9 +262,9 @@ mod tests {
     }
 
     fn fixed(v: f64, d: usize) -> String {
-        let mut s = String::new();
+        let mut s = Vec::new();
         push_fixed(&mut s, v, d);
-        s
+        String::from_utf8(s).expect("ASCII")
     }
 
     #[test]
