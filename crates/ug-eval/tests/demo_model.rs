@@ -108,16 +108,10 @@ fn generated_arm_speed_follows_the_audio_onsets() {
         let options = GenerateOptions {
             skeleton: k,
             style,
-            style_to: None,
-            guidance: None,
             seed: clip as u64,
             sampler: Sampler::Ddim { steps: 25, eta: 0.0 },
-            seed_gesture: None,
             use_vq: false,
-            force_codes: Vec::new(),
-            audio_features: None,
-            window_wavlm: None,
-            compat_style_relaxed3: false,
+            ..GenerateOptions::default()
         };
         let speed_of = |audio: &[f32]| {
             let g = run.generate(audio, &options, &|_, _| {}).unwrap();

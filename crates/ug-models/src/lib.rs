@@ -34,6 +34,11 @@ pub fn default_device() -> burn::tensor::Device {
     burn::tensor::Device::flex()
 }
 
+/// A tensor's values as f32, row-major (what the inference engines copy weights from).
+pub(crate) fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default()
+}
+
 /// Whether sampling runs on the CPU inference engine ([`diffusion::DenoiserEngine`]): yes on
 /// the CPU device, unless `UNIGESTURE_ENGINE=burn` asks for burn's own forward pass.
 pub fn engine_wanted() -> bool {

@@ -361,8 +361,8 @@ pub fn shortest_arc(a: &Vec3, b: &Vec3) -> Quat {
 ///
 /// The angle is reduced exactly in degrees (to a quadrant and a remainder within ±45°), the
 /// remainder turned to radians with one rounding, then Cephes' minimax polynomials for sin and
-/// cos on [−π/4, π/4]: within 2 units in the last place of the correctly rounded values. Valid for
-/// |degrees| < 2⁵⁰; [`half_angle_sin_cos_all`] falls back to libm beyond.
+/// cos on [−π/4, π/4]: within 5e-16 of libm's `sin_cos` for angles within one turn (tested).
+/// Valid for |degrees| < 2⁵⁰; [`half_angle_sin_cos_all`] falls back to libm from 10¹⁵ on.
 #[inline(always)]
 pub fn half_angle_sin_cos(degrees: f64) -> (f64, f64) {
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding and subtracting it rounds to an integer.

@@ -38,16 +38,10 @@ fn options(seed: u64, style: Style) -> GenerateOptions {
     GenerateOptions {
         skeleton: 0,
         style,
-        style_to: None,
-        guidance: None,
         seed,
         sampler: Sampler::Ddim { steps: 10, eta: 0.0 },
-        seed_gesture: None,
         use_vq: false,
-        force_codes: Vec::new(),
-        audio_features: None,
-        window_wavlm: None,
-        compat_style_relaxed3: false,
+        ..GenerateOptions::default()
     }
 }
 

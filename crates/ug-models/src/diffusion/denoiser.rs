@@ -7,10 +7,11 @@ use burn::tensor::activation::silu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use super::DenoiserConfig;
-use super::engine::{DenoiserEngine, EngineLayer, values};
+use super::engine::{DenoiserEngine, EngineLayer};
 use super::layers::{EncoderLayer, LocalAttention, merge_heads, rope, rope_tables, split_heads, timestep_encoding};
 use super::schedule::STEPS;
 use crate::kernels::Dense;
+use crate::values;
 
 /// The parts of the conditioning that do not depend on x_t or the step: computed once per window
 /// and reused at every sampling step.

@@ -10,6 +10,7 @@ use rayon::prelude::*;
 
 use super::denoiser::Condition;
 use crate::kernels::{self, Dense, rows_par};
+use crate::values;
 
 /// Layer-norm ε of the stack (burn's and PyTorch's default, which the denoiser uses).
 const LN_EPS: f32 = 1e-5;
@@ -84,11 +85,6 @@ impl EngineCondition {
             audio: parts.iter().flat_map(|p| p.audio.iter().copied()).collect(),
         }
     }
-}
-
-/// A tensor's values as f32.
-pub(super) fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default()
 }
 
 impl DenoiserEngine {

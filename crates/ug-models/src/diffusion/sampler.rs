@@ -7,8 +7,9 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use super::denoiser::{Condition, Denoiser};
-use super::engine::{DenoiserEngine, EngineCondition, values};
+use super::engine::{DenoiserEngine, EngineCondition};
 use super::schedule::{CosineSchedule, STEPS};
+use crate::values;
 
 /// Which sampler.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -64,7 +64,7 @@ pub struct WavLmEngine {
 }
 
 fn host<const D: usize>(t: &burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.clone().into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default()
+    crate::values(t.clone())
 }
 
 fn dense(d: &super::Dense) -> Dense {
@@ -207,10 +207,10 @@ impl WavLmEngine {
         let channels = self.conv.last().map_or(1, |l| l.c_out);
         let t = frames;
         rows_par(&mut x, channels, |r| kernels::layer_norm(r, channels, &self.proj_norm.0, &self.proj_norm.1, eps));
-        let up_to = layer.unwrap_or(c.layers).min(c.layers);
         if layer.is_some_and(|n| n > c.layers) {
             return (x, channels);
         }
+        let up_to = layer.unwrap_or(c.layers);
         let h = c.hidden;
         let mut hs = self.proj.forward(&x, t);
         drop(x);

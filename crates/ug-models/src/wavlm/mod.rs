@@ -498,7 +498,7 @@ impl WavLm {
         let result = self.forward(x, layer);
         let state = result.state(layer).unwrap_or(result.extract_features);
         let width = state.dims()[2];
-        (state.into_data().convert::<f32>().try_to_vec::<f32>().unwrap_or_default(), width)
+        (crate::values(state), width)
     }
 
     /// The chunking of [`WavLm::features_with`] around `run`, which gives `(frames, width)`
