@@ -10,7 +10,7 @@ Prints one JSON object per figure: {"figure", "ms", "runs"} (the median of the r
 - denoiser step: `MDM` (`cross_local_attention3_style1`, latent 256, 8 layers, feed-forward 1024,
   4 heads, 363-d input, 1024-d audio, 6 seed frames), eval mode, 36 frames, batch 1 and 8;
 - training step: the same model, batch 64, forward, the reference's MSE on x0, backward, AdamW;
-- WavLM Large (the reference's `WavLM` class, WavLM-Large configuration), 10 s of speech;
+- WavLM Large (the reference's `WavLM` class, WavLM-Large configuration), 10 s and 60 s of speech;
 - BVH parse and forward kinematics of a take with the reference's loader
   (`utils/BVH_mod.load`; `Animation.positions_global` of `utils/BVH.load`'s animation).
 """
@@ -94,9 +94,10 @@ def main():
                        "conv_bias": True, "normalize": True, "relative_position_embedding": True,
                        "num_buckets": 320, "max_distance": 800, "gru_rel_pos": True})
     wavlm = WavLM(cfg).eval()
-    wav = torch.randn(1, 160000) * 0.1
     with torch.no_grad():
-        report("WavLM Large, 10 s of speech", median_ms(lambda: wavlm.extract_features(wav), 3, 1), 3)
+        for seconds in (10, 60):
+            wav = torch.randn(1, 16000 * seconds) * 0.1  # one pass over the whole file, as the class takes it
+            report(f"WavLM Large, {seconds} s of speech", median_ms(lambda: wavlm.extract_features(wav), 3, 1), 3)
 
     bvh = Path(sys.argv[1]) if len(sys.argv) > 1 else REF.parent / "shared/data/zeggs/067_Speech_2_x_1_0.bvh"
     if not bvh.is_file():

@@ -128,26 +128,42 @@ pub struct Dense {
 impl Dense {
     /// `rows × input` → `rows × output`, into `out` (overwritten).
     pub fn forward_into(&self, x: &[f32], rows: usize, out: &mut [f32]) {
+        self.forward_into_on(x, rows, out, true);
+    }
+
+    /// [`Dense::forward_into`], on all threads when `parallel` and the product is large, else
+    /// on the calling thread.
+    pub fn forward_into_on(&self, x: &[f32], rows: usize, out: &mut [f32], parallel: bool) {
         let o = self.output;
         for row in out[..rows * o].chunks_exact_mut(o) {
             row.copy_from_slice(&self.bias);
         }
-        matmul(out, x, &self.weight, rows, self.input, o, true);
+        matmul_strided(out, o, x, self.input, &self.weight, rows, self.input, o, true, parallel);
     }
 
     /// `rows × input` → a new `rows × output`.
     pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        self.forward_on(x, rows, true)
+    }
+
+    /// [`Dense::forward`], in parallel or not as [`Dense::forward_into_on`].
+    pub fn forward_on(&self, x: &[f32], rows: usize, parallel: bool) -> Vec<f32> {
         let mut out = vec![0.0; rows * self.output];
-        self.forward_into(x, rows, &mut out);
+        self.forward_into_on(x, rows, &mut out, parallel);
         out
     }
 }
 
 /// Runs `f` on whole `width`-wide rows of `x`, in parallel blocks of 64 rows when there are more.
 pub fn rows_par(x: &mut [f32], width: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
+    rows_on(x, width, f, true);
+}
+
+/// [`rows_par`] when `parallel`, else `f(x)` on the calling thread.
+pub fn rows_on(x: &mut [f32], width: usize, f: impl Fn(&mut [f32]) + Sync + Send, parallel: bool) {
     use rayon::prelude::*;
     const ROWS: usize = 64;
-    if x.len() <= ROWS * width {
+    if !parallel || x.len() <= ROWS * width {
         f(x);
     } else {
         x.par_chunks_mut(ROWS * width).for_each(f);

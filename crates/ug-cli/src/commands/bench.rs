@@ -26,6 +26,17 @@ pub enum BenchCommand {
         /// A real checkpoint to time instead of the random model.
         #[arg(long, value_name = "PATH")]
         model: Option<PathBuf>,
+        /// Seconds of speech per chunk, each with --context seconds of the neighbouring speech
+        /// on both sides (as `prepare` and `generate` run WavLM); at least --seconds for one
+        /// pass over the whole input.
+        #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
+        chunk: f64,
+        /// Seconds of context on each side of a chunk.
+        #[arg(long, default_value_t = 4.0, value_name = "SECONDS")]
+        context: f64,
+        /// Time the inference engine only, not burn's forward pass.
+        #[arg(long)]
+        skip_burn: bool,
         /// Print each timed figure as one JSON object per line, `{"figure", "ms", "runs"}` (the
         /// median's milliseconds), in the shape `scripts/time_reference.py` prints the reference's.
         #[arg(long)]
@@ -126,7 +137,9 @@ const DEFAULT_BVH: &str = "../shared/data/zeggs/067_Speech_2_x_1_0.bvh";
 pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> {
     match cmd {
         BenchCommand::Ik { files, seconds } => ik(files, seconds, ctx),
-        BenchCommand::Wavlm { seconds, layers, model, json } => wavlm(seconds, layers, model, Out { json }),
+        BenchCommand::Wavlm { seconds, layers, model, chunk, context, skip_burn, json } => {
+            wavlm(seconds, layers, model, Chunking { chunk, context, skip_burn }, Out { json })
+        }
         BenchCommand::Bvh { file, repeat, json } => bvh(file, repeat.max(1), Out { json }),
         BenchCommand::Released { dir, seconds, skip_ddpm } => released(&dir, seconds, skip_ddpm),
         BenchCommand::Audio { file } => audio(file),
@@ -626,9 +639,27 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
 }
 
 /// `bench wavlm`: seconds of audio featurised per second by WavLM and by FBANK96.
-fn wavlm(seconds: f64, layers: usize, model: Option<PathBuf>, out: Out) -> anyhow::Result<ExitCode> {
+/// How `bench wavlm` splits its input, and whether it times burn too.
+struct Chunking {
+    chunk: f64,
+    context: f64,
+    skip_burn: bool,
+}
+
+fn wavlm(
+    seconds: f64,
+    layers: usize,
+    model: Option<PathBuf>,
+    chunking: Chunking,
+    out: Out,
+) -> anyhow::Result<ExitCode> {
     use ug_models::wavlm::{WavLm, WavLmConfig};
     anyhow::ensure!(seconds > 0.0 && seconds.is_finite(), "--seconds must be positive");
+    let Chunking { chunk, context, skip_burn } = chunking;
+    anyhow::ensure!(chunk > 0.0 && chunk.is_finite(), "--chunk must be positive");
+    anyhow::ensure!(context >= 0.0 && context.is_finite(), "--context must not be negative");
+    // WavLM gives 50 frames per second of 16 kHz speech.
+    let (chunk_frames, context_frames) = ((chunk * 50.0).round().max(1.0) as usize, (context * 50.0).round() as usize);
     let voice = ug_data::synth::speech::Voice::new(190.0, ug_data::Style::Neutral);
     let samples = ug_data::synth::speech::procedural_speech(seconds, voice, 3);
     let threads = rayon::current_num_threads();
@@ -656,22 +687,24 @@ fn wavlm(seconds: f64, layers: usize, model: Option<PathBuf>, out: Out) -> anyho
     };
     out.say(format!("wavlm    {what}, built in {:.1} s", clock.elapsed().as_secs_f64()));
     let c = net.config();
-    let what =
-        format!("last layer, {} frames × {}, chunks of 20 s with 4 s context", c.frames(samples.len()), c.hidden);
+    let split =
+        if chunk >= seconds { "one pass".to_string() } else { format!("chunks of {chunk} s with {context} s context") };
+    let what = format!("last layer, {} frames × {}, {split}", c.frames(samples.len()), c.hidden);
     let t = seconds_of(|| {
         let _ = std::hint::black_box(net.engine());
     });
     out.say(format!("engine   weights copied in {t:.2} s"));
     // As `scripts/time_reference.py` times the reference: one run to warm up, the median of 3.
     const RUNS: usize = 3;
-    drop(std::hint::black_box(net.features_on_engine(&samples, None, 1000, 200)));
+    drop(std::hint::black_box(net.features_on_engine(&samples, None, chunk_frames, context_frames)));
     let t = median(RUNS, || {
-        drop(std::hint::black_box(net.features_on_engine(&samples, None, 1000, 200)));
+        drop(std::hint::black_box(net.features_on_engine(&samples, None, chunk_frames, context_frames)));
         Ok(())
     })?
     .as_secs_f64();
+    let figure = if chunk >= seconds { String::new() } else { format!(" ({split})") };
     out.figure(
-        &format!("WavLM Large, {seconds} s of speech"),
+        &format!("WavLM Large, {seconds} s of speech{figure}"),
         t * 1e3,
         RUNS,
         format!(
@@ -680,9 +713,13 @@ fn wavlm(seconds: f64, layers: usize, model: Option<PathBuf>, out: Out) -> anyho
             seconds / t
         ),
     );
-    let t = seconds_of(|| drop(std::hint::black_box(net.features_on_burn(&samples, None, 1000, 200))));
+    if skip_burn {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let t =
+        seconds_of(|| drop(std::hint::black_box(net.features_on_burn(&samples, None, chunk_frames, context_frames))));
     out.figure(
-        &format!("WavLM Large on burn, {seconds} s of speech"),
+        &format!("WavLM Large on burn, {seconds} s of speech{figure}"),
         t * 1e3,
         1,
         format!("wavlm    {:8.2} s  {:10.2} s of audio per second, burn (one run)", t, seconds / t),

@@ -9,7 +9,7 @@
 use rayon::prelude::*;
 
 use super::denoiser::Condition;
-use crate::kernels::{self, Dense, rows_par};
+use crate::kernels::{self, Dense, rows_on};
 use crate::values;
 
 /// Layer-norm ε of the stack (burn's and PyTorch's default, which the denoiser uses).
@@ -110,16 +110,44 @@ impl DenoiserEngine {
     pub fn forward(&self, x: &[f32], steps: &[usize], cond: &EngineCondition) -> Vec<f32> {
         let (b, t, xd, d) = (steps.len(), self.window, self.x_dim, self.d);
         assert!(x.len() == b * xd * t && cond.batch == b, "engine input: {} values for batch {b}", x.len());
+        let threads = rayon::current_num_threads().min(b);
+        if threads < 2 {
+            return self.forward_rows(x, steps, &cond.token, &cond.audio, true);
+        }
+        // Batch rows are independent: one contiguous part per thread, each run on its thread
+        // alone, so that no operation inside the step waits for another thread.
+        let per = b.div_ceil(threads);
+        let starts: Vec<usize> = (0..b).step_by(per).collect();
+        let parts: Vec<Vec<f32>> = starts
+            .into_par_iter()
+            .map(|r0| {
+                let r1 = (r0 + per).min(b);
+                self.forward_rows(
+                    &x[r0 * xd * t..r1 * xd * t],
+                    &steps[r0..r1],
+                    &cond.token[r0 * d..r1 * d],
+                    &cond.audio[r0 * t * d..r1 * t * d],
+                    false,
+                )
+            })
+            .collect();
+        parts.concat()
+    }
+
+    /// [`DenoiserEngine::forward`] of `steps.len()` rows with the condition's token and audio
+    /// rows; each product and row-wise operation on all threads when `par`, else on this one.
+    fn forward_rows(&self, x: &[f32], steps: &[usize], token: &[f32], audio: &[f32], par: bool) -> Vec<f32> {
+        let (b, t, xd, d) = (steps.len(), self.window, self.x_dim, self.d);
         let t1 = t + 1;
         // The conditioning token c = [style, seed] + MLP(PE(step)).
         let mut pe = Vec::with_capacity(b * d);
         for &s in steps {
             pe.extend_from_slice(&self.timestep_table[s * d..(s + 1) * d]);
         }
-        let mut e = self.time1.forward(&pe, b);
+        let mut e = self.time1.forward_on(&pe, b, par);
         kernels::silu(&mut e);
-        let mut c = self.time2.forward(&e, b);
-        for (ci, ti) in c.iter_mut().zip(&cond.token) {
+        let mut c = self.time2.forward_on(&e, b, par);
+        for (ci, ti) in c.iter_mut().zip(token) {
             *ci += ti;
         }
         // Pose tokens: x_t transposed to (batch·frames, x_dim), projected.
@@ -132,10 +160,10 @@ impl DenoiserEngine {
                 }
             }
         }
-        let h = self.pose.forward(&xt, b * t);
+        let h = self.pose.forward_on(&xt, b * t, par);
         // Fusion: the token's part once per row, the audio part from the condition.
-        let cc = self.fusion_c.forward(&c, b);
-        let mut u = cond.audio.clone();
+        let cc = self.fusion_c.forward_on(&c, b, par);
+        let mut u = audio.to_vec();
         for r in 0..b {
             for row in u[r * t * d..(r + 1) * t * d].chunks_exact_mut(d) {
                 for (v, a) in row.iter_mut().zip(&cc[r * d..(r + 1) * d]) {
@@ -143,10 +171,10 @@ impl DenoiserEngine {
                 }
             }
         }
-        kernels::matmul(&mut u, &h, &self.fusion_h.weight, b * t, d, d, true);
+        kernels::matmul_strided(&mut u, d, &h, d, &self.fusion_h.weight, b * t, d, d, true, par);
         // Cross-local attention (parameter-free) over the frames of every row.
         let lw = d / self.local_heads;
-        let o = self.attention(b, t, self.local_heads, |r, head, q, k, v| {
+        let o = self.attention(b, t, self.local_heads, par, |r, head, q, k, v| {
             for i in 0..t {
                 let src = &u[(r * t + i) * d + head * lw..][..lw];
                 kernels::rope_into(
@@ -189,14 +217,14 @@ impl DenoiserEngine {
             }
         }
         for layer in &self.layers {
-            v = self.layer(layer, v, b, t1);
+            v = self.layer(layer, v, b, t1, par);
         }
         // Output projection of the frame tokens, back to (batch, x_dim, frames).
         let mut frames = vec![0.0; b * t * d];
         for r in 0..b {
             frames[r * t * d..(r + 1) * t * d].copy_from_slice(&v[(r * t1 + 1) * d..(r + 1) * t1 * d]);
         }
-        let y = self.output.forward(&frames, b * t);
+        let y = self.output.forward_on(&frames, b * t, par);
         let mut out = vec![0.0; b * xd * t];
         for r in 0..b {
             for f in 0..t {
@@ -209,12 +237,12 @@ impl DenoiserEngine {
     }
 
     /// One post-LN layer on `(batch · positions, d)` tokens.
-    fn layer(&self, l: &EngineLayer, mut x: Vec<f32>, b: usize, t1: usize) -> Vec<f32> {
+    fn layer(&self, l: &EngineLayer, mut x: Vec<f32>, b: usize, t1: usize, par: bool) -> Vec<f32> {
         let d = self.d;
         let n = b * t1;
-        let qkv = l.in_proj.forward(&x, n);
+        let qkv = l.in_proj.forward_on(&x, n, par);
         let hw = d / self.heads;
-        let att = self.attention(b, t1, self.heads, |r, head, q, k, v| {
+        let att = self.attention(b, t1, self.heads, par, |r, head, q, k, v| {
             for i in 0..t1 {
                 let row = &qkv[(r * t1 + i) * 3 * d..][..3 * d];
                 let (qs, ks) = (&row[head * hw..][..hw], &row[d + head * hw..][..hw]);
@@ -240,29 +268,30 @@ impl DenoiserEngine {
             }
             None
         });
-        let a = l.out_proj.forward(&att, n);
+        let a = l.out_proj.forward_on(&att, n, par);
         for (xi, ai) in x.iter_mut().zip(&a) {
             *xi += ai;
         }
-        rows_par(&mut x, d, |rows| kernels::layer_norm(rows, d, &l.norm1.0, &l.norm1.1, LN_EPS));
-        let mut f = l.linear1.forward(&x, n);
-        rows_par(&mut f, l.linear1.output, kernels::gelu);
+        rows_on(&mut x, d, |rows| kernels::layer_norm(rows, d, &l.norm1.0, &l.norm1.1, LN_EPS), par);
+        let mut f = l.linear1.forward_on(&x, n, par);
+        rows_on(&mut f, l.linear1.output, kernels::gelu, par);
         // x + linear2(f), the residual accumulated into the product.
         for row in x.chunks_exact_mut(d) {
             for (v, bias) in row.iter_mut().zip(&l.linear2.bias) {
                 *v += bias;
             }
         }
-        kernels::matmul(&mut x, &f, &l.linear2.weight, n, l.linear2.input, d, true);
-        rows_par(&mut x, d, |rows| kernels::layer_norm(rows, d, &l.norm2.0, &l.norm2.1, LN_EPS));
+        kernels::matmul_strided(&mut x, d, &f, l.linear2.input, &l.linear2.weight, n, l.linear2.input, d, true, par);
+        rows_on(&mut x, d, |rows| kernels::layer_norm(rows, d, &l.norm2.0, &l.norm2.1, LN_EPS), par);
         x
     }
 
     /// Multi-head softmax attention over every row of the batch: `fill(row, head, q, k, v)`
     /// writes the head's `(positions, width)` queries, keys and values and returns the local
     /// window (keys of the same and the previous window, causal) or `None` for all keys. The
-    /// result is `(batch · positions, d)` with the heads side by side.
-    fn attention<F>(&self, b: usize, t: usize, heads: usize, fill: F) -> Vec<f32>
+    /// result is `(batch · positions, d)` with the heads side by side. Heads run in parallel
+    /// when `par`.
+    fn attention<F>(&self, b: usize, t: usize, heads: usize, par: bool, fill: F) -> Vec<f32>
     where
         F: Fn(usize, usize, &mut [f32], &mut [f32], &mut [f32]) -> Option<usize> + Sync,
     {
@@ -270,6 +299,7 @@ impl DenoiserEngine {
         let hw = d / heads;
         let per_head: Vec<Vec<f32>> = (0..b * heads)
             .into_par_iter()
+            .with_min_len(if par { 1 } else { usize::MAX })
             .map(|job| {
                 let (r, head) = (job / heads, job % heads);
                 let (mut q, mut k, mut v) = (vec![0.0; t * hw], vec![0.0; t * hw], vec![0.0; t * hw]);
@@ -338,17 +368,29 @@ mod tests {
         a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
     }
 
-    /// The engine against burn's forward pass on random weights and inputs.
-    fn parity(c: &DenoiserConfig, b: usize) -> f32 {
+    /// A random network of sizes `c`, its engine, and `b` rows of random input at mixed steps
+    /// with burn's output for them.
+    fn fixture(
+        c: &DenoiserConfig,
+        b: usize,
+        seed: u64,
+    ) -> (DenoiserEngine, EngineCondition, Vec<f32>, Vec<usize>, Vec<f32>) {
         let dev = Device::flex();
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let model = Denoiser::new(c, &dev).unwrap();
         let engine = model.engine(c);
         let cond = condition(&model, c, b, &mut rng, &dev);
         let x = tensor(&mut rng, [b, c.x_dim, c.window], &dev);
         let steps: Vec<usize> = (0..b).map(|r| [0, 999, 417, 3][r % 4]).collect();
         let want = values(model.forward(x.clone(), &steps, &cond));
-        let got = engine.forward(&values(x), &steps, &engine.condition(&cond));
+        let ec = engine.condition(&cond);
+        (engine, ec, values(x), steps, want)
+    }
+
+    /// The engine against burn's forward pass on random weights and inputs.
+    fn parity(c: &DenoiserConfig, b: usize) -> f32 {
+        let (engine, ec, x, steps, want) = fixture(c, b, 7);
+        let got = engine.forward(&x, &steps, &ec);
         let scale = want.iter().map(|v| v.abs()).fold(0.0, f32::max);
         assert!(scale > 0.1, "outputs of size {scale}");
         max_diff(&want, &got)
@@ -364,6 +406,23 @@ mod tests {
     fn compat_forward_matches_burn() {
         let diff = parity(&DenoiserConfig::compat(363, 1024), 2);
         assert!(diff < 1e-4, "max |engine − burn| = {diff}");
+    }
+
+    /// The batch split across threads (uneven parts included) against the whole batch on one
+    /// thread, and both against burn.
+    #[test]
+    fn batch_split_matches_one_thread() {
+        let (engine, ec, xv, steps, want) = fixture(&DenoiserConfig::paper(30, 12), 5, 3);
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| engine.forward(&xv, &steps, &ec))
+        };
+        let one = on(1);
+        assert!(max_diff(&want, &one) < 1e-4, "one thread: {}", max_diff(&want, &one));
+        for threads in [2, 3, 8] {
+            let split = on(threads);
+            assert!(max_diff(&one, &split) < 1e-5, "{threads} threads: {}", max_diff(&one, &split));
+        }
     }
 
     #[test]

@@ -61,6 +61,8 @@ pub struct WavLmEngine {
     layers: Vec<Layer>,
     /// `(buckets, heads)`.
     rel_embed: Vec<f32>,
+    /// Attention scores held per block of queries ([`SCORE_BLOCK`]; smaller in tests).
+    score_block: usize,
 }
 
 fn host<const D: usize>(t: &burn::tensor::Tensor<D>) -> Vec<f32> {
@@ -159,6 +161,7 @@ impl WavLmEngine {
             layers,
             rel_embed: model.rel_embed.clone(),
             config,
+            score_block: SCORE_BLOCK,
         }
     }
 
@@ -345,22 +348,30 @@ impl WavLmEngine {
                     }
                     v[i * d..(i + 1) * d].copy_from_slice(&row[2 * h + head * d..2 * h + (head + 1) * d]);
                 }
-                let mut s = vec![0.0; t * t];
-                kernels::matmul_serial(&mut s, &q, &kt, t, d, t, false);
                 let table = &rel[head * width..(head + 1) * width];
-                for (i, row) in s.chunks_exact_mut(t).enumerate() {
-                    let gi = &g[(i * heads + head) * 8..][..8];
-                    let a = sigmoid(gi[..4].iter().sum());
-                    let b = sigmoid(gi[4..].iter().sum());
-                    let gate = a * (b * l.gate_const[head] - 1.0) + 2.0;
-                    // Key j is at distance j − i: table index j − i + t − 1.
-                    for (sv, bias) in row.iter_mut().zip(&table[t - 1 - i..]) {
-                        *sv += gate * bias;
-                    }
-                    kernels::softmax_rows(row, t, None);
-                }
+                // Queries a block at a time, so that the block's scores stay in cache between
+                // the two products however long the input is.
+                let block = (self.score_block / t).max(16).min(t);
                 let mut o = vec![0.0; t * d];
-                kernels::matmul_serial(&mut o, &s, &v, t, t, d, false);
+                let mut scores = vec![0.0; block * t];
+                for i0 in (0..t).step_by(block) {
+                    let rows = block.min(t - i0);
+                    let s = &mut scores[..rows * t];
+                    kernels::matmul_serial(s, &q[i0 * d..(i0 + rows) * d], &kt, rows, d, t, false);
+                    for (r, row) in s.chunks_exact_mut(t).enumerate() {
+                        let i = i0 + r;
+                        let gi = &g[(i * heads + head) * 8..][..8];
+                        let a = sigmoid(gi[..4].iter().sum());
+                        let b = sigmoid(gi[4..].iter().sum());
+                        let gate = a * (b * l.gate_const[head] - 1.0) + 2.0;
+                        // Key j is at distance j − i: table index j − i + t − 1.
+                        for (sv, bias) in row.iter_mut().zip(&table[t - 1 - i..]) {
+                            *sv += gate * bias;
+                        }
+                        kernels::softmax_rows(row, t, None);
+                    }
+                    kernels::matmul_serial(&mut o[i0 * d..(i0 + rows) * d], s, &v, rows, t, d, false);
+                }
                 o
             })
             .collect();
@@ -373,6 +384,10 @@ impl WavLmEngine {
         l.out.forward(&att, t)
     }
 }
+
+/// Scores per block of queries in attention (1 MiB; at least 16 queries a block): 10 s of
+/// speech (500 frames) in one block, a minute (3000) in blocks of 87 queries.
+const SCORE_BLOCK: usize = 1 << 18;
 
 fn add(x: &mut [f32], y: &[f32]) {
     for (a, b) in x.iter_mut().zip(y) {
@@ -461,6 +476,13 @@ mod tests {
                 assert!(scale > 0.1, "outputs of size {scale}");
                 let diff = max_diff(&want, &got);
                 assert!(diff < 1e-4, "{layout:?}, kernel {kernel}, layer {layer:?}: max |engine − burn| = {diff}");
+            }
+            // Queries in blocks of 50 (the last 15) give the same states.
+            let mut blocked = super::WavLmEngine::new(&model);
+            blocked.score_block = 50 * frames;
+            for layer in [None, Some(1)] {
+                let (a, b) = (engine.run(&samples, layer).0, blocked.run(&samples, layer).0);
+                assert!(max_diff(&a, &b) < 1e-5, "{layout:?} layer {layer:?}: {}", max_diff(&a, &b));
             }
             // Chunked features take the same path.
             let a = model.features_with(&samples, None, 4, 2);
