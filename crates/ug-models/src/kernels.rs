@@ -126,30 +126,17 @@ pub struct Dense {
 }
 
 impl Dense {
-    /// `rows × input` → `rows × output`, into `out` (overwritten).
-    pub fn forward_into(&self, x: &[f32], rows: usize, out: &mut [f32]) {
-        self.forward_into_on(x, rows, out, true);
-    }
-
-    /// [`Dense::forward_into`], on all threads when `parallel` and the product is large, else
-    /// on the calling thread.
-    pub fn forward_into_on(&self, x: &[f32], rows: usize, out: &mut [f32], parallel: bool) {
-        let o = self.output;
-        for row in out[..rows * o].chunks_exact_mut(o) {
-            row.copy_from_slice(&self.bias);
-        }
-        matmul_strided(out, o, x, self.input, &self.weight, rows, self.input, o, true, parallel);
-    }
-
     /// `rows × input` → a new `rows × output`.
     pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
         self.forward_on(x, rows, true)
     }
 
-    /// [`Dense::forward`], in parallel or not as [`Dense::forward_into_on`].
+    /// [`Dense::forward`], on all threads when `parallel` and the product is large, else on the
+    /// calling thread.
     pub fn forward_on(&self, x: &[f32], rows: usize, parallel: bool) -> Vec<f32> {
-        let mut out = vec![0.0; rows * self.output];
-        self.forward_into_on(x, rows, &mut out, parallel);
+        let o = self.output;
+        let mut out = self.bias.repeat(rows);
+        matmul_strided(&mut out, o, x, self.input, &self.weight, rows, self.input, o, true, parallel);
         out
     }
 }

@@ -27,13 +27,13 @@ pub enum BenchCommand {
         #[arg(long, value_name = "PATH")]
         model: Option<PathBuf>,
         /// Seconds of speech per chunk, each with --context seconds of the neighbouring speech
-        /// on both sides (as `prepare` and `generate` run WavLM); at least --seconds for one
-        /// pass over the whole input.
-        #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
-        chunk: f64,
-        /// Seconds of context on each side of a chunk.
-        #[arg(long, default_value_t = 4.0, value_name = "SECONDS")]
-        context: f64,
+        /// on both sides; at least --seconds for one pass over the whole input. Default: as
+        /// `prepare` and `generate` run WavLM (20 s).
+        #[arg(long, value_name = "SECONDS")]
+        chunk: Option<f64>,
+        /// Seconds of context on each side of a chunk. Default: as `prepare` and `generate` (4 s).
+        #[arg(long, value_name = "SECONDS")]
+        context: Option<f64>,
         /// Time the inference engine only, not burn's forward pass.
         #[arg(long)]
         skip_burn: bool,
@@ -638,14 +638,15 @@ fn ik(files: Vec<PathBuf>, seconds: f64, ctx: &super::Context) -> anyhow::Result
     Ok(ExitCode::SUCCESS)
 }
 
-/// `bench wavlm`: seconds of audio featurised per second by WavLM and by FBANK96.
-/// How `bench wavlm` splits its input, and whether it times burn too.
+/// How `bench wavlm` splits its input (seconds; `None` for `WavLm::features`' own), and whether
+/// it times burn too.
 struct Chunking {
-    chunk: f64,
-    context: f64,
+    chunk: Option<f64>,
+    context: Option<f64>,
     skip_burn: bool,
 }
 
+/// `bench wavlm`: seconds of audio featurised per second by WavLM and by FBANK96.
 fn wavlm(
     seconds: f64,
     layers: usize,
@@ -656,10 +657,8 @@ fn wavlm(
     use ug_models::wavlm::{WavLm, WavLmConfig};
     anyhow::ensure!(seconds > 0.0 && seconds.is_finite(), "--seconds must be positive");
     let Chunking { chunk, context, skip_burn } = chunking;
-    anyhow::ensure!(chunk > 0.0 && chunk.is_finite(), "--chunk must be positive");
-    anyhow::ensure!(context >= 0.0 && context.is_finite(), "--context must not be negative");
-    // WavLM gives 50 frames per second of 16 kHz speech.
-    let (chunk_frames, context_frames) = ((chunk * 50.0).round().max(1.0) as usize, (context * 50.0).round() as usize);
+    anyhow::ensure!(chunk.is_none_or(|s| s > 0.0 && s.is_finite()), "--chunk must be positive");
+    anyhow::ensure!(context.is_none_or(|s| s >= 0.0 && s.is_finite()), "--context must not be negative");
     let voice = ug_data::synth::speech::Voice::new(190.0, ug_data::Style::Neutral);
     let samples = ug_data::synth::speech::procedural_speech(seconds, voice, 3);
     let threads = rayon::current_num_threads();
@@ -687,9 +686,14 @@ fn wavlm(
     };
     out.say(format!("wavlm    {what}, built in {:.1} s", clock.elapsed().as_secs_f64()));
     let c = net.config();
-    let split =
-        if chunk >= seconds { "one pass".to_string() } else { format!("chunks of {chunk} s with {context} s context") };
-    let what = format!("last layer, {} frames × {}, {split}", c.frames(samples.len()), c.hidden);
+    // Frames per second of 16 kHz speech.
+    let rate = 16_000.0 / c.hop() as f64;
+    let chunk_frames = chunk.map_or(ug_models::wavlm::CHUNK_FRAMES, |s| (s * rate).round().max(1.0) as usize);
+    let context_frames = context.map_or(ug_models::wavlm::CONTEXT_FRAMES, |s| (s * rate).round() as usize);
+    let frames = c.frames(samples.len());
+    let split = (chunk_frames < frames)
+        .then(|| format!("chunks of {} s with {} s context", chunk_frames as f64 / rate, context_frames as f64 / rate));
+    let what = format!("last layer, {frames} frames × {}, {}", c.hidden, split.as_deref().unwrap_or("one pass"));
     let t = seconds_of(|| {
         let _ = std::hint::black_box(net.engine());
     });
@@ -702,7 +706,7 @@ fn wavlm(
         Ok(())
     })?
     .as_secs_f64();
-    let figure = if chunk >= seconds { String::new() } else { format!(" ({split})") };
+    let figure = split.map(|s| format!(" ({s})")).unwrap_or_default();
     out.figure(
         &format!("WavLM Large, {seconds} s of speech{figure}"),
         t * 1e3,

@@ -68,6 +68,11 @@ pub enum WavLmError {
 /// Keys a checkpoint may hold that inference does not use.
 const UNUSED: &[&str] = &["masked_spec_embed"];
 
+/// Frames per chunk of [`WavLm::features`] (20 s of speech at 50 frames per second).
+pub const CHUNK_FRAMES: usize = 1000;
+/// Frames of context on each side of a chunk in [`WavLm::features`] (4 s).
+pub const CONTEXT_FRAMES: usize = 200;
+
 struct Norm {
     weight: Tensor<1>,
     bias: Tensor<1>,
@@ -463,7 +468,7 @@ impl WavLm {
     /// Runs on the CPU inference engine ([`WavLmEngine`]) unless `UNIGESTURE_ENGINE=burn` (or
     /// a GPU device) asks for burn's forward pass.
     pub fn features(&self, samples: &[f32], layer: Option<usize>) -> Vec<f32> {
-        self.features_with(samples, layer, 1000, 200)
+        self.features_with(samples, layer, CHUNK_FRAMES, CONTEXT_FRAMES)
     }
 
     /// [`WavLm::features`] with an explicit chunk length and context, in frames (50 per second).
