@@ -17,6 +17,7 @@ const stage = $('stage');
 const state = (window.unigesture = {
   ready: false, loaded: null, frame: 0, frames: 0, time: 0, duration: 0, fps: 30,
   playing: false, renderer: null, generations: 0, error: null,
+  live: { on: false, frames: 0, frame: -1, latency: null, pose: null },
 });
 
 const COLORS = { left: 0x2e68b2, right: 0xde7a26, centre: 0x48484e };
@@ -262,7 +263,9 @@ audio.addEventListener('ended', () => { state.playing = false; $('play').textCon
 audio.addEventListener('pause', () => { state.playing = false; $('play').textContent = '▶'; });
 
 function tick() {
-  if (motion) {
+  if (live) {
+    drawLive();
+  } else if (motion) {
     let t = currentTime();
     if (!hasAudio() && state.playing && t >= motion.duration) {
       clock.offset = motion.duration;
@@ -392,5 +395,115 @@ $('audio-file').addEventListener('change', () => {
     audio.src = URL.createObjectURL(f);
   }
 });
+
+// ---- live mode ---------------------------------------------------------------------------
+//
+// The microphone's samples go to the server over a WebSocket (`/api/live`) as 32-bit floats at
+// the audio context's rate; the server streams frames back as it makes them. The figure shows
+// the newest frame; the latency is the time from sending the speech of a frame's instant to
+// receiving that frame (median of the last 30 frames).
+
+let live = null; // { ws, context, source, processor, stream, bones, sent: [[samples, ms]], latencies, positions }
+
+function drawLive() {
+  const p = live.positions;
+  if (!p || !live.bones) return;
+  const v = (i) => new Vector3(p[i][0], p[i][1], p[i][2]);
+  view.draw(live.bones.map((b) => [v(b.parent), v(b.joint), b]));
+}
+
+function liveSkeleton(message) {
+  const joints = message.joints;
+  live.bones = joints
+    .map((j, i) => ({ joint: i, parent: j.parent, side: side(j.name), head: j.name.toLowerCase() === 'head' }))
+    .filter((b) => b.parent >= 0);
+}
+
+function liveFrames(frames) {
+  const now = performance.now();
+  for (const f of frames) {
+    // When the speech of this frame's instant was sent.
+    const sample = f.time * live.rate;
+    while (live.sent.length > 1 && live.sent[1][0] <= sample) live.sent.shift();
+    const mark = live.sent.find(([n]) => n > sample);
+    if (mark) live.latencies.push(now - mark[1]);
+  }
+  live.latencies = live.latencies.slice(-30);
+  const last = frames[frames.length - 1];
+  if (!live.framed) {
+    // Frame the camera on the first pose.
+    const box = new Box3();
+    for (const q of last.positions) box.expandByPoint(new Vector3(q[0], q[1], q[2]));
+    const size = box.getSize(new Vector3());
+    const height = Math.max(size.y, size.x, 1);
+    view.setBones(live.bones, height);
+    view.frame(box.getCenter(new Vector3()), height);
+    live.framed = true;
+  }
+  live.positions = last.positions;
+  const sorted = [...live.latencies].sort((a, b) => a - b);
+  const median = sorted.length ? sorted[Math.floor(sorted.length / 2)] : null;
+  state.live = { on: true, frames: state.live.frames + frames.length, frame: last.frame, latency: median, pose: last.positions };
+  if (median !== null) $('latency').textContent = `${Math.round(median)} ms`;
+  $('clock').textContent = `live · frame ${last.frame + 1} · ${last.time.toFixed(2)} s`;
+}
+
+async function startLive() {
+  let stream;
+  try {
+    stream = await navigator.mediaDevices.getUserMedia({ audio: { echoCancellation: false, noiseSuppression: false, autoGainControl: false } });
+  } catch (e) {
+    return setStatus(`No microphone: ${e.message}`, true);
+  }
+  pause();
+  const context = new AudioContext();
+  const q = new URLSearchParams({ skeleton: $('skeleton').value, style: $('style').value, seed: $('seed').value, rate: String(context.sampleRate) });
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/live?${q}`);
+  ws.binaryType = 'arraybuffer';
+  live = { ws, context, stream, rate: context.sampleRate, sent: [], latencies: [], total: 0, bones: null, positions: null, framed: false };
+  state.live = { on: true, frames: 0, frame: -1, latency: null, pose: null };
+  ws.onmessage = (e) => {
+    const m = JSON.parse(e.data);
+    if (m.type === 'skeleton') liveSkeleton(m);
+    else if (m.type === 'frames' && live) liveFrames(m.frames);
+    else if (m.type === 'error') setStatus(`Live mode stopped: ${m.error}`, true);
+    else if (m.type === 'end') setStatus(`Live session ended: ${m.frames} frames (${m.seconds.toFixed(1)} s of speech).`);
+  };
+  ws.onerror = () => setStatus('Live mode: the connection failed.', true);
+  ws.onclose = () => { if (live && live.ws === ws) stopLive(false); };
+  await new Promise((resolve, reject) => { ws.onopen = resolve; setTimeout(() => reject(new Error('timeout')), 10000); })
+    .catch((e) => setStatus(`Live mode: cannot connect (${e.message}).`, true));
+  if (ws.readyState !== WebSocket.OPEN) return stopLive(false);
+  const source = context.createMediaStreamSource(stream);
+  const processor = context.createScriptProcessor(1024, 1, 1);
+  processor.onaudioprocess = (e) => {
+    if (ws.readyState !== WebSocket.OPEN) return;
+    const samples = e.inputBuffer.getChannelData(0);
+    ws.send(new Float32Array(samples).buffer);
+    live.total += samples.length;
+    live.sent.push([live.total, performance.now()]);
+  };
+  source.connect(processor);
+  processor.connect(context.destination);
+  Object.assign(live, { source, processor });
+  $('live').textContent = 'Stop Live';
+  setStatus('Live: speak, and the figure follows.');
+}
+
+function stopLive(tell = true) {
+  if (!live) return;
+  const { ws, context, stream, processor, source } = live;
+  if (tell && ws.readyState === WebSocket.OPEN) ws.send('end');
+  processor?.disconnect();
+  source?.disconnect();
+  stream.getTracks().forEach((t) => t.stop());
+  context.close();
+  live = null;
+  state.live = { ...state.live, on: false };
+  $('live').textContent = 'Start Live';
+  if (motion) render(currentTime());
+}
+
+$('live').addEventListener('click', () => (live ? stopLive() : startLive()));
 
 init();

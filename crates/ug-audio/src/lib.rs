@@ -1,16 +1,18 @@
 //! Audio for unigesture, with no machine-learning dependency: WAV decoding in every common
 //! encoding (mixed to mono), resampling to 16 kHz, the weights-free FBANK96 featuriser (50 Hz),
-//! an onset detector, and interpolation of feature sequences.
+//! an onset detector, interpolation of feature sequences, and live speech from a pipe
+//! ([`live::LiveReader`]).
 
 pub mod fbank;
 pub mod interp;
+pub mod live;
 pub mod onset;
 pub mod resample;
 pub mod wav;
 
 pub use fbank::{Fbank96, Features};
 pub use interp::{interpolate_frames, pool_frames};
-pub use resample::{SAMPLE_RATE, resample, to_16k};
+pub use resample::{SAMPLE_RATE, StreamResampler, resample, to_16k};
 pub use wav::{Audio, AudioError, decode_wav, read_wav, wav_pcm16_bytes};
 
 /// Reads a WAV file and returns its mono samples at 16 kHz.

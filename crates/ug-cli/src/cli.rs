@@ -23,6 +23,7 @@ use crate::commands::profile::ProfileCommand;
 use crate::commands::render::RenderArgs;
 use crate::commands::retarget::{EncodeArgs, EvalRetargetArgs, RetargetNetArgs, TrainRetargetArgs};
 use crate::commands::serve::ServeArgs;
+use crate::commands::stream::StreamArgs;
 
 /// Co-speech gesture tools for any motion-capture skeleton: inspect, convert and retarget BVH files.
 #[derive(Debug, Parser)]
@@ -63,6 +64,9 @@ pub enum Command {
     Train(TrainCommand),
     /// Generate gesture motion for speech: WAV in, BVH of the chosen skeleton out.
     Generate(GenerateArgs),
+    /// Generate while the speech is still arriving: PCM or WAV on stdin (or a file played at
+    /// real-time pace) in, motion out frame by frame as JSON lines, and a BVH at the end.
+    Stream(StreamArgs),
     /// Retarget a BVH file from one trained skeleton to another with a retargeting run.
     Retarget(RetargetNetArgs),
     /// Encode a corpus to primal latents with a retargeting run (the input of later stages).
@@ -79,7 +83,8 @@ pub enum Command {
     /// Draw BVH motion as a stick figure from a fixed camera: a PNG frame, an animated GIF, or an
     /// MP4 with the speech muxed in (MP4 needs ffmpeg on the PATH).
     Render(RenderArgs),
-    /// Serve the local web viewer: play BVH with its audio, upload a WAV, generate and download.
+    /// Serve the local web viewer: play BVH with its audio, upload a WAV, generate and download,
+    /// or gesture live from the microphone.
     Serve(ServeArgs),
     /// List and show skeleton profiles (the TOML files describing each skeleton standard).
     #[command(subcommand)]
@@ -133,6 +138,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(TrainCommand::Reinforce(args)) => commands::diffusion::train_reinforce(&args, &ctx),
         Command::Eval(args) => commands::eval::eval(&args, &ctx),
         Command::Generate(args) => commands::diffusion::generate(&args, &ctx),
+        Command::Stream(args) => commands::stream::run(&args, &ctx),
         Command::Retarget(args) => commands::retarget::retarget(&args, &ctx),
         Command::Encode(args) => commands::retarget::encode(&args, &ctx),
         Command::EvalRetarget(args) => commands::retarget::eval(&args),

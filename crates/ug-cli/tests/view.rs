@@ -308,29 +308,35 @@ fn program(name: &str) -> Option<PathBuf> {
     std::env::split_paths(&path).map(|d| d.join(name)).find(|p| p.is_file())
 }
 
-#[test]
-fn viewer_in_headless_chromium_generates_and_plays() {
+/// Runs the browser script `script` (in `viewer/tests`) against a fresh server with the speech
+/// file; returns its output lines, or `None` when Node.js, Chromium or the node modules are
+/// absent (a skip, unless UNIGESTURE_REQUIRE_BROWSER=1).
+fn browser_script(script: &str, shot: &str) -> Option<()> {
+    // One browser at a time: Live mode generates at real-time pace on the machine's cores, and
+    // beside it the other page's media clock was seen to stall on the 2-core CI machine.
+    static BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = BROWSER.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let viewer = root().join("viewer");
     let Some(node) = program("node") else {
         required("UNIGESTURE_REQUIRE_BROWSER", "Node.js is not installed");
-        return;
+        return None;
     };
     let chromium =
         std::env::var_os("CHROMIUM").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
     if !chromium.is_file() {
         required("UNIGESTURE_REQUIRE_BROWSER", &format!("{} is absent (apt-get install chromium)", chromium.display()));
-        return;
+        return None;
     }
     if !viewer.join("node_modules/playwright-core").is_dir() {
         required("UNIGESTURE_REQUIRE_BROWSER", "viewer/node_modules is absent (run npm ci in viewer/)");
-        return;
+        return None;
     }
     let server = serve(&[]);
-    let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer.png");
+    let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(shot);
     let out = Command::new(node)
         .current_dir(&viewer)
         .env("CHROMIUM", &chromium)
-        .args(["tests/e2e.mjs", &format!("http://{}/", server.addr), s(&speech()), s(&shot)])
+        .args([&format!("tests/{script}"), &format!("http://{}/", server.addr), s(&speech()), s(&shot)])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -344,4 +350,17 @@ fn viewer_in_headless_chromium_generates_and_plays() {
     );
     assert!(std::fs::metadata(&shot).unwrap().len() > 10_000);
     println!("screenshot: {}", shot.display());
+    Some(())
+}
+
+#[test]
+fn viewer_in_headless_chromium_generates_and_plays() {
+    browser_script("e2e.mjs", "viewer.png");
+}
+
+/// Live mode with a fake microphone playing the speech file: the figure moves while it plays and
+/// the page shows the latency.
+#[test]
+fn viewer_live_mode_follows_a_fake_microphone() {
+    browser_script("live.mjs", "viewer-live.png");
 }

@@ -7,46 +7,24 @@
 //! must keep the quality of the paper's DDPM-1000 by that measure and by FGD.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::{demo, positions};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use ug_data::Style;
-use ug_data::representation::{edge_frames, positions_from_edges};
+use ug_data::representation::edge_frames;
 use ug_data::synth::gesture::gesture_for_audio;
-use ug_data::synth::speech::{Voice, espeak_available, espeak_speech, procedural_speech};
+use ug_data::synth::speech::{Voice, espeak_available, espeak_speech};
 use ug_eval::Positions;
-use ug_eval::fgd::{FgdConfig, FgdRun};
 use ug_eval::follow::{self, onset_following, peak_precision};
 use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
 use ug_motion::RotationOrder;
-use ug_train::Silent;
-use ug_train::fgd::{FgdData, train_fgd};
-
-fn demo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/demo/diffusion")
-}
-
-/// The joint positions of `frames × channels` representation rows of skeleton `k`.
-fn positions(rows: &[f32], run: &DiffusionRun, k: usize) -> Positions {
-    let spec = &run.retarget.skeletons[k].spec;
-    let skeleton = spec.skeleton().unwrap();
-    let names = (0..skeleton.len()).map(|j| skeleton.name(j).to_string()).collect();
-    let data = rows
-        .chunks_exact(spec.channels())
-        .flat_map(|f| positions_from_edges(f, &skeleton).into_iter().flat_map(|v| [v.x, v.y, v.z]))
-        .collect();
-    Positions::new(30.0, names, data)
-}
 
 /// Summed speed (cm/s) of both hands per frame of `frames × channels` representation rows.
 fn hand_speed(rows: &[f32], run: &DiffusionRun, k: usize) -> Vec<f64> {
-    let spec = &run.retarget.skeletons[k].spec;
-    let skeleton = spec.skeleton().unwrap();
-    let ends = &spec.profile.end_effectors;
-    let hands = [skeleton.find(&ends.left_hand).unwrap(), skeleton.find(&ends.right_hand).unwrap()];
-    follow::hand_speed(&positions(rows, run, k), &hands)
+    follow::hand_speed(&positions(rows, run, k), &common::hands(run, k))
 }
 
 /// `audio` cut into 0.6 s pieces in a fixed random order.
@@ -166,28 +144,9 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
         panic!("the demo model has no distilled sampler: scripts/train_demo.sh makes it");
     };
     let k = run.retarget.skeleton_index("zeggs").unwrap();
-    let spec = &run.retarget.skeletons[k].spec;
-    let skeleton = spec.skeleton().unwrap();
-    let truth_of = |audio: &[f32], style: Style, seed: u64| {
-        let m = gesture_for_audio(audio, style, &skeleton, &spec.profile, RotationOrder::Zyx, seed).unwrap();
-        edge_frames(&m)
-    };
-    // The FGD network, on synthetic mocap of other speech.
-    let train: Vec<Positions> = (0..24)
-        .map(|i| {
-            let style = Style::ALL[i % Style::ALL.len()];
-            let audio = procedural_speech(12.0, Voice::new([200.0, 115.0][i % 2], style), 100 + i as u64);
-            positions(&truth_of(&audio, style, 100 + i as u64), &run, k)
-        })
-        .collect();
-    let mut config = FgdConfig::paper(train[0].names.clone());
-    config.joints = train[0].joints();
-    config.fit_input(&train);
-    (config.steps, config.checkpoint_every, config.seed) = (200, 200, 1);
+    let truth_of = |audio: &[f32], style: Style, seed: u64| common::truth_of(&run, k, audio, style, seed);
     let scratch = tempfile::tempdir().unwrap();
-    train_fgd(&scratch.path().join("fgd"), &config, false, &FgdData::from_sequences(&train, &[], &config), &Silent)
-        .unwrap();
-    let fgd_net = FgdRun::open(&scratch.path().join("fgd")).unwrap();
+    let fgd_net = common::fgd_network(&run, k, &scratch.path().join("fgd"));
     let features =
         |ps: &[Positions]| -> Vec<Vec<f64>> { ps.iter().flat_map(|p| fgd_net.features(p).unwrap()).collect() };
 
@@ -206,8 +165,7 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
     let truth_features = features(&truth_positions);
     let redraw: Vec<Positions> = clips.iter().map(|(a, s)| positions(&truth_of(a, *s, 2), &run, k)).collect();
     let spread = ug_eval::frechet::frechet_of_features(&truth_features, &features(&redraw));
-    let ends = &spec.profile.end_effectors;
-    let hands = [skeleton.find(&ends.left_hand).unwrap(), skeleton.find(&ends.right_hand).unwrap()];
+    let hands = common::hands(&run, k);
     let measure = |sampler: Sampler| -> (f64, f64) {
         let mut generated = Vec::new();
         let mut following = 0.0;

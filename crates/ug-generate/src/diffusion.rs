@@ -15,8 +15,8 @@ use ug_audio::Fbank96;
 use ug_data::Style;
 use ug_models::ModelError;
 use ug_models::diffusion::{
-    Condition, CosineSchedule, Denoiser, DenoiserConfig, DenoiserEngine, Guidance, Network, Sampler, sample_traced_on,
-    splice, splice_compat, window_count,
+    Condition, CosineSchedule, Denoiser, DenoiserConfig, DenoiserEngine, Guidance, Network, Sampler,
+    sample_traced_from, sample_traced_on, splice, splice_compat, window_count,
 };
 
 use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
@@ -71,6 +71,16 @@ pub struct DiffusionTrainConfig {
     /// The speech features the network is conditioned on (default: FBANK96).
     #[serde(default)]
     pub features: crate::features::FeatureSpec,
+    /// The share of training windows whose speech is cut at a random latent frame after the
+    /// seed, the frames after the cut reading as silence: what `unigesture stream` gives the
+    /// network, whose speech ends a lookahead after the frames it commits. 0 (the default)
+    /// trains on whole windows only.
+    #[serde(default)]
+    pub stream_cut: f64,
+    /// A diffusion run of the same sizes whose weights (and speech and target statistics) this
+    /// run starts from: fine-tuning. Empty: a fresh initialisation.
+    #[serde(default)]
+    pub init: String,
     /// The corpus (audio).
     pub corpus: String,
     /// The encoded latents (`latents.json`'s folder).
@@ -107,6 +117,8 @@ impl DiffusionTrainConfig {
             pool_audio: name == "small",
             onset_audio,
             features: crate::features::FeatureSpec::Fbank96,
+            stream_cut: 0.0,
+            init: String::new(),
             corpus: String::new(),
             latents: String::new(),
             retarget_run: String::new(),
@@ -127,6 +139,9 @@ impl DiffusionTrainConfig {
         }
         if !(0.0..1.0).contains(&self.condition_dropout) {
             return Err(ModelError::Config("condition_dropout must be in [0, 1)".into()));
+        }
+        if !(0.0..=1.0).contains(&self.stream_cut) {
+            return Err(ModelError::Config("stream_cut must be in [0, 1]".into()));
         }
         Ok(())
     }
@@ -448,7 +463,12 @@ impl DiffusionRun {
 
     /// Replaces the upper-body channels of `latent` (`frames × l`) by their VQ-VAE reconstruction,
     /// holding `force` codes fixed; returns the codes.
-    fn requantise(&self, vq: &VqRun, latent: &mut [f32], force: &[(usize, usize)]) -> Result<Vec<usize>, RunError> {
+    pub(crate) fn requantise(
+        &self,
+        vq: &VqRun,
+        latent: &mut [f32],
+        force: &[(usize, usize)],
+    ) -> Result<Vec<usize>, RunError> {
         let l = self.retarget.latent_channels();
         let [lo, hi] = vq.config.upper;
         let frames = latent.len() / l;
@@ -524,6 +544,11 @@ impl DiffusionRun {
                 *v = *v * scale[i % x_dim] + self.x0_mean[i % x_dim];
             }
         }
+    }
+
+    /// Standardises `frames × dims` speech features with the run's statistics.
+    pub fn standardise_audio(&self, features: &mut [f32]) {
+        standardise(features, &self.audio_mean, &self.audio_std);
     }
 
     /// The per-dimension (mean, scale) of a standardised target, when the run uses one.
@@ -621,6 +646,105 @@ impl DiffusionRun {
         ug_models::diffusion::x0_target_for(self.config.model.profile, &latent, l, &aux)
     }
 
+    /// Checks that the run can sample with `sampler`: a distilled one needs the run's student,
+    /// made for that many steps.
+    pub fn check_sampler(&self, sampler: Sampler) -> Result<(), RunError> {
+        if let Sampler::Distilled { steps } = sampler {
+            let have = self.distilled_sampler()?.evaluations();
+            if have != steps {
+                return Err(other(format!(
+                    "this run's distilled sampler takes {have} steps, not {steps}: distil again with --student-steps {steps}"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The seed frames of the first window (`seed_frames × x_dim`, network units): the last
+    /// frames of `options`' seed gesture, or the average pose (zeros in compat, Q32).
+    pub fn initial_seed(&self, options: &GenerateOptions) -> Result<Vec<f32>, RunError> {
+        let run = self;
+        let c = &run.config.model;
+        let (x_dim, seed_frames) = (c.x_dim, c.seed_frames);
+        let mut seed: Vec<f32> = match &options.seed_gesture {
+            Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
+            Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
+            // The reference seeds the first window with zeros (Q32).
+            None if run.is_compat() => vec![0.0; seed_frames * x_dim],
+            None => (0..seed_frames).flat_map(|_| run.x0_mean.iter().copied()).collect(),
+        };
+        // The network works on standardised targets when the run was trained on them.
+        if let Some(scale) = &run.x0_scale {
+            for (i, v) in seed.iter_mut().enumerate() {
+                *v = (*v - run.x0_mean[i % x_dim]) / scale[i % x_dim];
+            }
+        }
+        Ok(seed)
+    }
+
+    /// Samples one window with `model` (the run's own, or a policy being fine-tuned) under
+    /// `options`: `features` are the window's standardised audio features (`window ×
+    /// audio_dim`), `seed` its seed frames (`seed_frames × x_dim`, network units), `start` the
+    /// starting noise (`x_dim × window`; `None` draws it from `rng`). Returns the sample
+    /// (`window × x_dim`, network units) and its trace.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_window(
+        &self,
+        model: &Denoiser,
+        options: &GenerateOptions,
+        features: &[f32],
+        seed: &[f32],
+        start: Option<&[f32]>,
+        schedule: &CosineSchedule,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Vec<f32>, ug_models::diffusion::Traced), RunError> {
+        let run = self;
+        let c = &run.config.model;
+        let (x_dim, window, seed_frames) = (c.x_dim, c.window, c.seed_frames);
+        let a =
+            Tensor::<3>::from_data(TensorData::new(features.to_vec(), [1, window, run.audio_mean.len()]), &run.device);
+        // seed is frames × x_dim; the network takes (1, x_dim, frames).
+        let s = Tensor::<2>::from_data(TensorData::new(seed.to_vec(), [seed_frames, x_dim]), &run.device)
+            .transpose()
+            .unsqueeze_dim::<3>(0);
+        // The run's own network: the distilled student for its sampler, on the inference engine
+        // where it is on; any other network (a policy being fine-tuned) on burn.
+        let own = std::ptr::eq(model, &run.model);
+        let (model, engine) = match (&run.student, options.sampler) {
+            (Some(st), Sampler::Distilled { .. }) if own => (&st.model, st.engine.as_ref()),
+            _ if own => (model, run.engine.as_ref()),
+            _ => (model, None),
+        };
+        let style_tensor = |style: Style| {
+            if options.compat_style_relaxed3 {
+                let hot: Vec<f32> = Style::Relaxed.one_hot().iter().map(|v| v * 3.0).collect();
+                Tensor::from_data(TensorData::new(hot, [1, 7]), &run.device)
+            } else {
+                run.style_tensor(style)
+            }
+        };
+        let cond = |style: Style, keep: f32| {
+            model.condition(a.clone(), style_tensor(style), s.clone(), run.keep(keep), run.keep(keep))
+        };
+        let main: Condition = cond(options.style, 1.0);
+        let guidance = match (options.style_to, options.guidance) {
+            (Some((other_style, gamma)), _) => Some(Guidance { other: cond(other_style, 1.0), gamma }),
+            (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
+            (None, None) => None,
+        };
+        let net = engine.map_or(Network::Burn(model), Network::Engine);
+        let t = match start {
+            None => sample_traced_on(net, schedule, options.sampler, &main, guidance.as_ref(), [x_dim, window], rng),
+            Some(x) => {
+                let x = Tensor::<3>::from_data(TensorData::new(x.to_vec(), [1, x_dim, window]), &run.device);
+                sample_traced_from(net, schedule, options.sampler, &main, guidance.as_ref(), x, rng)
+            }
+        };
+        let frames =
+            t.sample.clone().reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+        Ok((frames, t))
+    }
+
     /// The device-independent size of the denoiser.
     pub fn parameters(&self) -> usize {
         self.model.num_params()
@@ -668,31 +792,10 @@ impl<'a> WindowStream<'a> {
         model: &'a Denoiser,
         options: &'a GenerateOptions,
     ) -> Result<WindowStream<'a>, RunError> {
-        let c = &run.config.model;
-        let (x_dim, seed_frames) = (c.x_dim, c.seed_frames);
-        if let Sampler::Distilled { steps } = options.sampler
-            && std::ptr::eq(model, &run.model)
-        {
-            let have = run.distilled_sampler()?.evaluations();
-            if have != steps {
-                return Err(other(format!(
-                    "this run's distilled sampler takes {have} steps, not {steps}: distil again with --student-steps {steps}"
-                )));
-            }
+        if std::ptr::eq(model, &run.model) {
+            run.check_sampler(options.sampler)?;
         }
-        let mut seed: Vec<f32> = match &options.seed_gesture {
-            Some(g) if g.len() >= seed_frames * x_dim => g[g.len() - seed_frames * x_dim..].to_vec(),
-            Some(_) => return Err(other(format!("the seed gesture needs at least {seed_frames} latent frames"))),
-            // The reference seeds the first window with zeros (Q32).
-            None if run.is_compat() => vec![0.0; seed_frames * x_dim],
-            None => (0..seed_frames).flat_map(|_| run.x0_mean.iter().copied()).collect(),
-        };
-        // The network works on standardised targets when the run was trained on them.
-        if let Some(scale) = &run.x0_scale {
-            for (i, v) in seed.iter_mut().enumerate() {
-                *v = (*v - run.x0_mean[i % x_dim]) / scale[i % x_dim];
-            }
-        }
+        let seed = run.initial_seed(options)?;
         let precomputed = match (&run.config.features, &options.audio_features) {
             _ if run.is_compat() => {
                 if !matches!(run.config.features, FeatureSpec::Wavlm { .. }) || options.window_wavlm.is_none() {
@@ -749,7 +852,7 @@ impl<'a> WindowStream<'a> {
     pub fn next_window(&mut self, audio: &[f32]) -> Result<WindowTrace, RunError> {
         let run = self.run;
         let c = &run.config.model;
-        let (x_dim, window, seed_frames, new) = (c.x_dim, c.window, c.seed_frames, c.new_frames());
+        let (x_dim, window, new) = (c.x_dim, c.window, c.new_frames());
         // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
         let start = self.start_sample();
         let cut = self.precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
@@ -759,49 +862,8 @@ impl<'a> WindowStream<'a> {
             _ => window_speech(&self.fb, audio, cut, start, window, run.config.pool_audio, run.config.onset_audio),
         };
         standardise(&mut features, &run.audio_mean, &run.audio_std);
-        let a =
-            Tensor::<3>::from_data(TensorData::new(features.clone(), [1, window, run.audio_mean.len()]), &run.device);
-        // seed is frames × x_dim; the network takes (1, x_dim, frames).
-        let s = Tensor::<2>::from_data(TensorData::new(self.seed.clone(), [seed_frames, x_dim]), &run.device)
-            .transpose()
-            .unsqueeze_dim::<3>(0);
-        let options = self.options;
-        // The run's own network: the distilled student for its sampler, on the inference engine
-        // where it is on; any other network (a policy being fine-tuned) on burn.
-        let own = std::ptr::eq(self.model, &run.model);
-        let (model, engine) = match (&run.student, options.sampler) {
-            (Some(st), Sampler::Distilled { .. }) if own => (&st.model, st.engine.as_ref()),
-            _ if own => (self.model, run.engine.as_ref()),
-            _ => (self.model, None),
-        };
-        let style_tensor = |style: Style| {
-            if options.compat_style_relaxed3 {
-                let hot: Vec<f32> = Style::Relaxed.one_hot().iter().map(|v| v * 3.0).collect();
-                Tensor::from_data(TensorData::new(hot, [1, 7]), &run.device)
-            } else {
-                run.style_tensor(style)
-            }
-        };
-        let cond = |style: Style, keep: f32| {
-            model.condition(a.clone(), style_tensor(style), s.clone(), run.keep(keep), run.keep(keep))
-        };
-        let main: Condition = cond(options.style, 1.0);
-        let guidance = match (options.style_to, options.guidance) {
-            (Some((other_style, gamma)), _) => Some(Guidance { other: cond(other_style, 1.0), gamma }),
-            (None, Some(gamma)) => Some(Guidance { other: cond(options.style, 0.0), gamma }),
-            (None, None) => None,
-        };
-        let net = engine.map_or(Network::Burn(model), Network::Engine);
-        let t = sample_traced_on(
-            net,
-            &self.schedule,
-            options.sampler,
-            &main,
-            guidance.as_ref(),
-            [x_dim, window],
-            &mut self.rng,
-        );
-        let frames = t.sample.reshape([x_dim, window]).transpose().into_data().try_to_vec::<f32>().map_err(other)?;
+        let (frames, t) =
+            run.sample_window(self.model, self.options, &features, &self.seed, None, &self.schedule, &mut self.rng)?;
         let last_input = t.last_input.into_data().try_to_vec::<f32>().map_err(other)?;
         let trace = WindowTrace {
             audio: features,

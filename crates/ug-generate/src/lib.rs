@@ -2,7 +2,8 @@
 //!
 //! [`Generator`] is the pipeline: open a run (or the embedded demo model), give it [`Speech`]
 //! and a [`Request`], get an [`Output`] to write as BVH. [`diffusion::WindowStream`] is its
-//! window-by-window core, for callers that feed the speech as it arrives.
+//! window-by-window core; [`stream::Streamer`] generates while the speech is still arriving, with
+//! a bounded lookahead.
 //!
 //! The crate below the training stages: everything that reads a run and uses it. Run
 //! directories and their weights ([`run`], [`weights`]), the speech features the networks are
@@ -18,6 +19,7 @@ pub mod latents;
 pub mod pipeline;
 pub mod retarget;
 pub mod run;
+pub mod stream;
 pub mod vq;
 pub mod weights;
 

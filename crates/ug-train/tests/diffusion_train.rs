@@ -20,6 +20,15 @@ fn latents(root: &Path) -> PathBuf {
     common::latents(root, 1.0, 8, 40)
 }
 
+/// The tests of this file run one at a time: both train a denoiser, whose dropout draws from
+/// the device generator that every thread shares, so two at once would interleave their draws
+/// and a resumed run would not repeat its uninterrupted twin.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn config(latents: &Path, steps: usize) -> DiffusionTrainConfig {
     let index = encode::LatentIndex::read(latents).unwrap();
     let mut c = DiffusionTrainConfig::preset("tiny", 3 * index.channels + 27, 96).unwrap();
@@ -52,6 +61,7 @@ fn distance(a: &[f32], b: &[f32]) -> f64 {
 
 #[test]
 fn tiny_denoiser_trains_resumes_and_generates() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let latents = latents(dir.path());
 
@@ -141,4 +151,51 @@ fn tiny_denoiser_trains_resumes_and_generates() {
     // A retargeting run is not a diffusion run.
     let err = DiffusionRun::open(&dir.path().join("retarget")).err().unwrap().to_string();
     assert!(err.contains("not a diffusion run"), "{err}");
+}
+
+/// `init` fine-tunes from another run (its weights and statistics; at learning rate 0 the new
+/// run is the old one), refuses a run of other sizes, and `stream_cut` replaces the speech of
+/// windows after a cut by silence, leaving what comes before it as it was.
+#[test]
+fn fine_tuning_from_a_run_and_cut_speech() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let latents = latents(dir.path());
+    let base = dir.path().join("base");
+    train_diffusion(&base, &config(&latents, 100), false, &Quiet).unwrap();
+    let mut c = config(&latents, 100);
+    (c.init, c.learning_rate, c.stream_cut, c.seed) = (base.display().to_string(), 0.0, 1.0, 9);
+    let tuned = dir.path().join("tuned");
+    train_diffusion(&tuned, &c, false, &Quiet).unwrap();
+    let audio = speech(5.0, 2);
+    let a = DiffusionRun::open(&base).unwrap().generate(&audio, &options(4, Style::Happy), &|_, _| {}).unwrap();
+    let b = DiffusionRun::open(&tuned).unwrap().generate(&audio, &options(4, Style::Happy), &|_, _| {}).unwrap();
+    assert_eq!(a.motion, b.motion, "at learning rate 0 the fine-tuned run is its start");
+    let stats = |run: &Path| std::fs::read(run.join("audio_stats.safetensors")).unwrap();
+    assert!(stats(&base) == stats(&tuned), "the fine-tuned run keeps its start's statistics");
+
+    let mut other = config(&latents, 10);
+    other.init = base.display().to_string();
+    other.model.layers += 1;
+    let err = train_diffusion(&dir.path().join("other"), &other, false, &Quiet).unwrap_err().to_string();
+    assert!(err.contains("network sizes"), "{err}");
+
+    let whole = ug_train::diffusion::data::load(&latents, &config(&latents, 1), None).unwrap();
+    let mut cut_config = config(&latents, 1);
+    cut_config.stream_cut = 1.0;
+    let cut = ug_train::diffusion::data::load(&latents, &cut_config, None).unwrap();
+    let (window, dims) = (cut_config.model.window, whole.audio_mean.len());
+    let mut silence = ug_train::features::window_speech(&ug_audio::Fbank96::new(), &[], None, 0, window, false, false);
+    ug_generate::diffusion::standardise(&mut silence, &whole.audio_mean, &whole.audio_std);
+    let mut cuts = Vec::new();
+    for (w, c) in whole.train.audio.iter().zip(&cut.train.audio) {
+        // The first frame that differs is the cut; from it on, silence.
+        let at = (0..window).find(|&f| w[f * dims..(f + 1) * dims] != c[f * dims..(f + 1) * dims]).unwrap_or(window);
+        assert!(at >= cut_config.model.seed_frames, "cut inside the seed, at {at}");
+        assert!(c[at * dims..] == silence[at * dims..], "after the cut at {at}, silence");
+        cuts.push(at);
+    }
+    let differ = cuts.iter().filter(|&&c| c < window).count();
+    assert!(differ * 10 >= cuts.len() * 9, "only {differ} of {} windows cut", cuts.len());
+    assert!(cuts.iter().min() < cuts.iter().max(), "cuts at random frames");
 }

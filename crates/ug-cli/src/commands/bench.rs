@@ -9,6 +9,9 @@ use clap::Subcommand;
 use ug_motion::bvh::{parse_bvh, write_bvh_to};
 use ug_motion::{ReadOptions, WriteOptions};
 
+use ug_generate::stream::{StreamConfig, Streamer};
+use ug_models::diffusion::{Denoiser, Sampler};
+
 use super::eval::QualityArgs;
 
 #[derive(Debug, Subcommand)]
@@ -124,6 +127,29 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 33)]
         joints: usize,
     },
+    /// Streaming generation (`unigesture stream`) at real-time pace, for the embedded model and
+    /// the `paper` preset's denoiser (random weights, on the embedded model's retargeting
+    /// network; DDIM-4, the cost of a 4-step distilled sampler): latency from a speech sample's
+    /// arrival to the pose of its instant (p50, p95, max), the time to the first pose, and a
+    /// sustained run reporting how far generation lags the speech at its start and end and the
+    /// peak memory.
+    Stream {
+        /// Seconds of procedural speech for the latency figures.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Minutes of the sustained run of the paper preset (0 skips it).
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
+        /// Seconds of lookahead.
+        #[arg(long, default_value_t = 0.4)]
+        lookahead: f64,
+        /// Latent frames per window.
+        #[arg(long, default_value_t = 1)]
+        hop: usize,
+        /// Measure the embedded model only.
+        #[arg(long)]
+        skip_paper: bool,
+    },
     /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
     Prepare {
         /// Minutes per profile (zeggs and trinity).
@@ -150,6 +176,9 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         }
         BenchCommand::Quality(args) => super::eval::quality(&args, ctx),
         BenchCommand::Metrics { minutes, joints } => super::eval::bench_metrics(minutes, joints),
+        BenchCommand::Stream { seconds, minutes, lookahead, hop, skip_paper } => {
+            stream(seconds, minutes, StreamConfig { lookahead, hop, ..StreamConfig::default() }, skip_paper)
+        }
     }
 }
 
@@ -728,5 +757,185 @@ fn wavlm(
         1,
         format!("wavlm    {:8.2} s  {:10.2} s of audio per second, burn (one run)", t, seconds / t),
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What a stream at real-time pace measured.
+struct Paced {
+    /// Seconds from each frame's instant arriving to the frame being made.
+    latencies: Vec<f64>,
+    first_pose: f64,
+    /// (speech time, seconds from a window's speech arriving to the window being done).
+    lags: Vec<(f64, f64)>,
+    frames: usize,
+}
+
+/// Streams `audio` through `run` at real-time pace: a thread delivers 20 ms pieces when they
+/// have been spoken, the caller's thread generates.
+fn paced(
+    run: &ug_generate::diffusion::DiffusionRun,
+    options: &ug_generate::diffusion::GenerateOptions,
+    config: &StreamConfig,
+    audio: Vec<f32>,
+) -> anyhow::Result<Paced> {
+    let mut streamer = Streamer::new(run, options.clone(), ug_generate::Layout::Virtual, config.clone())?;
+    let (tx, rx) = std::sync::mpsc::channel::<(Vec<f32>, Instant)>();
+    let started = Instant::now();
+    let feeder = std::thread::spawn(move || {
+        for (i, piece) in audio.chunks(320).enumerate() {
+            let due = started + std::time::Duration::from_secs_f64((i * 320 + piece.len()) as f64 / 16_000.0);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            if tx.send((piece.to_vec(), Instant::now())).is_err() {
+                return;
+            }
+        }
+    });
+    let mut arrivals: std::collections::VecDeque<(u64, Instant)> = std::collections::VecDeque::new();
+    let mut out = Paced { latencies: Vec::new(), first_pose: f64::NAN, lags: Vec::new(), frames: 0 };
+    let take = |chunks: Vec<ug_generate::stream::StreamChunk>,
+                arrivals: &mut std::collections::VecDeque<(u64, Instant)>,
+                out: &mut Paced| {
+        let now = Instant::now();
+        for c in chunks {
+            if out.frames == 0 {
+                out.first_pose = now.duration_since(started).as_secs_f64();
+            }
+            for f in c.first_frame..c.first_frame + c.motion.frames() {
+                let sample = (f as f64 / 30.0 * 16_000.0) as u64;
+                while arrivals.len() > 1 && arrivals[1].0 <= sample {
+                    arrivals.pop_front();
+                }
+                if let Some((_, at)) = arrivals.iter().find(|(n, _)| *n > sample) {
+                    out.latencies.push(now.duration_since(*at).as_secs_f64());
+                }
+            }
+            out.frames += c.motion.frames();
+            std::hint::black_box(c.motion.fk());
+        }
+    };
+    let mut received = 0u64;
+    for (piece, at) in rx {
+        received += piece.len() as u64;
+        arrivals.push_back((received, at));
+        let chunks = streamer.push(&piece)?;
+        if !chunks.is_empty() {
+            out.lags.push((received as f64 / 16_000.0, at.elapsed().as_secs_f64()));
+        }
+        take(chunks, &mut arrivals, &mut out);
+    }
+    take(streamer.finish()?, &mut arrivals, &mut out);
+    feeder.join().map_err(|_| anyhow::anyhow!("the speech feeder panicked"))?;
+    Ok(out)
+}
+
+/// Peak and current resident memory of this process, in MB (Linux).
+fn memory_mb() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or(f64::NAN, |kb| kb / 1024.0)
+    };
+    (field("VmHWM:"), field("VmRSS:"))
+}
+
+/// A diffusion run of the `paper` preset's sizes with random weights on the retargeting run at
+/// `retarget`, written to `dir`.
+fn paper_run(dir: &Path, retarget: &Path) -> anyhow::Result<ug_generate::diffusion::DiffusionRun> {
+    use ug_generate::diffusion::{DiffusionRun, DiffusionTrainConfig};
+    let l = ug_generate::retarget::RetargetRun::open(retarget)?.latent_channels();
+    let x_dim = 3 * l + 27;
+    let mut config = DiffusionTrainConfig::preset("paper", x_dim, 96).context("paper preset")?;
+    config.retarget_run = retarget.display().to_string();
+    let run = ug_generate::run::RunDir::new(dir)?;
+    run.write_toml("config.toml", &config)?;
+    let d = config.audio_dims();
+    let (zeros, ones) = (vec![0.0; d.max(x_dim)], vec![1.0; d]);
+    run.write_tensors(
+        "audio_stats.safetensors",
+        &[("mean", vec![d], &zeros[..d]), ("std", vec![d], &ones)],
+        "fbank96",
+    )?;
+    run.write_tensors("x0_mean.safetensors", &[("mean", vec![x_dim], &zeros[..x_dim])], "average gesture")?;
+    let model = Denoiser::new(&config.model, &ug_models::default_device())?;
+    ug_generate::weights::export(&model, &run, 0)?;
+    Ok(DiffusionRun::open(dir)?)
+}
+
+/// `bench stream`: see [`BenchCommand::Stream`].
+fn stream(seconds: f64, minutes: f64, config: StreamConfig, skip_paper: bool) -> anyhow::Result<ExitCode> {
+    use ug_generate::diffusion::GenerateOptions;
+    anyhow::ensure!(seconds > 0.0 && minutes >= 0.0, "--seconds must be positive and --minutes at least 0");
+    println!(
+        "machine  {} logical cores, {} threads; lookahead {:.0} ms, a window every {} latent frame(s) ({:.0} ms)",
+        cores(),
+        rayon::current_num_threads(),
+        config.lookahead * 1e3,
+        config.hop,
+        config.hop as f64 * 1e3 / 7.5
+    );
+    let speech = |secs: f64, seed: u64| {
+        ug_data::synth::speech::procedural_speech(
+            secs,
+            ug_data::synth::speech::Voice::new(170.0, ug_data::Style::Neutral),
+            seed,
+        )
+    };
+    let (_unpacked, demo) = ug_generate::demo::unpack()?;
+    let demo_run = ug_generate::diffusion::DiffusionRun::open(&demo)?;
+    let scratch = tempfile::tempdir()?;
+    let demo_sampler = ug_generate::stream::default_sampler(&demo_run);
+    let retarget = demo.join(&demo_run.config.retarget_run);
+    let mut models = vec![("embedded model", demo_run, demo_sampler)];
+    if !skip_paper {
+        let paper = paper_run(&scratch.path().join("paper"), &retarget)?;
+        models.push(("paper preset", paper, Sampler::Ddim { steps: 4, eta: 0.0 }));
+    }
+    let quantile = |v: &[f64], q: f64| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN) * 1e3
+    };
+    for (name, run, sampler) in &models {
+        let options = GenerateOptions { sampler: *sampler, use_vq: false, ..GenerateOptions::default() };
+        let p = paced(run, &options, &config, speech(seconds, 3))?;
+        println!(
+            "{name:<15} {}: {seconds:.0} s of speech, {} frames; latency p50 {:.0} ms, p95 {:.0} ms, max {:.0} ms; first pose after {:.2} s",
+            options.sampler.label(),
+            p.frames,
+            quantile(&p.latencies, 0.5),
+            quantile(&p.latencies, 0.95),
+            quantile(&p.latencies, 1.0),
+            p.first_pose
+        );
+    }
+    if minutes > 0.0 && !skip_paper {
+        let (name, run, sampler) = &models[1];
+        let options = GenerateOptions { sampler: *sampler, use_vq: false, ..GenerateOptions::default() };
+        let before = memory_mb();
+        let p = paced(run, &options, &config, speech(minutes * 60.0, 5))?;
+        let after = memory_mb();
+        let mean = |v: &[f64]| 1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let span = 30.0f64.min(minutes * 30.0);
+        let end = minutes * 60.0;
+        let start: Vec<f64> = p.lags.iter().filter(|(t, _)| *t < span).map(|(_, l)| *l).collect();
+        let last: Vec<f64> = p.lags.iter().filter(|(t, _)| *t > end - span).map(|(_, l)| *l).collect();
+        println!(
+            "{name:<15} sustained {minutes:.1} min at real-time pace: a window done {:.0} ms after its speech arrived in the first {span:.0} s, {:.0} ms in the last {span:.0} s (max {:.0} ms); latency p95 {:.0} ms; peak memory {:.0} MB before, {:.0} MB after (resident {:.0} → {:.0} MB)",
+            mean(&start),
+            mean(&last),
+            p.lags.iter().map(|(_, l)| *l).fold(0.0, f64::max) * 1e3,
+            quantile(&p.latencies, 0.95),
+            before.0,
+            after.0,
+            before.1,
+            after.1
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

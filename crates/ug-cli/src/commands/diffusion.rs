@@ -29,6 +29,15 @@ pub struct TrainDiffusionArgs {
     /// (made by `unigesture prepare --features wavlm:PATH`, used by default).
     #[arg(long)]
     pub fbank96: bool,
+    /// Cut the speech of this share of the training windows at a random latent frame after the
+    /// seed (silence after it), so the network also learns what `unigesture stream` gives it:
+    /// speech that ends a lookahead after the frames being made. 0 to 1; default 0.
+    #[arg(long, value_name = "P")]
+    pub stream_cut: Option<f64>,
+    /// Start from the weights (and speech and target statistics) of this diffusion run, of the
+    /// same preset: fine-tuning, e.g. with --stream-cut on the same latents.
+    #[arg(long, value_name = "RUN", conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -305,6 +314,11 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     let t = &args.training;
     t.apply(&mut config);
     args.inputs.apply(&mut config, args.latents.is_some());
+    super::set(&mut config.stream_cut, args.stream_cut);
+    if let Some(init) = &args.init {
+        config.init = init.display().to_string();
+    }
+    config.validate()?;
     let report = ctx.with_step_bar(|bar| train_diffusion(&args.training.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.training.run, &report));
@@ -312,7 +326,7 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     Ok(ExitCode::SUCCESS)
 }
 
-fn style(name: &str) -> anyhow::Result<Style> {
+pub(super) fn style(name: &str) -> anyhow::Result<Style> {
     Style::from_label(name)
         .with_context(|| format!("unknown style '{name}' (use {})", Style::ALL.map(|s| s.name()).join(", ")))
 }

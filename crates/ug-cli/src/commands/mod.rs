@@ -12,6 +12,7 @@ pub mod profile;
 pub mod render;
 pub mod retarget;
 pub mod serve;
+pub mod stream;
 
 use std::path::{Path, PathBuf};
 

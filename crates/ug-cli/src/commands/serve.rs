@@ -4,7 +4,9 @@
 //! - `GET /api/info`: skeletons, styles, defaults, limits and the file the page opens with;
 //! - `POST /api/generate?skeleton=&style=&style_to=&gamma=&seed=&steps=&ik=` with the WAV as
 //!   the body: generates and answers `{id, frames, fps, seconds, bvh, audio, ...}`;
-//! - `GET /api/result/ID.bvh` (add `?download=1` for an attachment) and `/api/result/ID.wav`.
+//! - `GET /api/result/ID.bvh` (add `?download=1` for an attachment) and `/api/result/ID.wav`;
+//! - `GET /api/live?skeleton=&style=&seed=&rate=&lookahead=`, a WebSocket: microphone samples
+//!   in, streamed motion out ([`App::live`]).
 //!
 //! Requests are handled one at a time on the thread that owns the model. Uploads are capped
 //! before they are read, results live in memory (the newest [`KEEP`]), and nothing a client
@@ -21,6 +23,7 @@ use serde_json::json;
 use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
 use ug_data::Style;
 use ug_generate::diffusion::GenerateOptions;
+use ug_generate::stream::{StreamConfig, Streamer};
 use ug_generate::{Generator, Layout, Request as GenerateRequest, Speech};
 use ug_models::diffusion::Sampler;
 
@@ -252,9 +255,144 @@ impl App {
                 Some(wav) => respond(request, 200, "audio/wav", wav.clone(), &[]),
                 None => respond(request, 404, "text/plain", b"no initial audio".to_vec(), &[]),
             },
+            (Method::Get, "/api/live") => self.live(request, &url),
             (Method::Get, "/favicon.ico") => respond(request, 204, "text/plain", Vec::new(), &[]),
             _ => respond(request, 404, "text/plain", format!("not found: {path}").into_bytes(), &[]),
         }
+    }
+
+    /// `GET /api/live`, a WebSocket: the page's microphone in (binary messages of 32-bit float
+    /// mono samples at `rate` Hz; the text message `end` or a close ends the speech), motion out
+    /// as it is made (`unigesture stream`'s JSON: a `skeleton` message, then `frames` messages of
+    /// frame objects, then `end`). The query takes `skeleton`, `style`, `seed`, `rate` and
+    /// `lookahead`. One session runs at a time, on the thread that owns the model.
+    fn live(&mut self, request: Request, url: &str) -> u16 {
+        let field = |name: &'static str| {
+            request.headers().iter().find(|h| h.field.equiv(name)).map(|h| h.value.as_str().to_string())
+        };
+        let upgrade = field("Upgrade").is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
+        let Some(key) = field("Sec-WebSocket-Key").filter(|_| upgrade) else {
+            return respond(
+                request,
+                426,
+                "text/plain",
+                b"Live mode needs a WebSocket connection".to_vec(),
+                &[("Upgrade", "websocket".to_string())],
+            );
+        };
+        let (options, config, rate) = match self.live_options(url) {
+            Ok(v) => v,
+            Err(HttpError(status, msg)) => return respond_json(request, status, json!({ "error": msg })),
+        };
+        let accept = tungstenite::handshake::derive_accept_key(key.as_bytes());
+        let response = Response::empty(StatusCode(101)).with_header(header("Sec-WebSocket-Accept", &accept));
+        let stream = request.upgrade("websocket", response);
+        let limits = tungstenite::protocol::WebSocketConfig::default()
+            .max_message_size(Some(1 << 20))
+            .max_frame_size(Some(1 << 20));
+        let mut ws = tungstenite::WebSocket::from_raw_socket(stream, tungstenite::protocol::Role::Server, Some(limits));
+        if let Err(e) = self.live_session(&mut ws, options, config, rate) {
+            // A page that went away ends its session; anything else is reported to it.
+            if let Some(tungstenite::Error::Io(io)) = e.downcast_ref::<tungstenite::Error>()
+                && matches!(io.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset)
+            {
+                tracing::info!("live session: the page went away");
+                return 101;
+            }
+            tracing::warn!("live session: {e:#}");
+            let _ =
+                ws.send(tungstenite::Message::text(json!({ "type": "error", "error": format!("{e:#}") }).to_string()));
+        }
+        let _ = ws.close(None);
+        // Read until the client's close arrives, so the close handshake completes.
+        while ws.read().is_ok() {}
+        101
+    }
+
+    /// The options of a live session: [`App::options`]'s, `rate` (the page's sample rate) and
+    /// `lookahead` (seconds).
+    fn live_options(&self, url: &str) -> Result<(GenerateOptions, StreamConfig, u32), HttpError> {
+        let (mut rate, mut lookahead) = (16_000u32, StreamConfig::default().lookahead);
+        let mut rest = Vec::new();
+        for (k, v) in query(url) {
+            match k.as_str() {
+                "rate" => {
+                    rate = v
+                        .parse()
+                        .ok()
+                        .filter(|r| ug_audio::live::RATES.contains(r))
+                        .ok_or_else(|| bad(format!("rate '{v}' must be a sample rate of 8000 to 192000 Hz")))?
+                }
+                "lookahead" => {
+                    lookahead = v
+                        .parse()
+                        .ok()
+                        .filter(|l: &f64| (0.0..=3.0).contains(l))
+                        .ok_or_else(|| bad(format!("lookahead '{v}' must be 0 to 3 seconds")))?
+                }
+                "steps" | "ik" | "style_to" | "gamma" => {
+                    return Err(bad(format!("'{k}' is not a live-mode parameter")));
+                }
+                _ => rest.push(format!("{}={}", k, v.replace('&', "%26"))),
+            }
+        }
+        let (mut options, _, _) = self.options(&format!("/?{}", rest.join("&")))?;
+        options.sampler = ug_generate::stream::default_sampler(self.generator.run());
+        options.use_vq = false;
+        Ok((options, StreamConfig { lookahead, ..StreamConfig::default() }, rate))
+    }
+
+    fn live_session(
+        &self,
+        ws: &mut tungstenite::WebSocket<Box<dyn tiny_http::ReadWrite + Send>>,
+        options: GenerateOptions,
+        config: StreamConfig,
+        rate: u32,
+    ) -> anyhow::Result<()> {
+        use tungstenite::Message;
+        let sampler = options.sampler;
+        let mut streamer = Streamer::new(self.generator.run(), options, Layout::Virtual, config.clone())?;
+        let mut resampler = ug_audio::StreamResampler::new(rate, ug_audio::SAMPLE_RATE)?;
+        let mut header = false;
+        let mut send =
+            |ws: &mut tungstenite::WebSocket<_>, chunks: Vec<ug_generate::stream::StreamChunk>| -> anyhow::Result<()> {
+                if let Some(first) = chunks.first().filter(|_| !header) {
+                    // The skeleton of the output layout, with the first frames.
+                    let line = super::stream::skeleton_line(first.motion.skeleton(), &config, sampler);
+                    ws.send(Message::text(line.to_string()))?;
+                    header = true;
+                }
+                let frames: Vec<serde_json::Value> = chunks.iter().flat_map(super::stream::frame_lines).collect();
+                if !frames.is_empty() {
+                    ws.send(Message::text(json!({ "type": "frames", "frames": frames }).to_string()))?;
+                }
+                Ok(())
+            };
+        loop {
+            match ws.read() {
+                Ok(Message::Binary(bytes)) => {
+                    anyhow::ensure!(bytes.len() % 4 == 0, "audio messages must hold 32-bit float samples");
+                    let samples: Vec<f32> =
+                        bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+                    let chunks = streamer.push(&resampler.push(&samples)?)?;
+                    send(ws, chunks)?;
+                }
+                Ok(Message::Text(t)) if t.as_str() == "end" => break,
+                Ok(Message::Close(_)) => break,
+                Ok(_) => {}
+                Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => return Ok(()),
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let mut chunks = streamer.push(&resampler.finish()?)?;
+        if streamer.received() > 0 {
+            chunks.extend(streamer.finish()?);
+        }
+        send(ws, chunks)?;
+        let end =
+            json!({ "type": "end", "frames": streamer.emitted(), "seconds": streamer.received() as f64 / 16_000.0 });
+        ws.send(Message::text(end.to_string()))?;
+        Ok(())
     }
 
     fn info(&self) -> serde_json::Value {

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 pub use denoiser::{Condition, Denoiser};
 pub use engine::{DenoiserEngine, EngineCondition};
-pub use sampler::{Guidance, Network, Sampler, Traced, sample, sample_traced, sample_traced_on};
+pub use sampler::{Guidance, Network, Sampler, Traced, sample, sample_traced, sample_traced_from, sample_traced_on};
 pub use schedule::CosineSchedule;
 
 /// Sizes of the denoiser.

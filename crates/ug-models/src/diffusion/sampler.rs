@@ -34,6 +34,17 @@ pub enum Sampler {
 }
 
 impl Sampler {
+    /// The steps the sampler calls the network at, in increasing order (all 1000 for DDPM).
+    pub fn grid(&self) -> Vec<usize> {
+        match *self {
+            Sampler::Ddpm => (0..STEPS).collect(),
+            Sampler::Ddim { steps, .. } => CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect()),
+            Sampler::Distilled { steps } => {
+                CosineSchedule::trailing_steps(steps).unwrap_or_else(|| (0..STEPS).collect())
+            }
+        }
+    }
+
     /// Network evaluations per window.
     pub fn evaluations(&self) -> usize {
         match *self {
@@ -184,10 +195,47 @@ pub fn sample_traced_on(
         }),
         Network::Burn(_) => None,
     };
-    let ec = engine_cond.as_ref();
     let device = &cond.audio.device();
-    let shape = [1, shape[0], shape[1]];
-    let mut x = noise(rng, shape, device);
+    let start = noise(rng, [1, shape[0], shape[1]], device);
+    sample_from(net, engine_cond.as_ref(), schedule, sampler, cond, guidance, start, rng)
+}
+
+/// [`sample_traced_on`] from a given start `(1, x_dim, frames)` instead of fresh noise: a
+/// streaming caller gives each absolute frame the same starting noise in every window that
+/// covers it. `rng` draws the noise a stochastic sampler adds on the way.
+pub fn sample_traced_from(
+    net: Network<'_>,
+    schedule: &CosineSchedule,
+    sampler: Sampler,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    start: Tensor<3>,
+    rng: &mut ChaCha8Rng,
+) -> Traced {
+    let engine_cond = match net {
+        Network::Engine(e) => Some(match guidance {
+            None => e.condition(cond),
+            Some(g) => EngineCondition::cat(&[&e.condition(cond), &e.condition(&g.other)]),
+        }),
+        Network::Burn(_) => None,
+    };
+    sample_from(net, engine_cond.as_ref(), schedule, sampler, cond, guidance, start, rng)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sample_from(
+    net: Network<'_>,
+    ec: Option<&EngineCondition>,
+    schedule: &CosineSchedule,
+    sampler: Sampler,
+    cond: &Condition,
+    guidance: Option<&Guidance>,
+    start: Tensor<3>,
+    rng: &mut ChaCha8Rng,
+) -> Traced {
+    let device = &cond.audio.device();
+    let shape = start.dims();
+    let mut x = start;
     let (mut last_input, mut last_step) = (x.clone(), 0);
     match sampler {
         Sampler::Ddpm => {
@@ -202,15 +250,7 @@ pub fn sample_traced_on(
             }
         }
         Sampler::Ddim { .. } | Sampler::Distilled { .. } => {
-            let (taus, eta) = match sampler {
-                Sampler::Ddim { steps, eta } => {
-                    (CosineSchedule::ddim_steps(steps).unwrap_or_else(|| (0..STEPS).collect()), eta)
-                }
-                Sampler::Distilled { steps } => {
-                    (CosineSchedule::trailing_steps(steps).unwrap_or_else(|| (0..STEPS).collect()), 0.0)
-                }
-                Sampler::Ddpm => unreachable!("DDPM is the other branch"),
-            };
+            let (taus, eta) = (sampler.grid(), if let Sampler::Ddim { eta, .. } = sampler { eta } else { 0.0 });
             for k in (0..taus.len()).rev() {
                 (last_input, last_step) = (x.clone(), taus[k]);
                 let x0 = predict(net, &x, taus[k], cond, guidance, ec);

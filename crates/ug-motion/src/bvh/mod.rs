@@ -12,7 +12,7 @@ mod write;
 use std::path::PathBuf;
 
 pub use read::{BvhFile, ReadOptions, parse_bvh, read_bvh};
-pub use write::{ChannelLayout, WriteOptions, write_bvh, write_bvh_to};
+pub use write::{BvhStream, ChannelLayout, WriteOptions, write_bvh, write_bvh_to};
 
 use crate::motion::MotionError;
 use crate::skeleton::SkeletonError;

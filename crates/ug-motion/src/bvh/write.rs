@@ -105,21 +105,7 @@ pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) 
         .map(|task| {
             let mut text = Vec::new();
             for f in task * FRAMES_PER_TASK..((task + 1) * FRAMES_PER_TASK).min(motion.frames()) {
-                for (k, &j) in joints.iter().enumerate() {
-                    if plan.translated[j] {
-                        let t = motion.translation(f, j) * scale;
-                        for v in [t.x, t.y, t.z] {
-                            push_fixed(&mut text, v, d);
-                            text.push(b' ');
-                        }
-                    }
-                    for v in angles[f * n + k] {
-                        push_fixed(&mut text, v, d);
-                        text.push(b' ');
-                    }
-                }
-                text.pop();
-                text.push(b'\n');
+                frame_line(&mut text, motion, f, &plan, &angles[f * n..(f + 1) * n], scale, d);
             }
             text
         })
@@ -128,6 +114,118 @@ pub fn write_bvh_to(w: &mut dyn Write, motion: &Motion, options: &WriteOptions) 
         w.write_all(&chunk)?;
     }
     Ok(())
+}
+
+/// Appends frame `f`'s line: each written joint's position channels (where it has them) and
+/// its Euler `angles`.
+fn frame_line(text: &mut Vec<u8>, motion: &Motion, f: usize, plan: &Plan, angles: &[[f64; 3]], scale: f64, d: usize) {
+    for (k, &j) in plan.order.iter().enumerate() {
+        if plan.translated[j] {
+            let t = motion.translation(f, j) * scale;
+            for v in [t.x, t.y, t.z] {
+                push_fixed(text, v, d);
+                text.push(b' ');
+            }
+        }
+        for v in angles[k] {
+            push_fixed(text, v, d);
+            text.push(b' ');
+        }
+    }
+    text.pop();
+    text.push(b'\n');
+}
+
+/// A BVH file written while its motion is still being made: [`BvhStream::append`] takes
+/// frames as they come (kept in a temporary file beside the output, not in memory) and
+/// [`BvhStream::finish`] writes the whole file atomically, its header counting the frames.
+/// Every piece must have the skeleton, rotation orders and translated joints of the first.
+pub struct BvhStream {
+    path: std::path::PathBuf,
+    frames_file: tempfile::NamedTempFile,
+    options: WriteOptions,
+    header: Vec<u8>,
+    plan: Option<Plan>,
+    previous: Vec<[f64; 3]>,
+    frames: usize,
+    frame_time: f64,
+}
+
+impl BvhStream {
+    /// A stream to `path` (nothing is written there until [`BvhStream::finish`]).
+    pub fn new(path: impl AsRef<Path>, options: WriteOptions) -> Result<BvhStream, BvhError> {
+        let path = path.as_ref().to_path_buf();
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => std::path::PathBuf::from("."),
+        };
+        let frames_file =
+            tempfile::NamedTempFile::new_in(&dir).map_err(|source| BvhError::Io { path: path.clone(), source })?;
+        Ok(BvhStream {
+            path,
+            frames_file,
+            options,
+            header: Vec::new(),
+            plan: None,
+            previous: Vec::new(),
+            frames: 0,
+            frame_time: 1.0 / 30.0,
+        })
+    }
+
+    /// Appends the frames of `motion`.
+    pub fn append(&mut self, motion: &Motion) -> Result<(), BvhError> {
+        let io = |source| BvhError::Io { path: self.path.clone(), source };
+        let scale = 1.0 / self.options.units.to_cm();
+        let d = self.options.decimals;
+        if self.plan.is_none() {
+            let plan = plan(motion, self.options.layout);
+            write_hierarchy(&mut self.header, motion, &plan, scale, d).map_err(io)?;
+            self.previous = vec![[0.0; 3]; plan.order.len()];
+            self.frame_time = motion.frame_time();
+            self.plan = Some(plan);
+        }
+        let Some(plan) = &self.plan else { return Ok(()) };
+        let mut text = Vec::new();
+        for f in 0..motion.frames() {
+            let angles: Vec<[f64; 3]> = plan
+                .order
+                .iter()
+                .zip(self.previous.iter_mut())
+                .map(|(&j, p)| {
+                    let a = unwrap_degrees(quat_to_euler(plan.rotation_orders[j], &motion.rotation(f, j)), *p);
+                    *p = a;
+                    a
+                })
+                .collect();
+            frame_line(&mut text, motion, f, plan, &angles, scale, d);
+        }
+        self.frames += motion.frames();
+        self.frames_file.write_all(&text).map_err(io)
+    }
+
+    /// Frames appended so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// Writes the file: the hierarchy, the frame count and every frame appended.
+    pub fn finish(mut self) -> Result<(), BvhError> {
+        use std::io::Seek;
+        let io = |source| BvhError::Io { path: self.path.clone(), source };
+        self.frames_file.flush().map_err(io)?;
+        let mut frames = self.frames_file.reopen().map_err(io)?;
+        frames.seek(std::io::SeekFrom::Start(0)).map_err(io)?;
+        let d = self.options.decimals;
+        write_atomic(&self.path, |w| {
+            w.write_all(&self.header)?;
+            writeln!(w, "MOTION")?;
+            writeln!(w, "Frames: {}", self.frames)?;
+            writeln!(w, "Frame Time: {:.*}", d + 2, self.frame_time)?;
+            std::io::copy(&mut frames, w).map(|_| ())
+        })
+        .map_err(io)
+    }
 }
 
 fn write_hierarchy(w: &mut dyn Write, motion: &Motion, plan: &Plan, scale: f64, d: usize) -> std::io::Result<()> {

@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use ug_audio::fbank::{self, Fbank96};
 use ug_data::corpus::tensors_from_bytes;
@@ -236,6 +238,14 @@ pub fn load(
     for features in train.audio.iter_mut().chain(val.audio.iter_mut()) {
         standardise(features, &audio_mean, &audio_std);
     }
+    if config.stream_cut > 0.0 {
+        // Silence where a stream's speech has not arrived yet, as the network sees it there.
+        let mut silence =
+            crate::features::window_speech(&Fbank96::new(), &[], None, 0, window, pool_audio, onset_audio);
+        standardise(&mut silence, &audio_mean, &audio_std);
+        cut_speech(&mut train, &silence, config);
+        cut_speech(&mut val, &silence, config);
+    }
     let (x0_mean, x0_scale) = match given {
         Some(g) => (g.x0_mean.clone(), g.x0_scale.clone().filter(|_| standardise_target)),
         None => {
@@ -254,6 +264,21 @@ pub fn load(
         None => vec![1.0; x_dim],
     };
     Ok(DiffusionData { x_dim, latent_channels: l, train, val, audio_mean, audio_std, x0_mean, x0_scale })
+}
+
+/// Cuts the speech of a `config.stream_cut` share of `windows` at a latent frame after the
+/// seed (drawn uniformly), the frames from it on replaced by `silence`'s. The draws depend on
+/// the run's seed and the window's place only, so a resumed run cuts the same windows.
+fn cut_speech(windows: &mut Windows, silence: &[f32], config: &super::DiffusionTrainConfig) {
+    let (window, seed_frames) = (config.model.window, config.model.seed_frames);
+    let dims = silence.len() / window;
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x05C0_7CA7);
+    for features in &mut windows.audio {
+        if rng.random_bool(config.stream_cut) {
+            let cut = rng.random_range(seed_frames..window);
+            features[cut * dims..].copy_from_slice(&silence[cut * dims..]);
+        }
+    }
 }
 
 /// `channels × frames` → `frames × channels`.

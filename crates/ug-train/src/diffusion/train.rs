@@ -15,6 +15,7 @@ use ug_models::diffusion::{CosineSchedule, Denoiser};
 use super::DiffusionTrainConfig;
 use super::data::{DiffusionData, Windows, load};
 use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, run_steps, start_session};
+use ug_generate::diffusion::Standardisation;
 
 /// What a training session did.
 pub type DiffusionReport = crate::run::TrainReport;
@@ -106,7 +107,27 @@ fn save_stats(run: &RunDir, data: &DiffusionData) -> Result<(), RunError> {
 
 /// The training and validation windows a configuration describes.
 fn data_of(config: &DiffusionTrainConfig) -> Result<DiffusionData, RunError> {
-    load(Path::new(&config.latents), config, None)
+    match init_run(config)? {
+        // A fine-tuned network keeps the inputs it was trained on: its run's statistics.
+        Some((dir, init)) => load(Path::new(&config.latents), config, Some(&Standardisation::read(&dir, &init)?)),
+        None => load(Path::new(&config.latents), config, None),
+    }
+}
+
+/// The run `config.init` names, checked to have the same network sizes.
+fn init_run(config: &DiffusionTrainConfig) -> Result<Option<(RunDir, DiffusionTrainConfig)>, RunError> {
+    if config.init.is_empty() {
+        return Ok(None);
+    }
+    let dir = RunDir::open_stage(&config.init, "diffusion", "a diffusion run")?;
+    let init: DiffusionTrainConfig = dir.read_toml("config.toml")?;
+    if init.model != config.model || init.standardise_target != config.standardise_target {
+        return Err(other(format!(
+            "{}: its network sizes or target standardisation differ from this run's; fine-tune with the same preset and options",
+            dir.path.display()
+        )));
+    }
+    Ok(Some((dir, init)))
 }
 
 /// Seconds of each of `runs` training steps (after one untimed) of a freshly initialised
@@ -194,7 +215,10 @@ pub fn train_diffusion(
     let device = ug_models::default_device().autodiff();
     device.seed(config.seed);
     let schedule = CosineSchedule::new();
-    let model = Denoiser::new(&config.model, &device).map_err(other)?;
+    let mut model = Denoiser::new(&config.model, &device).map_err(other)?;
+    if let Some((dir, _)) = init_run(&config)?.filter(|_| !resume) {
+        model = ug_generate::weights::load_latest(model, &dir, "denoiser.bpk")?.0;
+    }
     let optim: ModuleOptimizer =
         AdamWConfig::new().with_weight_decay(config.weight_decay as f32).with_beta_1(0.9).with_beta_2(0.999).init();
     let mut stepper = Stepper { model: Some(model), optim, data: &data, config: &config, schedule, device };
