@@ -243,6 +243,22 @@ fn help_explains_every_command() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// `bench gemm` times every shape on one thread and on all, and reports positive rates.
+#[test]
+fn bench_gemm_reports_every_shape() {
+    let out = run(&["bench", "gemm", "--seconds", "0.01"]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let stdout = text(&out).0;
+    let rates: Vec<&str> = stdout.lines().filter(|l| l.contains("GFLOP/s")).collect();
+    assert_eq!(rates.len(), 8, "{stdout}");
+    for line in rates {
+        let numbers: Vec<f64> =
+            line.split(|c: char| !(c.is_ascii_digit() || c == '.')).filter_map(|w| w.parse().ok()).collect();
+        // m, k, k, n, then four rates.
+        assert!(numbers.len() >= 8 && numbers[numbers.len() - 4..].iter().all(|&r| r > 0.1), "{line}");
+    }
+}
+
 #[test]
 fn synth_then_prepare_from_the_command_line() {
     let dir = tempfile::tempdir().unwrap();

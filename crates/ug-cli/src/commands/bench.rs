@@ -150,6 +150,15 @@ pub enum BenchCommand {
         #[arg(long)]
         skip_paper: bool,
     },
+    /// Matrix products on the inference engines' GEMM (`ug_models::kernels::matmul`, the
+    /// `gemm` crate with its kernels chosen for this CPU at run time): GFLOP/s on one thread and
+    /// on all, at the shapes of a `paper` denoiser step (batch 1 and 8), of WavLM Large on 10 s
+    /// of speech, and of a large square product — the ceiling the engines work under here.
+    Gemm {
+        /// Seconds to time each shape for.
+        #[arg(long, default_value_t = 0.5)]
+        seconds: f64,
+    },
     /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
     Prepare {
         /// Minutes per profile (zeggs and trinity).
@@ -170,6 +179,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Released { dir, seconds, skip_ddpm } => released(&dir, seconds, skip_ddpm),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
+        BenchCommand::Gemm { seconds } => gemm_rates(seconds),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
         BenchCommand::Diffusion { seconds, skip_ddpm, train_batch, json } => {
             diffusion(seconds, skip_ddpm, train_batch, Out { json })
@@ -935,6 +945,55 @@ fn stream(seconds: f64, minutes: f64, config: StreamConfig, skip_paper: bool) ->
             after.0,
             before.1,
             after.1
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench gemm`: see [`BenchCommand::Gemm`].
+fn gemm_rates(seconds: f64) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(seconds > 0.0, "--seconds must be positive");
+    println!("machine  {} logical cores, {} threads", cores(), rayon::current_num_threads());
+    // (label, m, k, n): a denoiser step's products are the feed-forward pair and the fused
+    // q/k/v at 37 rows (36 frames and the condition token) per window.
+    let shapes = [
+        ("denoiser b1 FFN in", 37, 256, 1024),
+        ("denoiser b1 FFN out", 37, 1024, 256),
+        ("denoiser b1 q/k/v", 37, 256, 768),
+        ("denoiser b8 FFN in", 296, 256, 1024),
+        ("denoiser b8 FFN out", 296, 1024, 256),
+        ("WavLM 10 s FFN in", 500, 1024, 4096),
+        ("WavLM 10 s FFN out", 500, 4096, 1024),
+        ("square 2048", 2048, 2048, 2048),
+    ];
+    for (label, m, k, n) in shapes {
+        let a: Vec<f32> = (0..m * k).map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.01).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| ((i * 5 % 11) as f32 - 5.0) * 0.01).collect();
+        let mut out = vec![0.0f32; m * n];
+        let flops = 2.0 * (m * k * n) as f64;
+        let mut rate = |parallel: bool| {
+            let product = |out: &mut [f32]| {
+                if parallel {
+                    ug_models::kernels::matmul(out, &a, &b, m, k, n, false);
+                } else {
+                    ug_models::kernels::matmul_serial(out, &a, &b, m, k, n, false);
+                }
+            };
+            product(&mut out);
+            let (start, mut times) = (Instant::now(), Vec::new());
+            while start.elapsed().as_secs_f64() < seconds || times.len() < 3 {
+                let t = Instant::now();
+                product(&mut out);
+                times.push(t.elapsed().as_secs_f64());
+            }
+            std::hint::black_box(&out);
+            times.sort_by(f64::total_cmp);
+            (flops / times[0] / 1e9, flops / times[times.len() / 2] / 1e9)
+        };
+        let (one, all) = (rate(false), rate(true));
+        println!(
+            "{label:<20} {m:>4}×{k:<4}·{k:>4}×{n:<4}  1 thread {:>5.1} GFLOP/s (median {:>5.1}); all threads {:>5.1} (median {:>5.1})",
+            one.0, one.1, all.0, all.1
         );
     }
     Ok(ExitCode::SUCCESS)
