@@ -4,35 +4,11 @@
 //
 //   node tests/e2e.mjs URL WAV SCREENSHOT.png
 //
-// Chromium is Debian's (/usr/bin/chromium, or $CHROMIUM); playwright-core drives it.
-import { chromium } from 'playwright-core';
+// Chromium and its flags: tests/browser.mjs.
+import { cliArgs, fail, launch } from './browser.mjs';
 
-const [url, wav, screenshot] = process.argv.slice(2);
-if (!url || !wav || !screenshot) {
-  console.error('usage: node tests/e2e.mjs URL WAV SCREENSHOT.png');
-  process.exit(2);
-}
-
-const fail = (msg) => {
-  throw new Error(msg);
-};
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  args: [
-    '--no-sandbox',
-    '--no-first-run',
-    '--disable-background-networking',
-    '--disable-component-update',
-    '--disable-sync',
-    '--disable-quic',
-    '--autoplay-policy=no-user-gesture-required',
-    // Software WebGL, so the three.js renderer runs without a GPU.
-    '--use-angle=swiftshader',
-    '--enable-unsafe-swiftshader',
-  ],
-});
+const [url, wav, screenshot] = cliArgs('e2e.mjs');
+const browser = await launch();
 const errors = [];
 try {
   const page = await browser.newPage({ viewport: { width: 1100, height: 720 } });

@@ -4,29 +4,16 @@
 //
 //   node tests/live.mjs URL WAV SCREENSHOT.png
 //
-// Chromium is Debian's (/usr/bin/chromium, or $CHROMIUM); playwright-core drives it.
-import { chromium } from 'playwright-core';
+// Chromium and its flags: tests/browser.mjs.
+import { cliArgs, fail, launch } from './browser.mjs';
 
-const [url, wav, screenshot] = process.argv.slice(2);
-if (!url || !wav || !screenshot) {
-  console.error('usage: node tests/live.mjs URL WAV SCREENSHOT.png');
-  process.exit(2);
-}
-const fail = (msg) => {
-  throw new Error(msg);
-};
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  headless: true,
-  args: [
-    '--no-sandbox', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-    '--disable-sync', '--disable-quic', '--autoplay-policy=no-user-gesture-required',
-    '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-    // The microphone: this WAV file, with the permission granted.
-    '--use-fake-ui-for-media-stream', '--use-fake-device-for-media-stream', `--use-file-for-fake-audio-capture=${wav}`,
-  ],
-});
+const [url, wav, screenshot] = cliArgs('live.mjs');
+// The microphone: this WAV file, with the permission granted.
+const browser = await launch([
+  '--use-fake-ui-for-media-stream',
+  '--use-fake-device-for-media-stream',
+  `--use-file-for-fake-audio-capture=${wav}`,
+]);
 const errors = [];
 try {
   const context = await browser.newContext({ viewport: { width: 1100, height: 720 } });

@@ -19,15 +19,7 @@ fn streams_twenty_seconds_at_real_time_pace() {
     let speech = procedural_speech(seconds, Voice::new(140.0, Style::Neutral), 31);
     let scratch = tempfile::tempdir().unwrap();
     let bvh = scratch.path().join("live.bvh");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_unigesture"))
-        .args(["stream", "--skeleton", "trinity", "--rate", "16000", "--bvh"])
-        .arg(&bvh)
-        .env_remove("UNIGESTURE_PROFILES")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_stream(&["--skeleton", "trinity", "--rate", "16000", "--bvh", bvh.to_str().unwrap()]);
     let stdout = child.stdout.take().unwrap();
     let started = Instant::now();
     // Lines with the instant each arrived, read on their own thread as the binary writes them.
@@ -103,8 +95,9 @@ fn streams_twenty_seconds_at_real_time_pace() {
     }
 }
 
-fn stream_stdin(args: &[&str], input: &[u8]) -> std::process::Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_unigesture"))
+/// `unigesture stream ARGS` with stdin, stdout and stderr piped.
+fn spawn_stream(args: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_unigesture"))
         .arg("stream")
         .args(args)
         .env_remove("UNIGESTURE_PROFILES")
@@ -112,7 +105,11 @@ fn stream_stdin(args: &[&str], input: &[u8]) -> std::process::Output {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+fn stream_stdin(args: &[&str], input: &[u8]) -> std::process::Output {
+    let mut child = spawn_stream(args);
     // The binary may refuse before reading everything.
     let _ = child.stdin.take().unwrap().write_all(input);
     child.wait_with_output().unwrap()

@@ -151,15 +151,7 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
         |ps: &[Positions]| -> Vec<Vec<f64>> { ps.iter().flat_map(|p| fgd_net.features(p).unwrap()).collect() };
 
     // Held-out speech: its true motion, and another draw of the rules for the spread of the truth.
-    let styles = [Style::Neutral, Style::Happy, Style::Angry, Style::Relaxed, Style::Sad, Style::Old];
-    let clips: Vec<(Vec<f32>, Style)> = styles
-        .iter()
-        .enumerate()
-        .map(|(c, &style)| {
-            let voice = Voice::new(110.0 + 20.0 * c as f64, style);
-            (espeak_speech(12.0, voice, c % 2 == 0, 700 + c as u64, scratch.path()).unwrap(), style)
-        })
-        .collect();
+    let clips = common::held_out_clips(scratch.path(), 110.0, true, 700);
     let truth: Vec<Vec<f32>> = clips.iter().map(|(a, s)| truth_of(a, *s, 1)).collect();
     let truth_positions: Vec<Positions> = truth.iter().map(|t| positions(t, &run, k)).collect();
     let truth_features = features(&truth_positions);

@@ -7,8 +7,7 @@
 mod common;
 
 use common::{demo, positions};
-use ug_data::Style;
-use ug_data::synth::speech::{Voice, espeak_available, espeak_speech};
+use ug_data::synth::speech::espeak_available;
 use ug_eval::Positions;
 use ug_eval::follow::{self, onset_following};
 use ug_generate::Layout;
@@ -51,15 +50,7 @@ fn streamed_motion_keeps_offline_quality() {
     let fgd_net = common::fgd_network(&run, k, &scratch.path().join("fgd"));
     let features =
         |ps: &[Positions]| -> Vec<Vec<f64>> { ps.iter().flat_map(|p| fgd_net.features(p).unwrap()).collect() };
-    let styles = [Style::Neutral, Style::Happy, Style::Angry, Style::Relaxed, Style::Sad, Style::Old];
-    let clips: Vec<(Vec<f32>, Style)> = styles
-        .iter()
-        .enumerate()
-        .map(|(c, &style)| {
-            let voice = Voice::new(120.0 + 20.0 * c as f64, style);
-            (espeak_speech(12.0, voice, c % 2 == 1, 900 + c as u64, scratch.path()).unwrap(), style)
-        })
-        .collect();
+    let clips = common::held_out_clips(scratch.path(), 120.0, false, 900);
     let truth: Vec<Positions> =
         clips.iter().map(|(a, s)| positions(&common::truth_of(&run, k, a, *s, 1), &run, k)).collect();
     let truth_features = features(&truth);

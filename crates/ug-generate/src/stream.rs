@@ -297,10 +297,6 @@ impl<'a> Streamer<'a> {
             value.iter_mut().for_each(|v| *v /= total);
             self.history.push_back(value);
         }
-        self.predictions.push_back((first, frames.clone()));
-        while self.predictions.len() >= self.config.crossfade.max(1) {
-            self.predictions.pop_front();
-        }
         // The committed frames decoded with their context.
         let end = n + commit;
         // The segment starts at an even frame, where the VQ-VAE's codes start.
@@ -318,6 +314,10 @@ impl<'a> Streamer<'a> {
             .collect();
         let limit = (end + ahead).min(if self.finished { self.total_latent() } else { usize::MAX });
         x0.truncate((limit - (n - context)) * x_dim);
+        self.predictions.push_back((first, frames));
+        while self.predictions.len() >= self.config.crossfade {
+            self.predictions.pop_front();
+        }
         let rows = self.decode(&mut x0)?;
         let channels = run.retarget.skeletons[self.options.skeleton].spec.channels();
         let from = 4 * context;

@@ -1,5 +1,6 @@
 //! What the tests of the shipped demo model share: its path, joint positions of its motion,
-//! the true motion the synthetic rules give for speech, and an FGD network for a skeleton.
+//! the true motion the synthetic rules give for speech, held-out espeak-ng clips, and an FGD
+//! network for a skeleton.
 #![allow(clippy::unwrap_used, clippy::expect_used, dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -7,7 +8,7 @@ use std::path::{Path, PathBuf};
 use ug_data::Style;
 use ug_data::representation::{edge_frames, positions_from_edges};
 use ug_data::synth::gesture::gesture_for_audio;
-use ug_data::synth::speech::{Voice, procedural_speech};
+use ug_data::synth::speech::{Voice, espeak_speech, procedural_speech};
 use ug_eval::Positions;
 use ug_eval::fgd::{FgdConfig, FgdRun};
 use ug_generate::diffusion::DiffusionRun;
@@ -64,4 +65,19 @@ pub fn fgd_network(run: &DiffusionRun, k: usize, dir: &Path) -> FgdRun {
     (config.steps, config.checkpoint_every, config.seed) = (200, 200, 1);
     train_fgd(dir, &config, false, &FgdData::from_sequences(&train, &[], &config), &Silent).unwrap();
     FgdRun::open(dir).unwrap()
+}
+
+/// Six held-out 12 s espeak-ng utterances, one in each of six styles, made in `dir`: clip c has
+/// a voice of `pitch` + 20·c Hz, a male voice where c is even when `male_even` (odd otherwise),
+/// and seed `seed` + c.
+pub fn held_out_clips(dir: &Path, pitch: f64, male_even: bool, seed: u64) -> Vec<(Vec<f32>, Style)> {
+    let styles = [Style::Neutral, Style::Happy, Style::Angry, Style::Relaxed, Style::Sad, Style::Old];
+    styles
+        .iter()
+        .enumerate()
+        .map(|(c, &style)| {
+            let voice = Voice::new(pitch + 20.0 * c as f64, style);
+            (espeak_speech(12.0, voice, (c % 2 == 0) == male_even, seed + c as u64, dir).unwrap(), style)
+        })
+        .collect()
 }

@@ -188,16 +188,8 @@ pub fn sample_traced_on(
     shape: [usize; 2],
     rng: &mut ChaCha8Rng,
 ) -> Traced {
-    let engine_cond = match net {
-        Network::Engine(e) => Some(match guidance {
-            None => e.condition(cond),
-            Some(g) => EngineCondition::cat(&[&e.condition(cond), &e.condition(&g.other)]),
-        }),
-        Network::Burn(_) => None,
-    };
-    let device = &cond.audio.device();
-    let start = noise(rng, [1, shape[0], shape[1]], device);
-    sample_from(net, engine_cond.as_ref(), schedule, sampler, cond, guidance, start, rng)
+    let start = noise(rng, [1, shape[0], shape[1]], &cond.audio.device());
+    sample_traced_from(net, schedule, sampler, cond, guidance, start, rng)
 }
 
 /// [`sample_traced_on`] from a given start `(1, x_dim, frames)` instead of fresh noise: a
