@@ -461,11 +461,13 @@ async function startLive() {
   const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/live?${q}`);
   ws.binaryType = 'arraybuffer';
   live = { ws, context, stream, rate: context.sampleRate, sent: [], latencies: [], total: 0, bones: null, positions: null, framed: false };
+  // Events of this session that arrive after it stopped (queued audio, late frames) are dropped.
+  const session = live;
   state.live = { on: true, frames: 0, frame: -1, latency: null, pose: null };
   ws.onmessage = (e) => {
     const m = JSON.parse(e.data);
-    if (m.type === 'skeleton') liveSkeleton(m);
-    else if (m.type === 'frames' && live) liveFrames(m.frames);
+    if (m.type === 'skeleton' && live === session) liveSkeleton(m);
+    else if (m.type === 'frames' && live === session) liveFrames(m.frames);
     else if (m.type === 'error') setStatus(`Live mode stopped: ${m.error}`, true);
     else if (m.type === 'end') setStatus(`Live session ended: ${m.frames} frames (${m.seconds.toFixed(1)} s of speech).`);
   };
@@ -477,11 +479,11 @@ async function startLive() {
   const source = context.createMediaStreamSource(stream);
   const processor = context.createScriptProcessor(1024, 1, 1);
   processor.onaudioprocess = (e) => {
-    if (ws.readyState !== WebSocket.OPEN) return;
+    if (live !== session || ws.readyState !== WebSocket.OPEN) return;
     const samples = e.inputBuffer.getChannelData(0);
     ws.send(new Float32Array(samples).buffer);
-    live.total += samples.length;
-    live.sent.push([live.total, performance.now()]);
+    session.total += samples.length;
+    session.sent.push([session.total, performance.now()]);
   };
   source.connect(processor);
   processor.connect(context.destination);
@@ -494,6 +496,7 @@ function stopLive(tell = true) {
   if (!live) return;
   const { ws, context, stream, processor, source } = live;
   if (tell && ws.readyState === WebSocket.OPEN) ws.send('end');
+  if (processor) processor.onaudioprocess = null;
   processor?.disconnect();
   source?.disconnect();
   stream.getTracks().forEach((t) => t.stop());
