@@ -21,7 +21,7 @@ use crate::commands::ik::IkArgs;
 use crate::commands::import::ImportCommand;
 use crate::commands::profile::ProfileCommand;
 use crate::commands::render::RenderArgs;
-use crate::commands::retarget::{EncodeArgs, EvalRetargetArgs, RetargetNetArgs, TrainRetargetArgs};
+use crate::commands::retarget::{AddSkeletonArgs, EncodeArgs, EvalRetargetArgs, RetargetNetArgs, TrainRetargetArgs};
 use crate::commands::serve::ServeArgs;
 use crate::commands::stream::StreamArgs;
 
@@ -69,6 +69,10 @@ pub enum Command {
     Stream(StreamArgs),
     /// Retarget a BVH file from one trained skeleton to another with a retargeting run.
     Retarget(RetargetNetArgs),
+    /// Add a skeleton to a trained retargeting run from unpaired BVH takes: trains only the new
+    /// skeleton's encoders and decoder against the run's frozen networks, so that every diffusion
+    /// model trained on the run's latent generates for it.
+    AddSkeleton(AddSkeletonArgs),
     /// Encode a corpus to primal latents with a retargeting run (the input of later stages).
     Encode(EncodeArgs),
     /// Measure a retargeting run's error (height-normalised squared joint-position error) and
@@ -140,6 +144,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Generate(args) => commands::diffusion::generate(&args, &ctx),
         Command::Stream(args) => commands::stream::run(&args, &ctx),
         Command::Retarget(args) => commands::retarget::retarget(&args, &ctx),
+        Command::AddSkeleton(args) => commands::retarget::add_skeleton(&args, &ctx),
         Command::Encode(args) => commands::retarget::encode(&args, &ctx),
         Command::EvalRetarget(args) => commands::retarget::eval(&args),
         Command::Ik(args) => commands::ik::run(&args, &ctx),

@@ -446,6 +446,34 @@ impl DiffusionRun {
         Ok(run)
     }
 
+    /// Decodes with `retarget` instead of the run's own retargeting run: one that extends it
+    /// (`unigesture add-skeleton`), with the same latent and the run's skeletons under the same
+    /// names, so that the denoiser's latent means the same on them.
+    pub fn use_retarget(&mut self, retarget: RetargetRun, path: &Path) -> Result<(), RunError> {
+        let (had, has) = (self.retarget.latent_channels(), retarget.latent_channels());
+        if had != has {
+            return Err(other(format!(
+                "{}: its latent has {has} channels, the diffusion run's retargeting run {had}; pass a run made from it by `unigesture add-skeleton`",
+                path.display()
+            )));
+        }
+        for s in &self.retarget.skeletons {
+            let same = retarget.skeleton_index(&s.spec.name).is_some_and(|k| {
+                let t = &retarget.skeletons[k];
+                t.spec.parents == s.spec.parents && t.mean == s.mean && t.std == s.std
+            });
+            if !same {
+                return Err(other(format!(
+                    "{} does not extend the diffusion run's retargeting run: its skeleton '{}' is missing or differs; pass a run made from it by `unigesture add-skeleton`",
+                    path.display(),
+                    s.spec.name
+                )));
+            }
+        }
+        self.retarget = retarget;
+        Ok(())
+    }
+
     /// Uses `vq` to re-quantise the upper body of generated latents; it must have been trained
     /// on latents of this run's retargeting network (same channel layout).
     pub fn attach_vq(&mut self, vq: VqRun) -> Result<(), RunError> {

@@ -17,6 +17,7 @@ pub mod fsutil;
 pub mod motion;
 pub mod ops;
 pub mod profile;
+pub mod profile_init;
 pub mod rotation;
 pub mod skeleton;
 pub mod units;

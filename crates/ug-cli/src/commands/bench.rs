@@ -159,6 +159,21 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 0.5)]
         seconds: f64,
     },
+    /// Adding a skeleton (`unigesture add-skeleton`) to the embedded demo model's retargeting run:
+    /// the wall time for `--minutes` of unpaired synthetic motion of the profile, and the
+    /// retargeting error it reaches from and to the trained skeletons on new paired takes,
+    /// beside the error between the trained skeletons and the classical name-mapping baseline.
+    AddSkeleton {
+        /// The skeleton to add (a profile name or .toml path with a `[rest]`).
+        #[arg(long, default_value = "assets/profiles/mixamo22.toml")]
+        profile: String,
+        /// Minutes of its motion to train on.
+        #[arg(long, default_value_t = 5.0)]
+        minutes: f64,
+        /// Training steps.
+        #[arg(long, default_value_t = 1000)]
+        steps: usize,
+    },
     /// `prepare` throughput on a synthetic corpus, first from scratch, then from its cache.
     Prepare {
         /// Minutes per profile (zeggs and trinity).
@@ -179,6 +194,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::Released { dir, seconds, skip_ddpm } => released(&dir, seconds, skip_ddpm),
         BenchCommand::Audio { file } => audio(file),
         BenchCommand::Prepare { minutes } => prepare(minutes, ctx),
+        BenchCommand::AddSkeleton { profile, minutes, steps } => add_skeleton(&profile, minutes, steps, ctx),
         BenchCommand::Gemm { seconds } => gemm_rates(seconds),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
         BenchCommand::Diffusion { seconds, skip_ddpm, train_batch, json } => {
@@ -337,6 +353,76 @@ fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
             data_s / report.seconds
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench add-skeleton`: see [`BenchCommand::AddSkeleton`].
+fn add_skeleton(profile: &str, minutes: f64, steps: usize, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
+    use ug_data::synth::{SpeechSource, SynthOptions, synth_corpus};
+    use ug_train::retarget::add::{AddSkeletonConfig, add_skeleton};
+    anyhow::ensure!(minutes > 0.0 && steps > 0, "--minutes and --steps must be positive");
+    let new = ctx.profiles.resolve(profile)?;
+    anyhow::ensure!(new.rest.is_some(), "the profile '{}' has no [rest] skeleton to make motion for", new.name);
+    let (demo_dir, _) = ug_generate::demo::unpack()?;
+    let base = demo_dir.path().join("retarget");
+    let dir = tempfile::tempdir()?;
+    let synth = |profiles: Vec<ug_motion::Profile>, minutes: f64, seed: u64, paired: bool, out: &Path| {
+        let options = SynthOptions {
+            profiles,
+            minutes,
+            out: out.to_path_buf(),
+            seed,
+            speech: SpeechSource::Procedural,
+            take_seconds: (8.0, 12.0),
+            paired,
+        };
+        synth_corpus(&options, &Silent)
+    };
+    synth(vec![new.clone()], minutes, 41, false, &dir.path().join("train"))?;
+    let old = [ctx.profiles.resolve("zeggs")?, ctx.profiles.resolve("trinity")?];
+    let all: Vec<ug_motion::Profile> = old.iter().cloned().chain([new.clone()]).collect();
+    synth(all.clone(), 1.0, 42, true, &dir.path().join("test"))?;
+    let corpus = dir.path().join("corpus");
+    ug_data::prepare(
+        &PrepareOptions {
+            sources: all.iter().map(|p| (p.clone(), dir.path().join("test").join(&p.name))).collect(),
+            out: corpus.clone(),
+            unknown_style: UnknownStyle::Skip,
+            unification: Default::default(),
+        },
+        &Silent,
+    )?;
+    let mut config = AddSkeletonConfig::new(&base, &dir.path().join("train").join(&new.name));
+    config.steps = steps;
+    config.checkpoint_every = steps;
+    let out = dir.path().join("run");
+    let bar = super::StepBar(ctx.training_bar());
+    let t = Instant::now();
+    let report = add_skeleton(&out, &new, &config, false, &bar);
+    bar.0.finish_and_clear();
+    let report = report?;
+    let seconds = t.elapsed().as_secs_f64();
+    println!("machine  {} logical cores, {} rayon threads", cores(), rayon::current_num_threads());
+    println!(
+        "add-skeleton  '{}' ({} joints) to the demo model's retargeting run: {} takes, {:.1} min of motion, {steps} steps in {seconds:.1} s ({:.2} steps/s)",
+        new.name,
+        new.joints.len(),
+        report.takes,
+        report.minutes,
+        steps as f64 / seconds
+    );
+    let run = ug_generate::retarget::RetargetRun::open(&out)?;
+    let eval = ug_train::retarget::eval::evaluate(&run, &ug_data::Corpus::open(&corpus)?, None)?;
+    println!("retargeting error on new paired takes (RMS joint position, % of the target's height):");
+    for r in eval.rows.iter().filter(|r| r.kind == "cross" || r.kind == "reconstruction") {
+        let classical = r.classical.map_or_else(|| "—".to_string(), |c| format!("{c:.2}%"));
+        println!(
+            "  {:<14} {:>9} → {:<9} network {:6.2}%   name mapping {classical}",
+            r.kind, r.source, r.target, r.network
+        );
+    }
+    drop(demo_dir);
     Ok(ExitCode::SUCCESS)
 }
 

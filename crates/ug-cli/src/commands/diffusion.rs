@@ -81,6 +81,10 @@ pub struct GenerateArgs {
     /// A diffusion run made by `unigesture train diffusion` (default: the embedded demo model).
     #[arg(long, value_name = "RUN")]
     pub run: Option<PathBuf>,
+    /// Decode with this retargeting run instead of the diffusion run's own: one extended by
+    /// `unigesture add-skeleton`, whose added skeletons --skeleton may then name.
+    #[arg(long, value_name = "RUN")]
+    pub retarget: Option<PathBuf>,
     /// Output BVH file, or a folder when several --audio are given.
     #[arg(long, value_name = "BVH|DIR")]
     pub out: PathBuf,
@@ -333,10 +337,21 @@ pub(super) fn style(name: &str) -> anyhow::Result<Style> {
 
 /// The model to generate with: `--run`, or the embedded demo model.
 pub(super) fn open_generator(run: Option<&Path>) -> anyhow::Result<Generator> {
-    Ok(match run {
+    open_generator_with(run, None)
+}
+
+/// [`open_generator`], decoding with the retargeting run `retarget` when given (`--retarget`: one
+/// that `unigesture add-skeleton` extended from the diffusion run's own).
+pub(super) fn open_generator_with(run: Option<&Path>, retarget: Option<&Path>) -> anyhow::Result<Generator> {
+    let mut generator = match run {
         Some(p) => Generator::open(p)?,
         None => Generator::demo().context("unpacking the embedded demo model")?,
-    })
+    };
+    if let Some(path) = retarget {
+        let r = ug_generate::retarget::RetargetRun::open(path)?;
+        generator.run_mut().use_retarget(r, path)?;
+    }
+    Ok(generator)
 }
 
 /// `--sampler`, `--steps` and `--eta` as a sampler (for `distilled`, the run's student; without
@@ -431,7 +446,7 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
         speech.push(Speech::from_wav(path)?);
     }
     let several = args.audio.len() > 1;
-    let mut generator = open_generator(args.run.as_deref())?;
+    let mut generator = open_generator_with(args.run.as_deref(), args.retarget.as_deref())?;
     let wavlm = super::wavlm_features_for(&args.features, Some(&generator.run().config.features))?;
     if let Some(vq) = &args.vq {
         generator.run_mut().attach_vq(ug_generate::vq::VqRun::open(vq)?)?;

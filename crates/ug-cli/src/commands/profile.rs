@@ -16,6 +16,20 @@ pub enum ProfileCommand {
         /// Profile name or .toml path.
         name: String,
     },
+    /// Write a starting profile for an unknown rig from one of its BVH takes: the joints to
+    /// keep, end effectors and contact joints guessed from the hierarchy and the names (each
+    /// guess commented), and the rig's unified rest skeleton as `[rest]`. Edit it, then pass it
+    /// to `add-skeleton --profile`, `synth --profile` or `prepare`.
+    Init {
+        /// A BVH take of the rig.
+        take: std::path::PathBuf,
+        /// The profile's name (default: the file's stem).
+        #[arg(long)]
+        name: Option<String>,
+        /// Where to write the TOML (default: standard output).
+        #[arg(long, value_name = "TOML")]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 pub fn run(cmd: ProfileCommand, ctx: &Context) -> anyhow::Result<ExitCode> {
@@ -40,6 +54,29 @@ pub fn run(cmd: ProfileCommand, ctx: &Context) -> anyhow::Result<ExitCode> {
                 }
             };
             print!("{text}");
+        }
+        ProfileCommand::Init { take, name, out } => {
+            let file = ug_motion::read_bvh(&take, &ug_motion::ReadOptions::default())?;
+            let stem = take.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "rig".into());
+            let name = name.unwrap_or(stem);
+            let source = take.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let (text, profile) =
+                ug_motion::profile_init::guess_profile(&file.motion, &name, &source).map_err(anyhow::Error::msg)?;
+            match out {
+                Some(path) => {
+                    ug_motion::fsutil::write_atomic(&path, |w| std::io::Write::write_all(w, text.as_bytes()))
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                    if !ctx.quiet {
+                        println!(
+                            "wrote {} ({} of {} joints; check the guesses in its comments)",
+                            path.display(),
+                            profile.joints.len(),
+                            file.motion.skeleton().len()
+                        );
+                    }
+                }
+                None => print!("{text}"),
+            }
         }
     }
     Ok(ExitCode::SUCCESS)

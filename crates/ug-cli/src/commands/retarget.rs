@@ -331,3 +331,87 @@ fn print_agreement(rows: &[ug_train::retarget::eval::AgreementRow]) {
         println!("  {what}: {:.2} ({} takes)", r.rms_sd, r.takes);
     }
 }
+
+#[derive(Debug, Args)]
+pub struct AddSkeletonArgs {
+    /// The trained retargeting run to add the skeleton to (left unchanged; its networks are frozen).
+    #[arg(long, value_name = "RUN")]
+    pub run: PathBuf,
+    /// The new skeleton's profile (name or .toml path; `unigesture profile init TAKE.bvh` writes
+    /// a starting one).
+    #[arg(long, value_name = "PROFILE")]
+    pub profile: String,
+    /// A folder of the new skeleton's BVH takes (searched recursively; unpaired motion of any
+    /// frame rate and length unit, each at least one 64-frame window at 30 fps).
+    #[arg(long, value_name = "DIR")]
+    pub bvh: PathBuf,
+    /// The retargeting run to write: the input run's skeletons and the new one.
+    #[arg(long, value_name = "RUN")]
+    pub out: PathBuf,
+    /// Training steps (default 1000).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Windows per step (default 16).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Adam learning rate (default 2e-4).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Steps between checkpoints (default 100).
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Seed of the new networks and the batches.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Continue a stopped run from its newest checkpoint (`--steps` may extend it).
+    #[arg(long)]
+    pub resume: bool,
+}
+
+pub fn add_skeleton(args: &AddSkeletonArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    use ug_train::retarget::add::{AddSkeletonConfig, add_skeleton};
+    let profile = ctx.profiles.resolve(&args.profile)?;
+    let mut config = AddSkeletonConfig::new(&args.run, &args.bvh);
+    if let Some(s) = args.steps {
+        config.steps = s;
+    }
+    if let Some(b) = args.batch {
+        config.batch_size = b;
+    }
+    if let Some(lr) = args.lr {
+        config.learning_rate = lr;
+    }
+    if let Some(c) = args.checkpoint_every {
+        config.checkpoint_every = c;
+    }
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    let progress = super::StepBar(ctx.training_bar());
+    let report = add_skeleton(&args.out, &profile, &config, args.resume, &progress);
+    progress.0.finish_and_clear();
+    let report = report?;
+    if !ctx.quiet {
+        let last = report.train.losses.last().map(|(_, v)| v.clone()).unwrap_or_default();
+        let names = ["total", "rec", "cycle", "latent", "ee", "ee_pos"];
+        let named: Vec<String> = names.iter().zip(&last).map(|(n, v)| format!("{n} {v:.4}")).collect();
+        println!(
+            "{}: added '{}' ({} takes, {:.1} min of motion) to {} as skeleton {}: {} steps in {:.1} s; last losses: {}",
+            args.out.display(),
+            profile.name,
+            report.takes,
+            report.minutes,
+            args.run.display(),
+            report.index,
+            report.train.steps_run,
+            report.train.seconds,
+            named.join(", ")
+        );
+        println!(
+            "losses: {}, curves: {}",
+            args.out.join("losses.csv").display(),
+            args.out.join("losses.png").display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -35,6 +35,10 @@ pub struct ServeArgs {
     /// A diffusion run to generate with (default: the embedded demo model).
     #[arg(long, value_name = "RUN")]
     pub run: Option<PathBuf>,
+    /// Decode with this retargeting run (one extended by `unigesture add-skeleton`), so that the
+    /// viewer offers its added skeletons too.
+    #[arg(long, value_name = "RUN")]
+    pub retarget: Option<PathBuf>,
     /// Port to listen on (0 picks a free one and prints it).
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
@@ -110,7 +114,7 @@ fn bad(msg: impl Into<String>) -> HttpError {
 
 pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_upload_mb > 0.0, "--max-upload-mb must be positive");
-    let generator = super::diffusion::open_generator(args.run.as_deref())?;
+    let generator = super::diffusion::open_generator_with(args.run.as_deref(), args.retarget.as_deref())?;
     let wavlm = super::wavlm_features_for(&args.features, Some(&generator.run().config.features))?;
     super::check_features(generator.run(), wavlm.as_ref())?;
     let wavlm = wavlm.map(std::sync::Arc::new);

@@ -57,6 +57,9 @@ pub struct StreamArgs {
     /// A diffusion run made by `unigesture train diffusion` (default: the embedded demo model).
     #[arg(long, value_name = "RUN")]
     pub run: Option<PathBuf>,
+    /// Decode with this retargeting run (one extended by `unigesture add-skeleton`).
+    #[arg(long, value_name = "RUN")]
+    pub retarget: Option<PathBuf>,
     /// Target skeleton (default: the run's first).
     #[arg(long, value_name = "PROFILE")]
     pub skeleton: Option<String>,
@@ -252,7 +255,7 @@ pub fn run(args: &StreamArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         },
         None => Source::Live(Box::new(open_stdin(args)?)),
     };
-    let generator = super::diffusion::open_generator(args.run.as_deref())?;
+    let generator = super::diffusion::open_generator_with(args.run.as_deref(), args.retarget.as_deref())?;
     let run = generator.run();
     let skeleton = match &args.skeleton {
         Some(n) => generator.skeleton(n)?,

@@ -136,7 +136,7 @@ pub fn effector_chains(parents: &[i64], offsets: &[[f64; 3]], effectors: &[usize
 }
 
 /// End effectors measured from their chain starts, over chain lengths: `(B, T, 5, 3)`.
-fn effector_reach(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
+pub(crate) fn effector_reach(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
     let ends = global.clone().select(2, ctx.effectors.clone());
     let starts = global.select(2, ctx.chain_starts.clone());
     (ends - starts) / ctx.chain_lengths.clone()
@@ -165,12 +165,12 @@ fn mse(a: Tensor<3>, b: Tensor<3>) -> Tensor<1> {
     (a - b).square().mean()
 }
 
-fn mse4(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
+pub(crate) fn mse4(a: Tensor<4>, b: Tensor<4>) -> Tensor<1> {
     (a - b).square().mean()
 }
 
 /// Reconstruction loss of one skeleton (normalised space, plus ×100·(2.5·root + positions)).
-fn reconstruction(
+pub(crate) fn reconstruction(
     ctx: &SkeletonCtx,
     real: &Tensor<3>,
     rec: Tensor<3>,
@@ -187,7 +187,7 @@ fn reconstruction(
 }
 
 /// End-effector velocities `(B, T−1, 5, 3)`: frame differences × 10 of positions / h.
-fn effector_velocity(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
+pub(crate) fn effector_velocity(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
     let [_, t, _, _] = global.dims();
     let ee = global.select(2, ctx.effectors.clone()) / ctx.height;
     (ee.clone().narrow(1, 1, t - 1) - ee.narrow(1, 0, t - 1)) * 10.0
@@ -195,7 +195,7 @@ fn effector_velocity(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<4> {
 
 /// MSE of the velocities plus 100 × the MSE over (frame, effector) entries where the reference
 /// moves slower than 0.008 (0 when there are none).
-fn effector_loss(v_ref: Tensor<4>, v_fake: Tensor<4>) -> Tensor<1> {
+pub(crate) fn effector_loss(v_ref: Tensor<4>, v_fake: Tensor<4>) -> Tensor<1> {
     let sq = (v_ref.clone() - v_fake).square();
     let all = sq.clone().mean();
     let slow = v_ref.square().sum_dim(3).sqrt().lower_elem(0.008).float();

@@ -2,6 +2,7 @@
 //! corpus around one primal latent (SPEC §4.8), encoding a corpus with the result and measuring
 //! it. The trained run is used through `ug_generate::retarget::RetargetRun`.
 
+pub mod add;
 pub mod data;
 pub mod encode;
 pub mod eval;
