@@ -39,6 +39,16 @@ fn fails(args: &[&str], words: &[&str]) {
     }
 }
 
+/// A BVH file in `dir`.
+fn first_bvh(dir: &Path) -> PathBuf {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "bvh"))
+        .unwrap()
+}
+
 fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
@@ -203,12 +213,7 @@ fn added_skeletons_retarget_within_twice_the_trained_skeletons_error() {
     }
 
     // Retargeting from and to an added skeleton, and generating for it.
-    let bvh = std::fs::read_dir(test.join("toon16"))
-        .unwrap()
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "bvh"))
-        .unwrap();
+    let bvh = first_bvh(&test.join("toon16"));
     let to_zeggs = dir.path().join("to_zeggs.bvh");
     ok(&["retarget", s(&bvh), "--run", s(&two), "--to", "zeggs", s(&to_zeggs)]);
     let back = dir.path().join("back.bvh");
@@ -318,12 +323,7 @@ fn add_skeleton_resumes_exactly_and_refuses_bad_input_with_one_line() {
     // A take shorter than one window.
     let short = dir.path().join("short");
     std::fs::create_dir_all(&short).unwrap();
-    let take = std::fs::read_dir(&bvh)
-        .unwrap()
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "bvh"))
-        .unwrap();
+    let take = first_bvh(&bvh);
     let text = std::fs::read_to_string(&take).unwrap();
     let (head, motion) = text.split_once("MOTION").unwrap();
     let frames: Vec<&str> = motion.lines().skip(3).take(40).collect();
@@ -367,12 +367,7 @@ fn profile_init_guesses_a_profile_that_add_skeleton_and_synth_take() {
         "--out",
         s(&synth),
     ]);
-    let take = std::fs::read_dir(synth.join("toon16"))
-        .unwrap()
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "bvh"))
-        .unwrap();
+    let take = first_bvh(&synth.join("toon16"));
     let out = dir.path().join("rig.toml");
     ok(&["profile", "init", s(&take), "--name", "rig", "--out", s(&out)]);
     let text = std::fs::read_to_string(&out).unwrap();

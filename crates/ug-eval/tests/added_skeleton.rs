@@ -14,7 +14,7 @@ use ug_data::Style;
 use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, espeak_available, procedural_speech};
 use ug_eval::follow::{self, onset_following};
-use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
+use ug_generate::diffusion::DiffusionRun;
 use ug_generate::retarget::RetargetRun;
 use ug_motion::{Profile, RotationOrder, WriteOptions, write_bvh};
 use ug_train::Silent;
@@ -59,16 +59,7 @@ fn gestures_for_an_added_skeleton_follow_the_speech_like_the_trained_ones() {
         let mut total = 0.0;
         for (c, (audio, style)) in clips.iter().enumerate() {
             let truth = positions(&common::truth_of(&run, k, audio, *style, 1), &run, k);
-            let options = GenerateOptions {
-                skeleton: k,
-                style: *style,
-                seed: c as u64,
-                sampler,
-                use_vq: false,
-                ..GenerateOptions::default()
-            };
-            let g = run.generate(audio, &options, &|_, _| {}).unwrap();
-            let p = positions(&g.motion, &run, k).truncated(truth.frames());
+            let p = common::generated_positions(&run, k, (audio, *style), c as u64, sampler, truth.frames());
             total += onset_following(&follow::hand_speed(&p, &hands), &follow::hand_speed(&truth, &hands));
         }
         total / clips.len() as f64

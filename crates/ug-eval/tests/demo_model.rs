@@ -162,16 +162,8 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
         let mut generated = Vec::new();
         let mut following = 0.0;
         for (c, (audio, style)) in clips.iter().enumerate() {
-            let options = GenerateOptions {
-                skeleton: k,
-                style: *style,
-                seed: c as u64,
-                sampler,
-                use_vq: false,
-                ..GenerateOptions::default()
-            };
-            let g = run.generate(audio, &options, &|_, _| {}).unwrap();
-            let p = positions(&g.motion, &run, k).truncated(truth_positions[c].frames());
+            let frames = truth_positions[c].frames();
+            let p = common::generated_positions(&run, k, (audio, *style), c as u64, sampler, frames);
             let true_speed = follow::hand_speed(&truth_positions[c], &hands);
             following += onset_following(&follow::hand_speed(&p, &hands), &true_speed) / clips.len() as f64;
             generated.push(p);

@@ -21,26 +21,17 @@ use crate::ops::{Unification, apply_profile, unify_with};
 use crate::profile::{Profile, RestSkeleton};
 use crate::{Motion, Vec3};
 
-/// Which side a joint's name says, if any.
+/// Which side a joint's name says, if any: the whole word anywhere (`LeftArm`), its letter as a
+/// prefix or suffix (`L_Arm`, `Arm.L`, `arm-l`), or its abbreviation first (`LftArm`).
 fn side_of_name(name: &str) -> Option<bool> {
     let n = name.to_ascii_lowercase();
-    let left = n.starts_with("left")
-        || n.starts_with("l_")
-        || n.starts_with("l.")
-        || n.contains("left")
-        || n.ends_with("_l")
-        || n.ends_with(".l")
-        || n.ends_with("-l")
-        || n.starts_with("lft");
-    let right = n.starts_with("right")
-        || n.starts_with("r_")
-        || n.starts_with("r.")
-        || n.contains("right")
-        || n.ends_with("_r")
-        || n.ends_with(".r")
-        || n.ends_with("-r")
-        || n.starts_with("rgt");
-    match (left, right) {
+    let says = |word: &str, letter: char, short: &str| {
+        n.contains(word)
+            || n.starts_with(short)
+            || ['_', '.'].iter().any(|sep| n.starts_with(&format!("{letter}{sep}")))
+            || ['_', '.', '-'].iter().any(|sep| n.ends_with(&format!("{sep}{letter}")))
+    };
+    match (says("left", 'l', "lft"), says("right", 'r', "rgt")) {
         (true, false) => Some(true),
         (false, true) => Some(false),
         _ => None,
@@ -269,4 +260,22 @@ pub fn guess_profile(motion: &Motion, name: &str, source: &str) -> Result<(Strin
     let _ = writeln!(t, "]");
     let profile = Profile::from_toml(&t, source).map_err(|e| format!("{source}: the guessed profile: {e}"))?;
     Ok((t, profile))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::side_of_name;
+
+    #[test]
+    fn sides_come_from_the_usual_naming_schemes() {
+        for left in ["LeftArm", "mixamorig:LeftHand", "L_Thigh", "l.foot", "Arm.L", "arm_l", "arm-l", "LftArm"] {
+            assert_eq!(side_of_name(left), Some(true), "{left}");
+        }
+        for right in ["RightArm", "R_Thigh", "Arm.R", "shin_r", "RgtHand"] {
+            assert_eq!(side_of_name(right), Some(false), "{right}");
+        }
+        for neither in ["Hips", "Head", "Spine1", "LeftRight", "Chest"] {
+            assert_eq!(side_of_name(neither), None, "{neither}");
+        }
+    }
 }

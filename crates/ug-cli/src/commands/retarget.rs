@@ -369,32 +369,21 @@ pub struct AddSkeletonArgs {
 }
 
 pub fn add_skeleton(args: &AddSkeletonArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
-    use ug_train::retarget::add::{AddSkeletonConfig, add_skeleton};
+    use ug_train::retarget::add::{AddSkeletonConfig, COLUMNS, add_skeleton};
     let profile = ctx.profiles.resolve(&args.profile)?;
     let mut config = AddSkeletonConfig::new(&args.run, &args.bvh);
-    if let Some(s) = args.steps {
-        config.steps = s;
-    }
-    if let Some(b) = args.batch {
-        config.batch_size = b;
-    }
-    if let Some(lr) = args.lr {
-        config.learning_rate = lr;
-    }
-    if let Some(c) = args.checkpoint_every {
-        config.checkpoint_every = c;
-    }
-    if let Some(s) = args.seed {
-        config.seed = s;
-    }
+    super::set(&mut config.steps, args.steps);
+    super::set(&mut config.batch_size, args.batch);
+    super::set(&mut config.learning_rate, args.lr);
+    super::set(&mut config.checkpoint_every, args.checkpoint_every);
+    super::set(&mut config.seed, args.seed);
     let progress = super::StepBar(ctx.training_bar());
     let report = add_skeleton(&args.out, &profile, &config, args.resume, &progress);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {
         let last = report.train.losses.last().map(|(_, v)| v.clone()).unwrap_or_default();
-        let names = ["total", "rec", "cycle", "latent", "ee", "ee_pos"];
-        let named: Vec<String> = names.iter().zip(&last).map(|(n, v)| format!("{n} {v:.4}")).collect();
+        let named: Vec<String> = COLUMNS.iter().zip(&last).map(|(n, v)| format!("{n} {v:.4}")).collect();
         println!(
             "{}: added '{}' ({} takes, {:.1} min of motion) to {} as skeleton {}: {} steps in {:.1} s; last losses: {}",
             args.out.display(),

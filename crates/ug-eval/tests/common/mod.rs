@@ -11,7 +11,8 @@ use ug_data::synth::gesture::gesture_for_audio;
 use ug_data::synth::speech::{Voice, espeak_speech, procedural_speech};
 use ug_eval::Positions;
 use ug_eval::fgd::{FgdConfig, FgdRun};
-use ug_generate::diffusion::DiffusionRun;
+use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
+use ug_models::diffusion::Sampler;
 use ug_motion::RotationOrder;
 use ug_train::Silent;
 use ug_train::fgd::{FgdData, train_fgd};
@@ -39,6 +40,21 @@ pub fn truth_of(run: &DiffusionRun, k: usize, audio: &[f32], style: Style, seed:
     let m =
         gesture_for_audio(audio, style, &spec.skeleton().unwrap(), &spec.profile, RotationOrder::Zyx, seed).unwrap();
     edge_frames(&m)
+}
+
+/// The joint positions of motion generated for `audio` on skeleton `k` (`sampler`, noise seed
+/// `seed`, no gesture units), cut to `frames`.
+pub fn generated_positions(
+    run: &DiffusionRun,
+    k: usize,
+    (audio, style): (&[f32], Style),
+    seed: u64,
+    sampler: Sampler,
+    frames: usize,
+) -> Positions {
+    let options = GenerateOptions { skeleton: k, style, seed, sampler, use_vq: false, ..GenerateOptions::default() };
+    let g = run.generate(audio, &options, &|_, _| {}).unwrap();
+    positions(&g.motion, run, k).truncated(frames)
 }
 
 /// The joints of skeleton `k`'s two hands.

@@ -25,7 +25,7 @@
 use std::path::{Path, PathBuf};
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -38,8 +38,9 @@ use ug_models::retarget::{RetargetModel, SkeletonNets, SkeletonSpec, Statics};
 use ug_motion::ops::{Unification, apply_profile, resample, unify_with};
 use ug_motion::{Profile, ReadOptions, read_bvh};
 
-use super::data::{SkeletonData, floor_std, normalise};
+use super::data::{SkeletonData, channel_major_window, floor_std, normalise};
 use super::losses::{SkeletonCtx, effector_loss, effector_reach, effector_velocity, mse4, reconstruction};
+use super::train::{adam, step_rng};
 use crate::run::{Progress, Schedule, Stepper, TrainReport, run_steps};
 
 /// The settings of one `add-skeleton` run (`OUT/add_skeleton.toml`).
@@ -120,6 +121,9 @@ impl AddSkeletonConfig {
         Ok(())
     }
 }
+
+/// The columns of an add-skeleton run's `losses.csv` (then `val`), in [`Stepper::step`] order.
+pub const COLUMNS: [&str; 6] = ["total", "rec", "cycle", "latent", "ee", "ee_pos"];
 
 /// File name of the add-skeleton settings in the output run.
 pub const ADD_CONFIG: &str = "add_skeleton.toml";
@@ -253,7 +257,7 @@ pub fn add_skeleton(
     let base_dir = RunDir::open_stage(&config.base_run, "retarget", "a retargeting run")?;
     let base_config: RetargetTrainConfig = base_dir.read_toml("config.toml")?;
     let base_specs: Vec<SkeletonSpec> = base_dir.read_json("skeletons.json")?;
-    if base_specs.iter().any(|s| s.name.eq_ignore_ascii_case(&profile.name)) && !resume {
+    if base_specs.iter().any(|s| s.name.eq_ignore_ascii_case(&profile.name)) {
         return Err(RunError::Other(format!(
             "{} already has a skeleton named '{}'; give the profile another name",
             base_dir.path.display(),
@@ -264,13 +268,12 @@ pub fn add_skeleton(
     let window = base_config.window;
     let new = read_new_skeleton(Path::new(&config.bvh), profile, unification, window)?;
     // The new skeleton's graph must pool to the run's seven primal nodes.
-    new.spec.graph(&base_config.model).map_err(|e| {
+    let graph = new.spec.graph(&base_config.model).map_err(|e| {
         RunError::Other(format!(
             "the profile '{}' does not give the run's latent layout (7 primal nodes: legs, spine, head, arms, root): {e}",
             profile.name
         ))
     })?;
-    new.spec.end_effectors().map_err(other)?;
 
     let c = new.spec.channels();
     let rows: Vec<&[f32]> = new.takes.iter().map(|(_, m)| m.as_slice()).collect();
@@ -281,20 +284,14 @@ pub fn add_skeleton(
         let mut m = take.clone();
         normalise(&mut m, &stats.mean, &stats.std);
         let frames = m.len() / c;
-        for s in (0..).map(|i| i * base_config.stride).take_while(|s| s + window <= frames) {
-            let mut w = vec![0.0f32; c * window];
-            for t in 0..window {
-                for ch in 0..c {
-                    w[ch * window + t] = m[(s + t) * c + ch];
-                }
-            }
-            windows.push(w);
-        }
+        let starts = (0..).map(|i| i * base_config.stride).take_while(|s| s + window <= frames);
+        windows.extend(starts.map(|s| channel_major_window(&m, c, s, window)));
     }
     // Every tenth window is held out for the validation loss (when there are ten or more).
-    let (val, train): (Vec<_>, Vec<_>) = windows.into_iter().enumerate().partition(|(i, _)| *i % 10 == 9 && *i >= 9);
-    let strip = |v: Vec<(usize, Vec<f32>)>| v.into_iter().map(|(_, w)| w).collect::<Vec<_>>();
-    let (train, mut val) = (strip(train), strip(val));
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for (i, w) in windows.into_iter().enumerate() {
+        if i % 10 == 9 { val.push(w) } else { train.push(w) }
+    }
     if val.is_empty() {
         val = train.iter().take(4).cloned().collect();
     }
@@ -308,9 +305,8 @@ pub fn add_skeleton(
 
     // Everything checked: write the run's description.
     let run = RunDir::new(out)?;
-    let mut specs = base_specs.clone();
-    specs.push(new.spec.clone());
     if !resume {
+        let specs: Vec<&SkeletonSpec> = base_specs.iter().chain([&new.spec]).collect();
         run.write_toml("config.toml", &base_config)?;
         run.write_toml(ADD_CONFIG, &config)?;
         run.write_json("meta.json", &RunMeta::now("retarget", config.seed))?;
@@ -333,19 +329,18 @@ pub fn add_skeleton(
     let (base, _) = ug_generate::weights::load_latest(fresh, &base_dir, "generator.bpk")?;
     let base = base.no_grad();
     let mut ctx = Vec::new();
-    for (k, s) in base_specs.iter().enumerate() {
+    for s in &base_specs {
         let [mean, std] = base_dir.read_tensors(&format!("stats/{}.safetensors", s.name), ["mean", "std"])?;
-        ctx.push((k, SkeletonCtx::new(s, &mean, &std, &device)?));
+        ctx.push(SkeletonCtx::new(s, &mean, &std, &device)?);
     }
     let new_ctx = SkeletonCtx::new(&new.spec, &stats.mean, &stats.std, &device)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0xADD5);
-    let graph = new.spec.graph(&base_config.model).map_err(other)?;
     let nets = SkeletonNets::new(&graph, &base_config.model, c, &mut rng, &device);
     let val_batch = batch_of(&val, c, window, &device);
     let mut stepper = AddStepper {
         base,
         nets,
-        optim: AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init(),
+        optim: adam(),
         ctx,
         new_ctx,
         data,
@@ -371,7 +366,8 @@ struct AddStepper {
     base: RetargetModel,
     nets: SkeletonNets,
     optim: ModuleOptimizer,
-    ctx: Vec<(usize, SkeletonCtx)>,
+    /// The run's skeletons, in model order.
+    ctx: Vec<SkeletonCtx>,
     new_ctx: SkeletonCtx,
     data: SkeletonData,
     val: Tensor<3>,
@@ -408,8 +404,7 @@ impl AddStepper {
         let (mut cycle, mut ee, mut ee_pos) = (zero(), zero(), zero());
         let v_ref = effector_velocity(n, real_fk.global.clone());
         let reach_ref = effector_reach(n, real_fk.global.clone());
-        for (k, x) in &self.ctx {
-            let nets = &self.base.skeletons[*k];
+        for (nets, x) in self.base.skeletons.iter().zip(&self.ctx) {
             let s_x = statics(nets, x);
             let fake = nets.decoder.forward(z.clone(), &s_x);
             let fake_fk = x.fk.forward(x.denormalise(fake.clone()));
@@ -453,12 +448,11 @@ fn scalar(t: Tensor<1>) -> f64 {
 
 impl Stepper for AddStepper {
     fn columns(&self) -> &'static [&'static str] {
-        &["total", "rec", "cycle", "latent", "ee", "ee_pos"]
+        &COLUMNS
     }
 
     fn step(&mut self, step: usize) -> Result<Vec<f64>, RunError> {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
-        rng.set_stream(step as u64 + 1);
+        let mut rng = step_rng(self.config.seed, step);
         let m = self.data.batch(self.config.batch_size, self.reverse, &mut rng, &self.device);
         let terms = self.terms(&m);
         let total = self.total(&terms);
@@ -489,8 +483,7 @@ impl Stepper for AddStepper {
     fn load(&mut self, dir: &Path) -> Result<(), RunError> {
         let mut full = self.full().try_load_file(dir.join("generator.bpk")).map_err(other)?;
         self.nets = full.skeletons.pop().ok_or_else(|| other("empty checkpoint"))?;
-        let optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
-        self.optim = optim.load(dir.join("optim_generator.bpk")).map_err(other)?;
+        self.optim = adam().load(dir.join("optim_generator.bpk")).map_err(other)?;
         Ok(())
     }
 }

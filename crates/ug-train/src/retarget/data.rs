@@ -34,6 +34,17 @@ pub fn normalise(motion: &mut [f32], mean: &[f32], std: &[f32]) {
     }
 }
 
+/// The `window` frames from frame `s` of `frames × c` motion, channel-major (`c × window`).
+pub fn channel_major_window(motion: &[f32], c: usize, s: usize, window: usize) -> Vec<f32> {
+    let mut w = vec![0.0f32; c * window];
+    for t in 0..window {
+        for ch in 0..c {
+            w[ch * window + t] = motion[(s + t) * c + ch];
+        }
+    }
+    w
+}
+
 /// Raises standard deviations below `floor`: `quaternion` for the rotation channels, `root` (cm)
 /// for the last three (root position). A channel that varies by a few hundred-thousandths in the
 /// training takes would otherwise scale any larger variation of new motion (another style, another
@@ -76,15 +87,7 @@ pub fn load_windows(
             } else {
                 (0..).map(|i| i * stride).take_while(|s| s + window <= frames).collect()
             };
-            for s in starts {
-                let mut w = vec![0.0f32; c * window];
-                for t in 0..window {
-                    for ch in 0..c {
-                        w[ch * window + t] = data.motion[(s + t) * c + ch];
-                    }
-                }
-                windows.push(w);
-            }
+            windows.extend(starts.into_iter().map(|s| channel_major_window(&data.motion, c, s, window)));
         }
         if windows.is_empty() {
             return Err(RunError::Other(format!(

@@ -34,13 +34,13 @@ fn other(e: impl std::fmt::Display) -> RunError {
 
 /// A per-step random stream that depends only on the seed and the step, so a resumed run draws
 /// the same batches as an uninterrupted one.
-fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
+pub(super) fn step_rng(seed: u64, step: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(step as u64 + 1);
     rng
 }
 
-fn adam() -> ModuleOptimizer {
+pub(super) fn adam() -> ModuleOptimizer {
     AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init()
 }
 
