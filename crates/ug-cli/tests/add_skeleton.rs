@@ -218,8 +218,10 @@ fn added_skeletons_retarget_within_twice_the_trained_skeletons_error() {
     ok(&["retarget", s(&bvh), "--run", s(&two), "--to", "zeggs", s(&to_zeggs)]);
     let back = dir.path().join("back.bvh");
     ok(&["retarget", s(&to_zeggs), "--run", s(&two), "--to", "toon16", "--layout", "skeleton", s(&back)]);
-    let info = ok(&["bvh", "info", s(&back), "--json"]);
-    assert!(info.contains("Wrist.L") && info.contains("Thigh.R"), "{info}");
+    // The hierarchy names the target's own joints (`bvh info` gives counts, not names).
+    let text = std::fs::read_to_string(&back).unwrap();
+    assert!(text.contains("JOINT Wrist.L") && text.contains("JOINT Thigh.R"), "{}", &text[..2000.min(text.len())]);
+    assert!(ok(&["bvh", "info", s(&back), "--json"]).contains("\"joints\": 16"));
     let generated = dir.path().join("toon.bvh");
     ok(&[
         "generate",
@@ -236,8 +238,9 @@ fn added_skeletons_retarget_within_twice_the_trained_skeletons_error() {
         "--out",
         s(&generated),
     ]);
-    let info = ok(&["bvh", "info", s(&generated), "--json"]);
-    assert!(info.contains("UpperArm.R") && !info.contains("LeftForeArm"), "{info}");
+    let text = std::fs::read_to_string(&generated).unwrap();
+    assert!(text.contains("JOINT UpperArm.R") && !text.contains("LeftForeArm"), "{}", &text[..2000.min(text.len())]);
+    assert!(ok(&["bvh", "info", s(&generated), "--json"]).contains("\"joints\": 16"));
 }
 
 #[test]
