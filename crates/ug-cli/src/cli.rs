@@ -33,6 +33,12 @@ pub struct Cli {
     #[arg(long, global = true, value_name = "N")]
     pub threads: Option<usize>,
 
+    /// Where the networks run: cpu (default), gpu (wgpu's pick), gpu:N (the N-th discrete GPU),
+    /// gpu:integrated[:N] or gpu:software. The GPU names need a build with `--features gpu`.
+    /// Also read from UNIGESTURE_DEVICE.
+    #[arg(long, global = true, value_name = "DEVICE")]
+    pub device: Option<ug_models::device::DeviceName>,
+
     /// More log output: -v for progress details, -vv for debugging.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,

@@ -10,7 +10,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
-    if let Err(e) = init_threads(cli.threads) {
+    if let Err(e) = init_threads(cli.threads).and_then(|()| init_device(cli.device)) {
         eprintln!("error: {}", one_line(&e));
         return ExitCode::FAILURE;
     }
@@ -84,15 +84,37 @@ fn init_logging(verbose: u8, quiet: bool) {
 }
 
 /// Sizes the global thread pool: `--threads N` sets RAYON_NUM_THREADS, which every
-/// rayon-based stage (and burn's CPU backend) reads; without it, all cores are used.
+/// rayon-based stage (and burn's CPU backend) reads; without it, all cores are used. Also
+/// points burn's default device at the CPU unless BURN_DEVICE says otherwise.
 fn init_threads(threads: Option<usize>) -> anyhow::Result<()> {
-    let Some(n) = threads else { return Ok(()) };
-    anyhow::ensure!(n > 0, "--threads must be at least 1");
+    // burn's own default device (where it materialises a loaded optimiser state before moving
+    // it to each parameter's device) is the CPU, whichever backends the build has, so that a
+    // GPU build resumes on a machine without a GPU.
+    let burn_device = std::env::var_os("BURN_DEVICE").is_none();
+    if let Some(n) = threads {
+        anyhow::ensure!(n > 0, "--threads must be at least 1");
+    }
     // SAFETY: called first thing in `main`, before any thread exists, so nothing can read the
     // environment concurrently.
     #[allow(unsafe_code)]
     unsafe {
-        std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        if let Some(n) = threads {
+            std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        }
+        if burn_device {
+            std::env::set_var("BURN_DEVICE", "flex");
+        }
+    }
+    Ok(())
+}
+
+/// Chooses the networks' device: `--device`, else a checked `UNIGESTURE_DEVICE`.
+fn init_device(device: Option<ug_models::device::DeviceName>) -> anyhow::Result<()> {
+    use ug_models::device;
+    match device {
+        Some(name) => device::choose(name)?,
+        // Checked now, chosen when first used (a command's --devices may choose first).
+        None => drop(device::environment().map_err(|e| anyhow::anyhow!("UNIGESTURE_DEVICE: {e}"))?),
     }
     Ok(())
 }

@@ -35,6 +35,49 @@ fn s(p: &Path) -> &str {
 }
 
 #[test]
+fn device_names_are_checked_before_any_work() {
+    let one_line = |out: &Output, words: &[&str]| {
+        let (_, stderr) = text(out);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        for w in words {
+            assert!(stderr.contains(w), "'{stderr}' lacks '{w}'");
+        }
+    };
+    let example = example();
+    let info = ["bvh", "info", s(&example)];
+    assert!(run(&[&["--device", "cpu"][..], &info].concat()).status.success());
+    #[cfg(not(feature = "gpu"))]
+    one_line(&run(&[&["--device", "gpu:1"][..], &info].concat()), &["gpu:1", "--features gpu"]);
+    let bad =
+        Command::new(env!("CARGO_BIN_EXE_unigesture")).args(info).env("UNIGESTURE_DEVICE", "tpu").output().unwrap();
+    one_line(&bad, &["UNIGESTURE_DEVICE", "unknown device 'tpu'"]);
+    let clap = run(&[&["--device", "tpu"][..], &info].concat());
+    assert_eq!(clap.status.code(), Some(2), "{}", text(&clap).1);
+    let dir = tempfile::tempdir().unwrap();
+    let train = |devices: &str| {
+        let run_dir = dir.path().join("run");
+        let latents = dir.path().join("latents");
+        run(&[
+            "train",
+            "diffusion",
+            "--latents",
+            s(&latents),
+            "--preset",
+            "tiny",
+            "--run",
+            s(&run_dir),
+            "--devices",
+            devices,
+        ])
+    };
+    one_line(&train("cpu,cpu"), &["--devices", "listed twice"]);
+    one_line(&train(""), &["--devices", "no device given"]);
+    one_line(&train("cpu,gpu:9x"), &["unknown device 'gpu:9x'"]);
+    assert!(!dir.path().join("run").exists(), "a refused run writes nothing");
+}
+
+#[test]
 fn info_on_the_shipped_example() {
     let out = run(&["bvh", "info", s(&example())]);
     let (stdout, stderr) = text(&out);
@@ -460,7 +503,7 @@ fn train_retarget_encode_and_evaluate_from_the_command_line() {
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stderr}");
     assert!(stdout.contains("6 steps from step 0") && stdout.contains("untrained"), "{stdout}");
-    let resumed = run(&["train", "diffusion", "--run", s(&diffusion), "--resume", "--steps", "8"]);
+    let resumed = run(&["--device", "cpu", "train", "diffusion", "--run", s(&diffusion), "--resume", "--steps", "8"]);
     assert!(text(&resumed).0.contains("2 steps from step 6"), "{}", text(&resumed).1);
     let wav = dir.path().join("speech.wav");
     write_wav(&wav, 2.5, 16_000);

@@ -1,4 +1,5 @@
-//! The networks of unigesture on burn 0.22 (Flex CPU backend; CUDA with the `cuda` feature):
+//! The networks of unigesture on burn 0.22 (Flex CPU backend; GPUs through wgpu with the `gpu`
+//! feature, see [`device`]):
 //! the skeleton-aware retargeting network, tensor forward kinematics, and the speech-driven
 //! diffusion denoiser with its schedule and samplers, the VQ-VAE of upper-body gesture units, the
 //! reward transformer, the FGD feature autoencoder, and WavLM for speech features loaded from
@@ -6,6 +7,7 @@
 //! ([`diffusion::DenoiserEngine`], on [`kernels`]).
 
 pub mod checkpoint;
+pub mod device;
 pub mod diffusion;
 mod error;
 pub mod fgd;
@@ -24,14 +26,10 @@ pub use error::ModelError;
 pub use init::seeded;
 pub use profile::RunProfile;
 
-/// The device everything runs on: burn's Flex CPU backend, or CUDA device 0 with the `cuda`
-/// feature when `UNIGESTURE_DEVICE=cuda` is set.
+/// The device everything runs on: the one [`device::choose`]n (`--device`), else
+/// `UNIGESTURE_DEVICE`, else burn's Flex CPU backend.
 pub fn default_device() -> burn::tensor::Device {
-    #[cfg(feature = "cuda")]
-    if std::env::var("UNIGESTURE_DEVICE").is_ok_and(|v| v == "cuda") {
-        return burn::tensor::Device::cuda(0);
-    }
-    burn::tensor::Device::flex()
+    device::chosen().device().unwrap_or_else(|_| burn::tensor::Device::flex())
 }
 
 /// A tensor's values as f32, row-major (what the inference engines copy weights from).
@@ -42,9 +40,5 @@ pub(crate) fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
 /// Whether sampling runs on the CPU inference engine ([`diffusion::DenoiserEngine`]): yes on
 /// the CPU device, unless `UNIGESTURE_ENGINE=burn` asks for burn's own forward pass.
 pub fn engine_wanted() -> bool {
-    #[cfg(feature = "cuda")]
-    if std::env::var("UNIGESTURE_DEVICE").is_ok_and(|v| v == "cuda") {
-        return false;
-    }
-    !std::env::var("UNIGESTURE_ENGINE").is_ok_and(|v| v.eq_ignore_ascii_case("burn"))
+    device::chosen().is_cpu() && !std::env::var("UNIGESTURE_ENGINE").is_ok_and(|v| v.eq_ignore_ascii_case("burn"))
 }

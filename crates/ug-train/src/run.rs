@@ -190,6 +190,32 @@ session_config!(
     ug_models::fgd::FgdConfig
 );
 
+/// The autodiff devices of a data-parallel session: `devices` (at least one, at most one per
+/// window of the batch) made autodiff.
+pub fn training_devices(devices: &[burn::tensor::Device], batch: usize) -> Result<Vec<burn::tensor::Device>, RunError> {
+    if devices.is_empty() {
+        return Err(RunError::Other("no training device given".into()));
+    }
+    if devices.len() > batch.max(1) {
+        return Err(RunError::Other(format!(
+            "{} devices for a batch of {batch}: each device needs at least one window",
+            devices.len()
+        )));
+    }
+    Ok(devices.iter().map(|d| if d.is_autodiff() { d.clone() } else { d.clone().autodiff() }).collect())
+}
+
+/// `n` items split into `parts` consecutive ranges whose sizes differ by at most one, the
+/// larger first.
+pub fn shards(n: usize, parts: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let parts = parts.max(1);
+    let (size, extra) = (n / parts, n % parts);
+    (0..parts).map(move |k| {
+        let start = k * size + k.min(extra);
+        start..start + size + usize::from(k < extra)
+    })
+}
+
 /// Trains to `schedule.steps`: a new run first records the untrained model's validation loss; with
 /// `resume` the newest checkpoint is loaded and training continues from its step. Every step
 /// logs its columns and `val` in `losses.csv`; every `checkpoint_every` steps and after the last one the
@@ -237,4 +263,24 @@ pub fn run_steps(
         losses: log.rows().to_vec(),
         untrained_val,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_cover_the_batch_in_order() {
+        assert_eq!(shards(10, 3).collect::<Vec<_>>(), vec![0..4, 4..7, 7..10]);
+        assert_eq!(shards(4, 1).collect::<Vec<_>>(), vec![0..4]);
+        assert_eq!(shards(2, 2).collect::<Vec<_>>(), vec![0..1, 1..2]);
+    }
+
+    #[test]
+    fn a_batch_needs_a_window_per_device() {
+        let cpu = burn::tensor::Device::flex();
+        assert!(training_devices(&[], 4).is_err());
+        assert!(training_devices(&[cpu.clone(), cpu.clone()], 1).is_err());
+        assert!(training_devices(&[cpu], 1).unwrap()[0].is_autodiff());
+    }
 }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use ug_data::Style;
 use ug_generate::diffusion::{DiffusionRun, GenerateOptions};
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion};
+use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion, train_diffusion_on};
 use ug_train::retarget::encode;
 
 fn latents(root: &Path) -> PathBuf {
@@ -198,4 +198,29 @@ fn fine_tuning_from_a_run_and_cut_speech() {
     let differ = cuts.iter().filter(|&&c| c < window).count();
     assert!(differ * 10 >= cuts.len() * 9, "only {differ} of {} windows cut", cuts.len());
     assert!(cuts.iter().min() < cuts.iter().max(), "cuts at random frames");
+}
+
+/// Data-parallel training on two devices (two shares of the batch on the one CPU device, the
+/// code path two GPUs take) gives the one-device loss curve with the same global batch; dropout
+/// is off, as each device draws its own masks.
+#[test]
+fn data_parallel_training_gives_the_one_device_loss_curve() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let latents = latents(dir.path());
+    let mut c = config(&latents, 40);
+    (c.model.dropout, c.checkpoint_every) = (0.0, 20);
+    let cpu = ug_models::burn::tensor::Device::flex();
+    let one = train_diffusion_on(&dir.path().join("one"), &c, false, &Quiet, std::slice::from_ref(&cpu)).unwrap();
+    let two = train_diffusion_on(&dir.path().join("two"), &c, false, &Quiet, &[cpu.clone(), cpu.clone()]).unwrap();
+    let mut worst = 0.0f64;
+    for ((s, a), (_, b)) in one.losses.iter().zip(&two.losses) {
+        for (x, y) in a.iter().zip(b).filter(|(x, _)| x.is_finite()) {
+            let rel = (x - y).abs() / x.abs().max(1e-3);
+            worst = worst.max(rel);
+            assert!(rel <= 1e-4, "step {s}: one device {a:?}, two {b:?}");
+        }
+    }
+    println!("largest relative difference over 40 steps: {worst:.2e}");
+    assert_eq!(two.losses.len(), 40);
 }

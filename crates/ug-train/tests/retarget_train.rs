@@ -7,7 +7,7 @@ mod common;
 
 use std::path::Path;
 
-use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget};
+use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget, train_retarget_on};
 
 use ug_generate::retarget::RetargetRun;
 
@@ -59,6 +59,55 @@ fn resume_reproduces_the_uninterrupted_loss_sequence() {
     }
     let run = RetargetRun::open(&part).unwrap();
     assert_eq!(run.step, 30);
+}
+
+/// Data-parallel training on two devices (here two shares of the batch on the one CPU device,
+/// which runs the same code as two GPUs: per-device replicas, losses weighted by share, burn's
+/// gradient gathering) gives the one-device loss curve with the same global batch — the first
+/// step's batch-decomposable losses within 1e-4 relative, every step's losses within 3e-2 — and
+/// resumes exactly. The latent-alignment term compares batch moments per device, so it is
+/// switched off here for the comparison (its column is left out).
+#[test]
+fn data_parallel_training_gives_the_one_device_loss_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = common::corpus(dir.path(), 0.3, 2);
+    let mut c = config(&corpus, 30);
+    c.weights.align = 0.0;
+    let cpu = ug_models::burn::tensor::Device::flex();
+    let one = train_retarget_on(&dir.path().join("one"), &c, false, &Quiet, std::slice::from_ref(&cpu)).unwrap();
+    let two = [cpu.clone(), cpu.clone()];
+    let parallel = train_retarget_on(&dir.path().join("two"), &c, false, &Quiet, &two).unwrap();
+    let align = Losses::NAMES.iter().position(|n| *n == "align").unwrap();
+    let mut worst = 0.0f64;
+    for ((s, a), (_, b)) in one.losses.iter().zip(&parallel.losses) {
+        for (k, (x, y)) in a.iter().zip(b).enumerate().filter(|(k, _)| *k != align) {
+            let rel = (x - y).abs() / x.abs().max(1e-3);
+            worst = worst.max(rel);
+            // The first step's losses come from the same weights (only the summation order
+            // differs), except the adversarial term (and the total holding it): the
+            // discriminator's batch norm normalises each device's share by its own moments.
+            // Later steps also carry Adam's reading of rounding-sized gradients, which the
+            // adversarial game amplifies.
+            let per_device = ["adv", "total"].contains(&Losses::NAMES[k]);
+            let bound = if *s == 0 && !per_device { 1e-4 } else { 3e-2 };
+            assert!(rel <= bound, "step {s}, {}: one device {x}, two {y}", Losses::NAMES[k]);
+        }
+    }
+    println!("largest relative difference over 30 steps: {worst:.2e}");
+    assert_eq!(parallel.losses.len(), 30);
+
+    let part = dir.path().join("part");
+    train_retarget_on(&part, &RetargetTrainConfig { steps: 25, ..c.clone() }, false, &Quiet, &two).unwrap();
+    std::fs::remove_dir_all(part.join("checkpoints/step_000000025")).unwrap();
+    let resumed = train_retarget_on(&part, &c, true, &Quiet, &two).unwrap();
+    assert_eq!(resumed.started_at, 20);
+    for ((s, a), (_, b)) in parallel.losses.iter().zip(&resumed.losses) {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-3), "resumed, step {s}: {a:?} vs {b:?}");
+        }
+    }
+    let err = train_retarget_on(&dir.path().join("many"), &c, false, &Quiet, &vec![cpu; 5]).unwrap_err().to_string();
+    assert!(err.contains("at least one window"), "{err}");
 }
 
 fn mean(rows: &[(usize, Vec<f64>)], col: usize) -> f64 {

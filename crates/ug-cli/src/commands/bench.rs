@@ -96,6 +96,19 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 32)]
         batch: usize,
     },
+    /// Training speed of the paper presets (retargeting and diffusion, batch 256) on --device,
+    /// or data-parallel on --devices: seconds and steps per second after one warm-up step.
+    Train {
+        /// Steps timed per stage.
+        #[arg(long, default_value_t = 3)]
+        steps: usize,
+        /// Windows per step (retargeting: per skeleton).
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Devices to train on data-parallel, e.g. `gpu:0,gpu:1` (default: --device's).
+        #[arg(long, value_name = "LIST")]
+        devices: Option<String>,
+    },
     /// Denoiser step time (the reference's sizes: 256 wide, 8 layers, 4 heads, 1024-d audio) on
     /// burn and on the inference engine, and the time to generate 60 s of speech per sampler
     /// (paper preset, inference engine unless UNIGESTURE_ENGINE=burn).
@@ -197,6 +210,7 @@ pub fn run(cmd: BenchCommand, ctx: &super::Context) -> anyhow::Result<ExitCode> 
         BenchCommand::AddSkeleton { profile, minutes, steps } => add_skeleton(&profile, minutes, steps, ctx),
         BenchCommand::Gemm { seconds } => gemm_rates(seconds),
         BenchCommand::Retarget { steps, batch } => retarget(steps, batch, ctx),
+        BenchCommand::Train { steps, batch, devices } => train_speed(steps, batch, devices.as_deref(), ctx),
         BenchCommand::Diffusion { seconds, skip_ddpm, train_batch, json } => {
             diffusion(seconds, skip_ddpm, train_batch, Out { json })
         }
@@ -517,24 +531,22 @@ impl ug_train::retarget::TrainProgress for NoProgress {
     fn checkpoint(&self, _: usize, _: &Path) {}
 }
 
-fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+/// A corpus of `minutes` of synthetic speech and motion per skeleton (zeggs, trinity) in `dir`.
+fn synthetic_corpus(dir: &Path, minutes: f64, ctx: &super::Context) -> anyhow::Result<PathBuf> {
     use ug_data::prepare::{PrepareOptions, Silent, UnknownStyle};
     use ug_data::synth::{SpeechSource, SynthOptions, synth_corpus};
-    use ug_generate::retarget::RetargetRun;
-    use ug_train::retarget::{RetargetTrainConfig, train_retarget};
-    let dir = tempfile::tempdir()?;
     let profiles = vec![ctx.profiles.resolve("zeggs")?, ctx.profiles.resolve("trinity")?];
     let synth = SynthOptions {
         profiles: profiles.clone(),
-        minutes: 1.0,
-        out: dir.path().join("synth"),
+        minutes,
+        out: dir.join("synth"),
         seed: 3,
         speech: SpeechSource::Procedural,
         take_seconds: (20.0, 30.0),
         paired: false,
     };
     synth_corpus(&synth, &Silent)?;
-    let corpus = dir.path().join("corpus");
+    let corpus = dir.join("corpus");
     let sources = profiles.iter().map(|p| (p.clone(), synth.out.join(&p.name))).collect();
     ug_data::prepare(
         &PrepareOptions {
@@ -545,6 +557,66 @@ fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<
         },
         &Silent,
     )?;
+    Ok(corpus)
+}
+
+/// Training steps per second of the paper presets, retargeting then diffusion (on latents of
+/// the paper-size retargeting network, untrained: the arithmetic is a trained one's), on the
+/// given devices (data-parallel when more than one).
+fn train_speed(steps: usize, batch: usize, devices: Option<&str>, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_generate::retarget::RetargetRun;
+    use ug_train::diffusion::{DiffusionTrainConfig, train_diffusion_on};
+    use ug_train::retarget::{RetargetTrainConfig, encode::encode_corpus, train_retarget_on};
+    anyhow::ensure!(steps > 0 && batch > 0, "--steps and --batch must be at least 1");
+    let devices_list = super::training_devices(devices)?;
+    let names = devices.map_or_else(|| ug_models::device::chosen().to_string(), str::to_string);
+    let dir = tempfile::tempdir()?;
+    let corpus = synthetic_corpus(dir.path(), 2.0, ctx)?;
+    println!(
+        "machine  {} logical cores, {} rayon threads; devices {names}; corpus: 2 min synthetic speech per skeleton",
+        cores(),
+        rayon::current_num_threads()
+    );
+    let mut config =
+        RetargetTrainConfig::preset("paper", &corpus.display().to_string()).ok_or_else(|| anyhow::anyhow!("preset"))?;
+    (config.batch_size, config.checkpoint_every, config.steps) = (batch, 1_000_000, 1);
+    let run = dir.path().join("retarget");
+    // One warm-up step, then the timed ones.
+    train_retarget_on(&run, &config, false, &NoProgress, &devices_list)?;
+    let more = RetargetTrainConfig { steps: 1 + steps, ..config.clone() };
+    let r = train_retarget_on(&run, &more, true, &NoProgress, &devices_list)?;
+    let seconds = r.seconds / r.steps_run as f64;
+    println!(
+        "retarget paper batch {batch:>3} × 2 skeletons, 64 frames: {seconds:7.3} s/step, {:7.3} steps/s",
+        1.0 / seconds
+    );
+    let latents = dir.path().join("latents");
+    let loaded = RetargetRun::open(&run)?;
+    let index = encode_corpus(&loaded, &run, &ug_data::Corpus::open(&corpus)?, &latents, &[], &|_| {})?;
+    let mut config =
+        DiffusionTrainConfig::preset("paper", 3 * index.channels + 27, 96).ok_or_else(|| anyhow::anyhow!("preset"))?;
+    config.latents = latents.display().to_string();
+    (config.corpus, config.retarget_run) = (index.corpus.clone(), index.run.clone());
+    (config.batch_size, config.checkpoint_every, config.steps) = (batch, 1_000_000, 1);
+    let run = dir.path().join("diffusion");
+    let silent = ug_train::run::Silent;
+    train_diffusion_on(&run, &config, false, &silent, &devices_list)?;
+    let more = DiffusionTrainConfig { steps: 1 + steps, ..config.clone() };
+    let r = train_diffusion_on(&run, &more, true, &silent, &devices_list)?;
+    let seconds = r.seconds / r.steps_run as f64;
+    println!(
+        "diffusion paper batch {batch:>3}, {} frames, 363-d target: {seconds:7.3} s/step, {:7.3} steps/s",
+        config.model.window,
+        1.0 / seconds
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn retarget(steps: usize, batch: usize, ctx: &super::Context) -> anyhow::Result<ExitCode> {
+    use ug_generate::retarget::RetargetRun;
+    use ug_train::retarget::{RetargetTrainConfig, train_retarget};
+    let dir = tempfile::tempdir()?;
+    let corpus = synthetic_corpus(dir.path(), 1.0, ctx)?;
     println!(
         "machine  {} logical cores, {} rayon threads; corpus: 1 min synthetic speech per skeleton (zeggs, trinity)",
         cores(),

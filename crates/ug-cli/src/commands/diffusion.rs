@@ -10,7 +10,7 @@ use ug_generate::diffusion::GenerateOptions;
 use ug_generate::latents::LatentIndex;
 use ug_generate::{Generator, Output, Request, Speech};
 use ug_models::diffusion::Sampler;
-use ug_train::diffusion::{DiffusionTrainConfig, DistillConfig, distill, train_diffusion};
+use ug_train::diffusion::{DiffusionTrainConfig, DistillConfig, distill, train_diffusion_on};
 
 use super::Context;
 use super::{FeatureArgs, OutputLayout, TrainingArgs};
@@ -38,6 +38,13 @@ pub struct TrainDiffusionArgs {
     /// same preset: fine-tuning, e.g. with --stream-cut on the same latents.
     #[arg(long, value_name = "RUN", conflicts_with = "resume")]
     pub init: Option<PathBuf>,
+    /// The network's dropout probability (default: the preset's, 0.1).
+    #[arg(long, value_name = "P")]
+    pub dropout: Option<f64>,
+    /// Train data-parallel on these devices, e.g. `gpu:0,gpu:1` (the batch is split between
+    /// them; burn gathers the gradients). Default: the one device of --device.
+    #[arg(long, value_name = "LIST")]
+    pub devices: Option<String>,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -243,6 +250,9 @@ pub struct TrainRewardArgs {
     /// Sizes and defaults: `paper` (hidden 768, 12 heads, batch 128, Adam 5e-4), `small`, `tiny`.
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// The transformer's dropout probability (default: the preset's, 0.1).
+    #[arg(long, value_name = "P")]
+    pub dropout: Option<f64>,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -294,6 +304,7 @@ pub struct TrainVqArgs {
 }
 
 pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let devices = super::training_devices(args.devices.as_deref())?;
     let mut config = match &args.latents {
         Some(latents) => {
             let index = LatentIndex::read(latents)?;
@@ -319,11 +330,12 @@ pub fn train(args: &TrainDiffusionArgs, ctx: &Context) -> anyhow::Result<ExitCod
     t.apply(&mut config);
     args.inputs.apply(&mut config, args.latents.is_some());
     super::set(&mut config.stream_cut, args.stream_cut);
+    super::set(&mut config.model.dropout, args.dropout);
     if let Some(init) = &args.init {
         config.init = init.display().to_string();
     }
     config.validate()?;
-    let report = ctx.with_step_bar(|bar| train_diffusion(&args.training.run, &config, t.resume, bar))?;
+    let report = ctx.with_step_bar(|bar| train_diffusion_on(&args.training.run, &config, t.resume, bar, &devices))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.training.run, &report));
     }
@@ -604,6 +616,10 @@ pub fn train_reward(args: &TrainRewardArgs, ctx: &Context) -> anyhow::Result<Exi
         _ => ug_generate::run::RunDir::open(&args.training.run)?.read_toml("config.toml")?,
     };
     t.apply(&mut config);
+    if let Some(p) = args.dropout {
+        anyhow::ensure!((0.0..1.0).contains(&p), "--dropout must be in [0, 1)");
+        config.model.dropout = p;
+    }
     let report = ctx.with_step_bar(|bar| train(&args.training.run, &config, t.resume, bar))?;
     if !ctx.quiet {
         println!("{}", super::training_summary(&args.training.run, &report.training));

@@ -67,6 +67,16 @@ pub struct TrainingArgs {
     pub resume: bool,
 }
 
+/// The devices of a data-parallel training stage: `--devices` (whose first becomes the process's
+/// device), else the process's device.
+pub fn training_devices(list: Option<&str>) -> anyhow::Result<Vec<ug_models::burn::tensor::Device>> {
+    use ug_models::device;
+    let Some(list) = list else { return Ok(vec![ug_models::default_device()]) };
+    let names = device::parse_devices(list).map_err(|e| anyhow::anyhow!("--devices: {e}"))?;
+    device::choose(names[0])?;
+    Ok(names.iter().map(|n| n.device()).collect::<Result<_, _>>()?)
+}
+
 /// See [`retarget::RetargetNetArgs::layout`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum OutputLayout {

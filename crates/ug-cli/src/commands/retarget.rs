@@ -13,7 +13,7 @@ use ug_motion::ops::{apply_profile, resample, unify_with};
 use ug_motion::{ReadOptions, WriteOptions, read_bvh, write_bvh};
 use ug_train::retarget::encode::encode_corpus;
 use ug_train::retarget::eval::{PARTS, PartErrors, RetargetEval, evaluate};
-use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget};
+use ug_train::retarget::{Losses, RetargetTrainConfig, TrainProgress, train_retarget_on};
 
 use super::Context;
 use super::{OutputLayout, TrainingArgs};
@@ -51,6 +51,10 @@ pub struct TrainRetargetArgs {
     pub latent_channels: Option<usize>,
     #[command(flatten)]
     pub weights: LossWeightArgs,
+    /// Train data-parallel on these devices, e.g. `gpu:0,gpu:1` (each skeleton's batch is split
+    /// between them; burn gathers the gradients). Default: the one device of --device.
+    #[arg(long, value_name = "LIST")]
+    pub devices: Option<String>,
     #[command(flatten)]
     pub training: TrainingArgs,
 }
@@ -128,6 +132,7 @@ impl TrainProgress for Bar {
 }
 
 pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    let devices = super::training_devices(args.devices.as_deref())?;
     let corpus = args.corpus.as_ref().map(|c| c.display().to_string()).unwrap_or_default();
     let mut config = RetargetTrainConfig::preset(&args.preset, &corpus)
         .with_context(|| format!("unknown preset '{}' (use paper or tiny)", args.preset))?;
@@ -151,7 +156,7 @@ pub fn train(args: &TrainRetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode
         "--align-weight, --ee-position-weight and --cycle-weight must be finite and not negative"
     );
     let progress = Bar(ctx.training_bar());
-    let report = train_retarget(&args.training.run, &config, t.resume, &progress);
+    let report = train_retarget_on(&args.training.run, &config, t.resume, &progress, &devices);
     progress.0.finish_and_clear();
     let report = report?;
     if !ctx.quiet {

@@ -157,6 +157,9 @@ impl DenoiserConfig {
                 "the window must be a multiple of the local window and longer than the seed".into(),
             ));
         }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(crate::ModelError::Config("dropout must be in [0, 1)".into()));
+        }
         Ok(())
     }
 }

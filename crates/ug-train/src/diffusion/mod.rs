@@ -6,5 +6,5 @@ mod distill;
 mod train;
 
 pub use distill::{DistillReport, distill};
-pub use train::{DiffusionReport, time_training_steps, train_diffusion, validation_loss};
+pub use train::{DiffusionReport, time_training_steps, train_diffusion, train_diffusion_on, validation_loss};
 pub use ug_generate::diffusion::{DiffusionTrainConfig, DistillConfig};

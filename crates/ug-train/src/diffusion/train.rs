@@ -5,7 +5,7 @@ use std::path::Path;
 
 use burn::module::Module;
 use burn::nn::loss::{HuberLossConfig, Reduction};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer, MultiGradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -186,16 +186,35 @@ struct Stepper<'a> {
     data: &'a DiffusionData,
     config: &'a DiffusionTrainConfig,
     schedule: CosineSchedule,
-    device: Device,
+    /// The autodiff devices the batch is shared between; the model lives on the first.
+    devices: Vec<Device>,
 }
 
-/// Trains (or with `resume` continues) the denoiser of `run`.
+/// Trains (or with `resume` continues) the denoiser of `run` on the process's device
+/// ([`ug_models::default_device`]).
 pub fn train_diffusion(
     run_path: &Path,
     config: &DiffusionTrainConfig,
     resume: bool,
     progress: &dyn Progress,
 ) -> Result<DiffusionReport, RunError> {
+    train_diffusion_on(run_path, config, resume, progress, &[ug_models::default_device()])
+}
+
+/// [`train_diffusion`] data-parallel on `devices`: each step's batch is split between them in
+/// order (sizes differing by at most one window), each device's replica computes its share's
+/// loss (weighted by its share of the batch) and gradients, and burn's optimiser gathers and
+/// sums the gradients across devices ([`ModuleOptimizer::step_multi`]). The loss curve is the
+/// one-device run's with the same global batch, up to floating-point summation order and the
+/// per-device dropout masks. The model is kept on the first device (validation runs there).
+pub fn train_diffusion_on(
+    run_path: &Path,
+    config: &DiffusionTrainConfig,
+    resume: bool,
+    progress: &dyn Progress,
+    devices: &[Device],
+) -> Result<DiffusionReport, RunError> {
+    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let (run, config) = start_session(run_path, config, resume)?;
     let data = data_of(&config)?;
     if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {
@@ -212,7 +231,7 @@ pub fn train_diffusion(
         run.write_json("meta.json", &RunMeta::now("diffusion", config.seed))?;
         save_stats(&run, &data)?;
     }
-    let device = ug_models::default_device().autodiff();
+    let device = devices[0].clone();
     device.seed(config.seed);
     let schedule = CosineSchedule::new();
     let mut model = Denoiser::new(&config.model, &device).map_err(other)?;
@@ -221,7 +240,7 @@ pub fn train_diffusion(
     }
     let optim: ModuleOptimizer =
         AdamWConfig::new().with_weight_decay(config.weight_decay as f32).with_beta_1(0.9).with_beta_2(0.999).init();
-    let mut stepper = Stepper { model: Some(model), optim, data: &data, config: &config, schedule, device };
+    let mut stepper = Stepper { model: Some(model), optim, data: &data, config: &config, schedule, devices };
     let plan = Schedule::new("diffusion losses", config.steps, config.checkpoint_every, config.keep_checkpoints);
     let report = run_steps(&run, &mut stepper, resume, &plan, progress)?;
     crate::weights::export(&stepper.model()?.valid(), &run, report.started_at + report.steps_run)?;
@@ -236,12 +255,11 @@ impl Stepper<'_> {
 
 impl crate::run::Stepper for Stepper<'_> {
     fn step(&mut self, step: usize) -> Result<Vec<f64>, RunError> {
-        let (config, data, device) = (self.config, self.data, &self.device);
+        let (config, data) = (self.config, self.data);
         let mut rng = step_rng(config.seed, step);
-        // Dropout draws from the device's generator: reseed it per step so resuming is exact.
-        device.seed(rng.random::<u64>());
+        // Dropout draws from the devices' generators: reseed them per step so resuming is exact.
+        let dropout_seed = rng.random::<u64>();
         let picks: Vec<usize> = (0..config.batch_size).map(|_| rng.random_range(0..data.train.len())).collect();
-        let b = batch(&data.train, &picks, data, config.model.seed_frames, device);
         let steps: Vec<usize> = picks.iter().map(|_| rng.random_range(0..1000)).collect();
         let keep = |rng: &mut ChaCha8Rng| {
             picks
@@ -251,12 +269,42 @@ impl crate::run::Stepper for Stepper<'_> {
         };
         let keep_style = keep(&mut rng);
         let keep_seed = keep(&mut rng);
-        let noise = normal(&mut rng, picks.len() * data.x_dim * config.model.window);
+        let per_window = data.x_dim * config.model.window;
+        let noise = normal(&mut rng, picks.len() * per_window);
         let model = self.model.take().ok_or_else(|| other("the model was lost in a failed step"))?;
-        let l = loss(&model, &b, &steps, noise, (keep_style, keep_seed), &self.schedule, device);
-        let value = f64::from(l.clone().into_scalar::<f32>());
-        let grads = GradientsParams::from_grads(l.backward(), &model);
-        self.model = Some(self.optim.step(config.learning_rate, model, grads));
+        let mut grads = MultiGradientsParams::default();
+        let mut losses = Vec::with_capacity(self.devices.len());
+        for (k, (device, range)) in
+            self.devices.iter().zip(crate::run::shards(picks.len(), self.devices.len())).enumerate()
+        {
+            device.seed(if k == 0 { dropout_seed } else { dropout_seed ^ (k as u64).wrapping_mul(0x9E37_79B9) });
+            let replica = if k == 0 { model.clone() } else { model.clone().fork(device) };
+            let b = batch(&data.train, &picks[range.clone()], data, config.model.seed_frames, device);
+            let part = |v: &[f32]| v[range.clone()].to_vec();
+            let noise = noise[range.start * per_window..range.end * per_window].to_vec();
+            let mut l = loss(
+                &replica,
+                &b,
+                &steps[range.clone()],
+                noise,
+                (part(&keep_style), part(&keep_seed)),
+                &self.schedule,
+                device,
+            );
+            if self.devices.len() > 1 {
+                l = l * (range.len() as f64 / picks.len() as f64);
+            }
+            grads.grads.push((GradientsParams::from_grads(l.clone().backward(), &replica), device.clone()));
+            losses.push(l);
+        }
+        let value = losses.into_iter().map(|l| f64::from(l.into_scalar::<f32>())).sum();
+        let model = if self.devices.len() == 1 {
+            let (g, _) = grads.grads.pop().ok_or_else(|| other("no gradients"))?;
+            self.optim.step(config.learning_rate, model, g)
+        } else {
+            self.optim.step_multi(config.learning_rate, model, grads).fork(&self.devices[0])
+        };
+        self.model = Some(model);
         Ok(vec![value])
     }
 

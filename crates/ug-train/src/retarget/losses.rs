@@ -51,6 +51,26 @@ impl Losses {
     pub fn values(&self) -> Vec<f64> {
         vec![self.total, self.rec, self.latent, self.ee, self.adv, self.disc, self.align, self.ee_pos]
     }
+
+    /// Every value times `w`.
+    pub fn scaled(&self, w: f64) -> Losses {
+        let v: Vec<f64> = self.values().into_iter().map(|x| x * w).collect();
+        Losses { total: v[0], rec: v[1], latent: v[2], ee: v[3], adv: v[4], disc: v[5], align: v[6], ee_pos: v[7] }
+    }
+
+    /// The sums of two steps' values.
+    pub fn plus(&self, o: &Losses) -> Losses {
+        Losses {
+            total: self.total + o.total,
+            rec: self.rec + o.rec,
+            latent: self.latent + o.latent,
+            ee: self.ee + o.ee,
+            adv: self.adv + o.adv,
+            disc: self.disc + o.disc,
+            align: self.align + o.align,
+            ee_pos: self.ee_pos + o.ee_pos,
+        }
+    }
 }
 
 /// Constants of one skeleton on the training device.
@@ -196,11 +216,35 @@ pub(crate) fn effector_velocity(ctx: &SkeletonCtx, global: Tensor<4>) -> Tensor<
 /// MSE of the velocities plus 100 × the MSE over (frame, effector) entries where the reference
 /// moves slower than 0.008 (0 when there are none).
 pub(crate) fn effector_loss(v_ref: Tensor<4>, v_fake: Tensor<4>) -> Tensor<1> {
+    effector_loss_over(v_ref, v_fake, None)
+}
+
+/// Where `v_ref`'s effectors rest (speed below 0.008 heights per frame), as 0/1.
+fn resting(v_ref: Tensor<4>) -> Tensor<4> {
+    v_ref.square().sum_dim(3).sqrt().lower_elem(0.008).float()
+}
+
+/// [`effector_loss`] whose resting term divides by `resting_count` instead of the number of
+/// resting effectors in `v_ref` (a share of a batch divides by the whole batch's count).
+fn effector_loss_over(v_ref: Tensor<4>, v_fake: Tensor<4>, resting_count: Option<f64>) -> Tensor<1> {
     let sq = (v_ref.clone() - v_fake).square();
     let all = sq.clone().mean();
-    let slow = v_ref.square().sum_dim(3).sqrt().lower_elem(0.008).float();
-    let count = slow.clone().sum().into_scalar::<f32>();
-    if count > 0.0 { all + (sq * slow).sum() / (f64::from(count) * 3.0) * 100.0 } else { all }
+    let slow = resting(v_ref);
+    let count = resting_count.unwrap_or_else(|| f64::from(slow.clone().sum().into_scalar::<f32>()));
+    if count > 0.0 { all + (sq * slow).sum() / (count * 3.0) * 100.0 } else { all }
+}
+
+/// Per skeleton, the number of resting effector samples in its whole batch: what a share of
+/// the batch on one of several devices divides its resting term by (times its share), so that
+/// the devices' weighted terms add up to the one-device term.
+pub fn resting_counts(ctx: &[SkeletonCtx], batch: &[Tensor<3>]) -> Vec<f64> {
+    ctx.iter()
+        .zip(batch)
+        .map(|(c, m)| {
+            let fk = c.fk.forward(c.denormalise(m.clone()));
+            f64::from(resting(effector_velocity(c, fk.global)).sum().into_scalar::<f32>())
+        })
+        .collect()
 }
 
 /// Generator outputs kept for the discriminator step.
@@ -222,6 +266,21 @@ pub fn generator_step(
     ctx: &[SkeletonCtx],
     batch: &[Tensor<3>],
     weights: &LossWeights,
+) -> GeneratorStep {
+    generator_step_of_share(model, discs, ctx, batch, weights, None)
+}
+
+/// [`generator_step`] on a share of a batch split between devices: `share` is the whole batch's
+/// [`resting_counts`] and this share's fraction of the batch, so that the devices' losses,
+/// each weighted by its fraction, add up to the whole batch's (the alignment term excepted: it
+/// compares this share's latent moments).
+pub fn generator_step_of_share(
+    model: &RetargetModel,
+    discs: &Discriminators,
+    ctx: &[SkeletonCtx],
+    batch: &[Tensor<3>],
+    weights: &LossWeights,
+    share: Option<(&[f64], f64)>,
 ) -> GeneratorStep {
     let n = ctx.len();
     let b = batch[0].dims()[0];
@@ -246,7 +305,8 @@ pub fn generator_step(
             let fake_latent = model.skeletons[dst].encoder.forward(fake.clone(), &statics[dst]);
             latent = latent + (latents[src].clone() - fake_latent).abs().mean();
             let fake_fk = ctx[dst].fk.forward(ctx[dst].denormalise(fake.clone()));
-            ee = ee + effector_loss(v_ref.clone(), effector_velocity(&ctx[dst], fake_fk.global.clone()));
+            let count = share.map(|(counts, fraction)| counts[src] * fraction);
+            ee = ee + effector_loss_over(v_ref.clone(), effector_velocity(&ctx[dst], fake_fk.global.clone()), count);
             if src == dst {
                 rec = rec
                     + reconstruction(&ctx[src], &batch[src], fake, &real_fk[src].root_relative, fake_fk.root_relative);

@@ -11,5 +11,5 @@ mod pool;
 mod train;
 
 pub use losses::{LossWeights, Losses};
-pub use train::{TrainProgress, train_retarget};
+pub use train::{TrainProgress, train_retarget, train_retarget_on};
 pub use ug_generate::retarget::RetargetTrainConfig;

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer, MultiGradientsParams};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -14,7 +14,7 @@ use ug_models::retarget::{Discriminators, RetargetModel, SkeletonSpec};
 
 use super::RetargetTrainConfig;
 use super::data::{SkeletonData, load_windows};
-use super::losses::{Losses, SkeletonCtx, discriminator_loss, generator_step};
+use super::losses::{Losses, SkeletonCtx, discriminator_loss, generator_step, generator_step_of_share, resting_counts};
 use super::pool::ImagePool;
 use crate::run::{LossLog, RunDir, RunError, RunMeta, TrainReport, start_session};
 
@@ -150,6 +150,27 @@ pub fn train_retarget(
     resume: bool,
     progress: &dyn TrainProgress,
 ) -> Result<TrainReport, RunError> {
+    train_retarget_on(run_path, config, resume, progress, &[ug_models::default_device()])
+}
+
+/// [`train_retarget`] with the generator data-parallel on `devices`: each skeleton's batch is
+/// split between them in order, each device's replica computes its share's generator losses
+/// (weighted by its share of the batch), and burn's optimiser gathers and sums the gradients
+/// ([`ModuleOptimizer::step_multi`]). The discriminators train on the first device, on every
+/// device's real and fake motion gathered in batch order, so their update is the one-device
+/// run's. Two generator terms see batch moments and so each device's share alone: the
+/// latent-alignment term, and the adversarial term through the discriminator's batch norm
+/// (unsynchronised, as in most data-parallel GAN training). Every other term matches the
+/// one-device run up to floating-point summation order (the end-effector term's resting part
+/// divides by the whole batch's count of resting effectors, [`resting_counts`]).
+pub fn train_retarget_on(
+    run_path: &Path,
+    config: &RetargetTrainConfig,
+    resume: bool,
+    progress: &dyn TrainProgress,
+    devices: &[Device],
+) -> Result<TrainReport, RunError> {
+    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let (run, config) = start_session(run_path, config, resume)?;
     let corpus = Corpus::open(&config.corpus).map_err(other)?;
     let floors = (config.quaternion_std_floor, config.root_std_floor);
@@ -157,11 +178,11 @@ pub fn train_retarget(
     if !resume {
         describe_run(&run, &config, &data)?;
     }
-    let device = ug_models::default_device().autodiff();
+    let device = devices[0].clone();
     let specs: Vec<SkeletonSpec> = data.iter().map(|d| d.spec.clone()).collect();
-    let ctx: Vec<SkeletonCtx> = data
+    let ctx: Vec<Vec<SkeletonCtx>> = devices
         .iter()
-        .map(|d| SkeletonCtx::new(&d.spec, &d.mean, &d.std, &device))
+        .map(|dev| data.iter().map(|d| SkeletonCtx::new(&d.spec, &d.mean, &d.std, dev)).collect::<Result<Vec<_>, _>>())
         .collect::<Result<_, _>>()
         .map_err(other)?;
     let mut state = init_state(&config, &specs, &run, resume, &device)?;
@@ -170,7 +191,7 @@ pub fn train_retarget(
     progress.start(started_at, config.steps);
     let clock = std::time::Instant::now();
     while state.step < config.steps {
-        let losses = train_step(&mut state, &config, &data, &ctx, &device);
+        let losses = train_step(&mut state, &config, &data, &ctx, &devices);
         log.push(state.step, losses.values());
         state.step += 1;
         progress.step(state.step, &losses);
@@ -196,30 +217,91 @@ fn train_step(
     state: &mut State,
     config: &RetargetTrainConfig,
     data: &[SkeletonData],
-    ctx: &[SkeletonCtx],
-    device: &Device,
+    ctx: &[Vec<SkeletonCtx>],
+    devices: &[Device],
 ) -> Losses {
     let mut rng = step_rng(config.seed, state.step);
     let batch: Vec<Tensor<3>> =
-        data.iter().map(|d| d.batch(config.batch_size, config.reverse_probability, &mut rng, device)).collect();
-    let g = generator_step(&state.model, &state.discs, ctx, &batch, &config.weights);
-    let grads = GradientsParams::from_grads(g.total.backward(), &state.model);
-    state.model = state.optim_g.step(config.learning_rate, state.model.clone(), grads);
+        data.iter().map(|d| d.batch(config.batch_size, config.reverse_probability, &mut rng, &devices[0])).collect();
+    let (g, real, fakes) = if devices.len() == 1 {
+        let g = generator_step(&state.model, &state.discs, &ctx[0], &batch, &config.weights);
+        let grads = GradientsParams::from_grads(g.total.backward(), &state.model);
+        state.model = state.optim_g.step(config.learning_rate, state.model.clone(), grads);
+        (
+            g.losses,
+            g.real,
+            g.fakes.into_iter().map(|f| if f.is_empty() { None } else { Some(Tensor::cat(f, 0)) }).collect(),
+        )
+    } else {
+        data_parallel_generator(state, config, ctx, &batch, devices)
+    };
     // Skeletons that received fakes (all of them when there are two or more).
-    let mut real = Vec::new();
-    let mut fakes = Vec::new();
-    for ((f, pool), r) in g.fakes.into_iter().zip(state.pools.iter_mut()).zip(g.real) {
-        if !f.is_empty() {
-            fakes.push(pool.query(Tensor::cat(f, 0), &mut rng));
-            real.push(r);
+    let mut reals = Vec::new();
+    let mut queried = Vec::new();
+    for ((f, pool), r) in fakes.into_iter().zip(state.pools.iter_mut()).zip(real) {
+        if let Some(f) = f {
+            queried.push(pool.query(f, &mut rng));
+            reals.push(r);
         }
     }
-    if fakes.is_empty() {
-        return Losses { disc: 0.0, ..g.losses };
+    if queried.is_empty() {
+        return Losses { disc: 0.0, ..g };
     }
-    let d_loss = discriminator_loss(&state.discs, &real, &fakes);
+    let d_loss = discriminator_loss(&state.discs, &reals, &queried);
     let disc = f64::from(d_loss.clone().into_scalar::<f32>());
     let grads = GradientsParams::from_grads(d_loss.backward(), &state.discs);
     state.discs = state.optim_d.step(config.learning_rate, state.discs.clone(), grads);
-    Losses { disc, ..g.losses }
+    Losses { disc, ..g }
+}
+
+/// The generator update of [`train_retarget_on`] on several devices; returns the losses (summed
+/// over devices, each weighted by its share of the batch) and every skeleton's real and fake
+/// discriminator inputs gathered on the first device in the one-device run's order.
+#[allow(clippy::type_complexity)]
+fn data_parallel_generator(
+    state: &mut State,
+    config: &RetargetTrainConfig,
+    ctx: &[Vec<SkeletonCtx>],
+    batch: &[Tensor<3>],
+    devices: &[Device],
+) -> (Losses, Vec<Tensor<3>>, Vec<Option<Tensor<3>>>) {
+    let (b, n) = (config.batch_size, batch.len());
+    let mut grads = MultiGradientsParams::default();
+    let mut losses: Vec<Losses> = Vec::new();
+    // Per skeleton: the devices' real inputs; per target skeleton and source: the devices' fakes.
+    let mut real: Vec<Vec<Tensor<3>>> = vec![Vec::new(); n];
+    let mut fakes: Vec<Vec<Vec<Tensor<3>>>> = vec![Vec::new(); n];
+    let counts = resting_counts(&ctx[0], batch);
+    for (k, (device, range)) in devices.iter().zip(crate::run::shards(b, devices.len())).enumerate() {
+        let share = range.len() as f64 / b as f64;
+        let part: Vec<Tensor<3>> =
+            batch.iter().map(|x| x.clone().narrow(0, range.start, range.len()).to_device(device)).collect();
+        let replica = state.model.clone().fork(device);
+        let discs = state.discs.clone().fork(device);
+        let g = generator_step_of_share(&replica, &discs, &ctx[k], &part, &config.weights, Some((&counts, share)));
+        grads.grads.push((GradientsParams::from_grads((g.total * share).backward(), &replica), device.clone()));
+        losses.push(g.losses.scaled(share));
+        for (s, r) in g.real.into_iter().enumerate() {
+            real[s].push(r.to_device(&devices[0]));
+        }
+        for (dst, f) in g.fakes.into_iter().enumerate() {
+            if fakes[dst].is_empty() {
+                fakes[dst] = vec![Vec::new(); f.len()];
+            }
+            for (i, t) in f.into_iter().enumerate() {
+                fakes[dst][i].push(t.to_device(&devices[0]));
+            }
+        }
+    }
+    state.model = state.optim_g.step_multi(config.learning_rate, state.model.clone(), grads).fork(&devices[0]);
+    let total = losses.into_iter().reduce(|a, l| a.plus(&l)).unwrap_or_default();
+    let real = real.into_iter().map(|r| Tensor::cat(r, 0)).collect();
+    let fakes = fakes
+        .into_iter()
+        .map(|per_source| {
+            let parts: Vec<Tensor<3>> = per_source.into_iter().map(|shards| Tensor::cat(shards, 0)).collect();
+            if parts.is_empty() { None } else { Some(Tensor::cat(parts, 0)) }
+        })
+        .collect();
+    (total, real, fakes)
 }
