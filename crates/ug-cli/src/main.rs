@@ -10,7 +10,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
-    if let Err(e) = init_threads(cli.threads).and_then(|()| init_device(cli.device)) {
+    if let Err(e) = init_environment(cli.threads).and_then(|()| init_device(cli.device)) {
         eprintln!("error: {}", one_line(&e));
         return ExitCode::FAILURE;
     }
@@ -83,10 +83,10 @@ fn init_logging(verbose: u8, quiet: bool) {
         .init();
 }
 
-/// Sizes the global thread pool: `--threads N` sets RAYON_NUM_THREADS, which every
+/// The process environment the libraries read: `--threads N` sets RAYON_NUM_THREADS, which every
 /// rayon-based stage (and burn's CPU backend) reads; without it, all cores are used. Also
 /// points burn's default device at the CPU unless BURN_DEVICE says otherwise.
-fn init_threads(threads: Option<usize>) -> anyhow::Result<()> {
+fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
     // burn's own default device (where it materialises a loaded optimiser state before moving
     // it to each parameter's device) is the CPU, whichever backends the build has, so that a
     // GPU build resumes on a machine without a GPU.

@@ -605,8 +605,9 @@ fn train_speed(steps: usize, batch: usize, devices: Option<&str>, ctx: &super::C
     let r = train_diffusion_on(&run, &more, true, &silent, &devices_list)?;
     let seconds = r.seconds / r.steps_run as f64;
     println!(
-        "diffusion paper batch {batch:>3}, {} frames, 363-d target: {seconds:7.3} s/step, {:7.3} steps/s",
+        "diffusion paper batch {batch:>3}, {} frames, {}-d target: {seconds:7.3} s/step, {:7.3} steps/s",
         config.model.window,
+        config.model.x_dim,
         1.0 / seconds
     );
     Ok(ExitCode::SUCCESS)

@@ -214,8 +214,8 @@ pub fn train_diffusion_on(
     progress: &dyn Progress,
     devices: &[Device],
 ) -> Result<DiffusionReport, RunError> {
-    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let (run, config) = start_session(run_path, config, resume)?;
+    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let data = data_of(&config)?;
     if data.x_dim != config.model.x_dim || data.audio_mean.len() != config.model.audio_dim {
         return Err(other(format!(

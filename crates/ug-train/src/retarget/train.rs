@@ -170,8 +170,8 @@ pub fn train_retarget_on(
     progress: &dyn TrainProgress,
     devices: &[Device],
 ) -> Result<TrainReport, RunError> {
-    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let (run, config) = start_session(run_path, config, resume)?;
+    let devices = crate::run::training_devices(devices, config.batch_size)?;
     let corpus = Corpus::open(&config.corpus).map_err(other)?;
     let floors = (config.quaternion_std_floor, config.root_std_floor);
     let data = load_windows(&corpus, config.window, config.stride, Split::Train, floors).map_err(other)?;
