@@ -2,8 +2,9 @@
 // animation), generates from an uploaded WAV through `unigesture serve`'s API, and offers the
 // result for download. Draws with WebGL (three.js) and falls back to a 2-D canvas without it.
 //
-// `window.unigesture` holds the playback state (frame, time, playing, renderer, generations) for
-// scripts and the browser test.
+// `window.unigesture` holds the playback state (frame, time, playing, renderer, generations) and
+// what was loaded (its up axis and the figure's extent at the first frame) for scripts and the
+// browser tests.
 
 import {
   AnimationMixer, Box3, BVHLoader, Color, CylinderGeometry, DirectionalLight, GridHelper, Group,
@@ -172,11 +173,38 @@ resize();
 let motion = null; // { root, mixer, bones: [{bone, parent, side, head}], duration, fps, frames }
 let clock = { start: 0, offset: 0 }; // used when there is no audio
 
+// The rest pose's upward direction, as `unigesture bvh info` finds it: below the root's chain of
+// single children (the hips), the children other than the largest are the legs, and up points
+// from the mean of their ends to the hips (for a figure without legs: from the hips to the ends
+// of the upper body). The bones are still in their rest pose when this runs.
+function restUp(root) {
+  root.updateMatrixWorld(true);
+  const pos = (b) => b.getWorldPosition(new Vector3());
+  const kids = (b) => b.children.filter((c) => c.isBone);
+  const size = (b) => (b.name === 'ENDSITE' ? 0 : 1) + kids(b).reduce((n, c) => n + size(c), 0);
+  const tips = (b) => (kids(b).length ? kids(b).flatMap(tips) : [pos(b)]);
+  const mean = (ps) => ps.reduce((a, p) => a.add(p), new Vector3()).divideScalar(Math.max(ps.length, 1));
+  const joints = (b) => kids(b).filter((c) => c.name !== 'ENDSITE');
+  let hips = root;
+  while (joints(hips).length === 1) hips = joints(hips)[0];
+  const children = joints(hips);
+  if (!children.length) return new Vector3(0, 1, 0);
+  const upper = children.reduce((a, c) => (size(c) >= size(a) ? c : a));
+  const legs = children.filter((c) => c !== upper && size(c) >= 2);
+  if (!legs.length) return mean(tips(upper)).sub(pos(hips));
+  return pos(hips).sub(mean(legs.map((l) => mean(tips(l)))));
+}
+
 function loadBvh(text, name, audioUrl) {
   const result = new BVHLoader().parse(text);
   const root = result.skeleton.bones[0];
   const holder = new Group();
   holder.add(root);
+  // Files written z up (Blender's exporter) are turned to the viewer's y up.
+  const up = restUp(root);
+  const zUp = Math.abs(up.z) > Math.abs(up.y) && Math.abs(up.z) > Math.abs(up.x) && up.z > 0;
+  if (zUp) holder.rotation.x = -Math.PI / 2;
+  holder.updateMatrixWorld(true);
   const mixer = new AnimationMixer(root);
   mixer.clipAction(result.clip).play();
   const bones = result.skeleton.bones
@@ -190,14 +218,17 @@ function loadBvh(text, name, audioUrl) {
   motion = { root, holder, mixer, bones, duration: result.clip.duration, fps, frames: times.length };
   // Frame the whole figure at the first frame.
   mixer.setTime(0);
-  root.updateMatrixWorld(true);
+  holder.updateMatrixWorld(true);
   const box = new Box3();
   for (const b of result.skeleton.bones) box.expandByPoint(b.getWorldPosition(new Vector3()));
   const size = box.getSize(new Vector3());
   const height = Math.max(size.y, size.x, 1);
   view.setBones(bones, height);
   view.frame(box.getCenter(new Vector3()), height);
-  Object.assign(state, { loaded: name, frames: motion.frames, fps, duration: motion.duration, frame: 0, time: 0 });
+  Object.assign(state, {
+    loaded: name, frames: motion.frames, fps, duration: motion.duration, frame: 0, time: 0,
+    up: zUp ? 'z' : 'y', extent: [size.x, size.y, size.z],
+  });
   $('scrub').max = String(motion.duration);
   if (audioUrl) {
     audio.src = audioUrl;
@@ -214,7 +245,7 @@ function render(t) {
   if (!motion) return;
   const time = Math.min(Math.max(t, 0), motion.duration);
   motion.mixer.setTime(time);
-  motion.root.updateMatrixWorld(true);
+  motion.holder.updateMatrixWorld(true);
   const segments = motion.bones.map((b) => [
     b.parent.getWorldPosition(new Vector3()), b.bone.getWorldPosition(new Vector3()), b,
   ]);

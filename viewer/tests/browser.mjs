@@ -1,4 +1,4 @@
-// What the browser tests share: their command line (URL WAV SCREENSHOT.png), a failure that
+// What the browser tests share: their command line (URL FILE SCREENSHOT.png: a WAV, or a BVH), a failure that
 // ends the script, and headless Chromium (Debian's /usr/bin/chromium, or $CHROMIUM) driven by
 // playwright-core with software WebGL, so the three.js renderer runs without a GPU.
 import { chromium } from 'playwright-core';

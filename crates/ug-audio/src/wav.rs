@@ -51,6 +51,14 @@ pub enum AudioError {
         /// The encoding found.
         what: String,
     },
+    /// A file too large to decode in memory (over 4 GiB: RF64, or a RIFF file past its limit).
+    #[error("{path}: {gib:.1} GiB of audio data, over the 4 GiB this reader decodes at once; split it into shorter files (e.g. ffmpeg -i IN -f segment -segment_time 3600 -c copy OUT%03d.wav)", path = path.display())]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its size (or its data chunk's) in GiB.
+        gib: f64,
+    },
     /// The data could not be decoded.
     #[error("{path}: {message}", path = path.display())]
     Decode {
@@ -164,15 +172,74 @@ pub fn sniff_wav(bytes: &[u8], path: &Path) -> Result<WavFormat, AudioError> {
     Err(AudioError::Truncated { path: path_buf(), detail: "no 'fmt ' chunk before the end of the file".into() })
 }
 
-/// Reads a WAV file and mixes it to mono.
+/// The most audio data [`read_wav`] decodes (a RIFF size field's limit).
+const MAX_DATA: u64 = u32::MAX as u64;
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Reads a WAV file and mixes it to mono. Files over 4 GiB are refused before they are read.
 pub fn read_wav(path: impl AsRef<Path>) -> Result<Audio, AudioError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|source| AudioError::Io { path: path.into(), source })?;
+    let io = |source| AudioError::Io { path: path.into(), source };
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    if len > MAX_DATA + 4096 {
+        return Err(AudioError::TooLarge { path: path.into(), gib: len as f64 / GIB });
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
     decode_wav(bytes, path)
 }
 
+/// Brings the header sizes that streaming writers and RF64 leave to what a RIFF decoder reads:
+/// a `data` size of 0 or 0xFFFFFFFF (the writer never came back to fill it in) means "to the
+/// end of the file", as does one that runs past the end; an RF64 file whose data fits 4 GiB is
+/// read as RIFF with the size its `ds64` chunk gives; larger data is refused.
+fn normalise_header(bytes: &mut [u8], path: &Path) -> Result<(), AudioError> {
+    if bytes.len() < 12 || &bytes[8..12] != b"WAVE" {
+        return Ok(());
+    }
+    let rf64 = &bytes[0..4] == b"RF64";
+    if !rf64 && &bytes[0..4] != b"RIFF" {
+        return Ok(());
+    }
+    let u32_at = |b: &[u8], o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+    let mut data64 = None;
+    let mut pos = 12;
+    while pos + 8 <= bytes.len() {
+        let size = u32_at(bytes, pos + 4) as usize;
+        let body = pos + 8;
+        match &bytes[pos..pos + 4] {
+            b"ds64" if body + 16 <= bytes.len() => {
+                let mut d = [0u8; 8];
+                d.copy_from_slice(&bytes[body + 8..body + 16]);
+                data64 = Some(u64::from_le_bytes(d));
+            }
+            b"data" => {
+                let remaining = (bytes.len() - body) as u64;
+                let declared = match (rf64, size as u32) {
+                    (true, u32::MAX) => data64.unwrap_or(remaining),
+                    (_, 0 | u32::MAX) => remaining,
+                    (_, n) => u64::from(n),
+                };
+                if declared > MAX_DATA {
+                    return Err(AudioError::TooLarge { path: path.into(), gib: declared as f64 / GIB });
+                }
+                let size = declared.min(remaining) as u32;
+                bytes[pos + 4..pos + 8].copy_from_slice(&size.to_le_bytes());
+                let riff = (bytes.len() - 8).min(u32::MAX as usize) as u32;
+                bytes[0..4].copy_from_slice(b"RIFF");
+                bytes[4..8].copy_from_slice(&riff.to_le_bytes());
+                return Ok(());
+            }
+            _ => {}
+        }
+        pos = body + size + (size & 1);
+    }
+    Ok(())
+}
+
 /// Decodes WAV bytes and mixes them to mono; `path` names the source in errors.
-pub fn decode_wav(bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError> {
+pub fn decode_wav(mut bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError> {
+    normalise_header(&mut bytes, path)?;
     let format = sniff_wav(&bytes, path)?;
     if !format.supported() {
         return Err(AudioError::Unsupported { path: path.into(), what: format.encoding() });
@@ -229,4 +296,72 @@ pub fn wav_pcm16_bytes(samples: &[f32], sample_rate: u32) -> Vec<u8> {
         let _ = writer.finalize();
     }
     bytes.into_inner()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wav(samples: &[f32]) -> Vec<u8> {
+        wav_pcm16_bytes(samples, 16_000)
+    }
+
+    fn data_at(bytes: &[u8]) -> usize {
+        bytes.windows(4).position(|w| w == b"data").unwrap()
+    }
+
+    fn tone() -> Vec<f32> {
+        (0..3000).map(|i| (i as f32 * 0.05).sin() * 0.5).collect()
+    }
+
+    #[test]
+    fn streaming_data_sizes_read_to_the_end_of_the_file() {
+        let good = decode_wav(wav(&tone()), Path::new("good.wav")).unwrap();
+        for size in [0u32, u32::MAX, 1 << 30] {
+            let mut bytes = wav(&tone());
+            let d = data_at(&bytes);
+            bytes[d + 4..d + 8].copy_from_slice(&size.to_le_bytes());
+            bytes[4..8].copy_from_slice(&size.to_le_bytes());
+            let read = decode_wav(bytes, Path::new("stream.wav")).unwrap();
+            assert_eq!(read.samples, good.samples, "data size {size:#x}");
+        }
+    }
+
+    #[test]
+    fn rf64_is_read_and_rf64_over_4_gib_refused() {
+        let good = decode_wav(wav(&tone()), Path::new("good.wav")).unwrap();
+        let riff = wav(&tone());
+        let rf64 = |data_size: u64| {
+            let mut out = b"RF64".to_vec();
+            out.extend_from_slice(&u32::MAX.to_le_bytes());
+            out.extend_from_slice(b"WAVE");
+            out.extend_from_slice(b"ds64");
+            out.extend_from_slice(&28u32.to_le_bytes());
+            out.extend_from_slice(&(riff.len() as u64 + 28).to_le_bytes());
+            out.extend_from_slice(&data_size.to_le_bytes());
+            out.extend_from_slice(&0u64.to_le_bytes());
+            out.extend_from_slice(&0u32.to_le_bytes());
+            out.extend_from_slice(&riff[12..]);
+            let d = data_at(&out);
+            out[d + 4..d + 8].copy_from_slice(&u32::MAX.to_le_bytes());
+            out
+        };
+        let d = data_at(&riff);
+        let data_len = u32::from_le_bytes([riff[d + 4], riff[d + 5], riff[d + 6], riff[d + 7]]);
+        let read = decode_wav(rf64(u64::from(data_len)), Path::new("rf64.wav")).unwrap();
+        assert_eq!(read.samples, good.samples);
+        let err = decode_wav(rf64(6 << 30), Path::new("huge.wav")).unwrap_err().to_string();
+        assert!(err.starts_with("huge.wav: 6.0 GiB of audio data") && err.contains("split"), "{err}");
+    }
+
+    #[test]
+    fn a_file_over_4_gib_is_refused_before_it_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("long.wav");
+        let file = std::fs::File::create(&path).unwrap();
+        // Sparse: no disk space is used.
+        file.set_len(5 << 30).unwrap();
+        let err = read_wav(&path).unwrap_err().to_string();
+        assert!(err.contains("5.0 GiB") && err.contains("split"), "{err}");
+    }
 }

@@ -39,6 +39,11 @@ pub struct Cli {
     #[arg(long, global = true, value_name = "DEVICE")]
     pub device: Option<ug_models::device::DeviceName>,
 
+    /// The up axis of every BVH file read: y or z. Without it, each file's axis is detected from
+    /// its rest pose (Blender's exporter writes z up), and z-up files are turned to y up.
+    #[arg(long, global = true, value_name = "AXIS")]
+    pub up: Option<ug_motion::UpAxis>,
+
     /// More log output: -v for progress details, -vv for debugging.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,

@@ -15,6 +15,9 @@ fn main() -> ExitCode {
         return ExitCode::FAILURE;
     }
     init_logging(cli.verbose, cli.quiet);
+    if let Some(up) = cli.up {
+        ug_motion::up::set_default_up(up);
+    }
     match cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -85,7 +88,8 @@ fn init_logging(verbose: u8, quiet: bool) {
 
 /// The process environment the libraries read: `--threads N` sets RAYON_NUM_THREADS, which every
 /// rayon-based stage (and burn's CPU backend) reads; without it, all cores are used. Also
-/// points burn's default device at the CPU unless BURN_DEVICE says otherwise.
+/// points burn's default device at the CPU unless BURN_DEVICE says otherwise, and ignores
+/// SIGXFSZ.
 fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
     // burn's own default device (where it materialises a loaded optimiser state before moving
     // it to each parameter's device) is the CPU, whichever backends the build has, so that a
@@ -104,6 +108,10 @@ fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
         if burn_device {
             std::env::set_var("BURN_DEVICE", "flex");
         }
+        // A write past the file-size limit (`ulimit -f`) fails with EFBIG, which the command
+        // reports in one line with the file's name, instead of killing the process.
+        #[cfg(unix)]
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     Ok(())
 }

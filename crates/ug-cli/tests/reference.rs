@@ -36,7 +36,7 @@ fn wavlm() -> String {
 
 /// Largest distance (cm) between the joints of two BVH files of the same skeleton, frame by frame.
 fn position_error(ours: &Path, theirs: &Path) -> f64 {
-    let options = ReadOptions { units: Some(Units::Centimeters) };
+    let options = ReadOptions { units: Some(Units::Centimeters), ..ReadOptions::default() };
     let (a, b) = (read_bvh(ours, &options).unwrap().motion, read_bvh(theirs, &options).unwrap().motion);
     assert_eq!(a.frames(), b.frames(), "frames");
     let names: Vec<String> = (0..a.joints()).map(|j| a.skeleton().name(j).to_string()).collect();
@@ -102,7 +102,7 @@ fn generate_on_imported_models_matches_the_reference() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let m = read_bvh(&out, &ReadOptions { units: Some(Units::Centimeters) }).unwrap().motion;
+    let m = read_bvh(&out, &ReadOptions { units: Some(Units::Centimeters), ..ReadOptions::default() }).unwrap().motion;
     assert_eq!((m.frames(), m.joints()), (8, 32), "Trinity in the virtual-joint layout");
 }
 

@@ -285,6 +285,129 @@ fn serve_api_generates_caps_uploads_and_never_uses_names_as_paths() {
     }
 }
 
+/// Sends raw bytes, then waits `pause` before reading; returns the answer's status, or `None`
+/// when the server closed without one.
+fn raw(addr: &str, bytes: &[u8], pause: std::time::Duration) -> Option<u16> {
+    let mut stream = TcpStream::connect(addr).ok()?;
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(30))).unwrap();
+    let _ = stream.write_all(bytes);
+    std::thread::sleep(pause);
+    let mut out = Vec::new();
+    let _ = stream.read_to_end(&mut out);
+    String::from_utf8_lossy(&out).split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Resident memory of a process, in MB.
+fn rss_mb(pid: u32) -> f64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let kb: f64 =
+        status.lines().find(|l| l.starts_with("VmRSS:")).unwrap().split_whitespace().nth(1).unwrap().parse().unwrap();
+    kb / 1024.0
+}
+
+/// Eight clients for 20 s against one server with a queue of one: pages, information and results,
+/// valid and invalid uploads, malformed and oversized request heads, clients too slow to send
+/// their head, unknown paths. Every answer has the status its request calls for (a generation is
+/// 200 with a BVH of the speech's length, or 503 with Retry-After while the queue is full), pages
+/// are answered within a second while generations run, the server stays up, and its memory stays
+/// within 150 MB of where it started.
+#[test]
+fn serve_survives_a_mixed_load() {
+    use std::time::{Duration, Instant};
+    let server = serve(&["--queue", "1", "--client-timeout", "1"]);
+    let addr = server.addr.clone();
+    let wav = std::fs::read(speech()).unwrap();
+    // Warm up (the first generation loads the model's engines), then measure.
+    assert_eq!(http(&addr, "POST", "/api/generate?steps=10", &wav).0, 200);
+    let start_mb = rss_mb(server.child.id());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let counts = std::sync::Mutex::new(std::collections::BTreeMap::<String, usize>::new());
+    let slowest_page = std::sync::Mutex::new(Duration::ZERO);
+    std::thread::scope(|scope| {
+        for client in 0..8usize {
+            let (addr, wav, counts, slowest_page) = (&addr, &wav, &counts, &slowest_page);
+            scope.spawn(move || {
+                let mut i = client;
+                while Instant::now() < deadline {
+                    let kind = i % 8;
+                    i += 1;
+                    let (name, status) = match kind {
+                        0 | 1 => {
+                            let t = Instant::now();
+                            let (status, _, body) = http(addr, "GET", if kind == 0 { "/" } else { "/api/info" }, b"");
+                            let took = t.elapsed();
+                            let mut slowest = slowest_page.lock().unwrap();
+                            *slowest = (*slowest).max(took);
+                            assert_eq!(status, 200);
+                            assert!(!body.is_empty());
+                            ("page", status)
+                        }
+                        2 => {
+                            let (status, headers, body) = http(addr, "POST", "/api/generate?steps=10&seed=3", wav);
+                            if status == 503 {
+                                assert!(headers.contains("Retry-After"), "{headers}");
+                                ("generate busy", status)
+                            } else {
+                                assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+                                let reply: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                                assert_eq!(reply["frames"].as_u64(), Some(120), "4 s at 30 fps: {reply}");
+                                let (status, _, bvh) = http(addr, "GET", reply["bvh"].as_str().unwrap(), b"");
+                                // A result may have been pushed out by 16 newer ones.
+                                if status == 200 {
+                                    let text = String::from_utf8_lossy(&bvh);
+                                    assert!(text.starts_with("HIERARCHY") && text.contains("Frames: 120"));
+                                }
+                                ("generate", 200)
+                            }
+                        }
+                        3 => {
+                            let (status, _, _) = http(addr, "POST", "/api/generate", b"RIFF not really a wav");
+                            assert_eq!(status, 400);
+                            ("bad upload", status)
+                        }
+                        4 => {
+                            let status = raw(addr, b"\x16\x03\x01 not http at all\r\n\r\n", Duration::ZERO);
+                            assert!(status.is_none_or(|s| s == 400), "{status:?}");
+                            ("garbage", status.unwrap_or(0))
+                        }
+                        5 => {
+                            let big = format!("GET / HTTP/1.1\r\nX-Big: {}\r\n\r\n", "a".repeat(40_000));
+                            let status = raw(addr, big.as_bytes(), Duration::ZERO);
+                            assert!(status.is_none_or(|s| s == 431), "{status:?}");
+                            ("oversized head", status.unwrap_or(0))
+                        }
+                        6 => {
+                            let status = raw(addr, b"GET / HTTP/1.1\r\nHost: x\r\n", Duration::from_millis(1500));
+                            assert!(status.is_none_or(|s| s == 408), "{status:?}");
+                            ("slow client", status.unwrap_or(0))
+                        }
+                        _ => {
+                            for path in ["/api/result/999999.bvh", "/../../etc/passwd", "/api/result/1.exe"] {
+                                assert_eq!(http(addr, "GET", path, b"").0, 404, "{path}");
+                            }
+                            ("unknown", 404)
+                        }
+                    };
+                    *counts.lock().unwrap().entry(format!("{name} {status}")).or_default() += 1;
+                }
+            });
+        }
+    });
+    let counts = counts.into_inner().unwrap();
+    let slowest = slowest_page.into_inner().unwrap();
+    let end_mb = rss_mb(server.child.id());
+    println!(
+        "answers: {counts:?}; slowest page {:.0} ms; memory {start_mb:.0} → {end_mb:.0} MB",
+        slowest.as_secs_f64() * 1e3
+    );
+    assert!(counts.get("generate 200").is_some_and(|&n| n > 0), "{counts:?}");
+    assert!(counts.get("slow client 408").is_some_and(|&n| n > 0), "{counts:?}");
+    assert!(counts.get("oversized head 431").is_some_and(|&n| n > 0), "{counts:?}");
+    assert!(slowest < Duration::from_secs(1), "a page took {slowest:?} while generations ran");
+    assert!(end_mb < start_mb + 150.0, "memory grew from {start_mb:.0} to {end_mb:.0} MB");
+    assert_eq!(http(&addr, "GET", "/api/info", b"").0, 200, "the server still answers");
+}
+
 #[test]
 fn serve_opens_with_a_given_file() {
     let dir = tempfile::tempdir().unwrap();
@@ -312,6 +435,11 @@ fn program(name: &str) -> Option<PathBuf> {
 /// file; returns its output lines, or `None` when Node.js, Chromium or the node modules are
 /// absent (a skip, unless UNIGESTURE_REQUIRE_BROWSER=1).
 fn browser_script(script: &str, shot: &str) -> Option<()> {
+    browser_script_with(script, &speech(), shot)
+}
+
+/// [`browser_script`] with another file than the speech as the script's second argument.
+fn browser_script_with(script: &str, file: &Path, shot: &str) -> Option<()> {
     // One browser at a time: Live mode generates at real-time pace on the machine's cores, and
     // beside it the other page's media clock was seen to stall on the 2-core CI machine.
     static BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -336,7 +464,7 @@ fn browser_script(script: &str, shot: &str) -> Option<()> {
     let out = Command::new(node)
         .current_dir(&viewer)
         .env("CHROMIUM", &chromium)
-        .args([&format!("tests/{script}"), &format!("http://{}/", server.addr), s(&speech()), s(&shot)])
+        .args([&format!("tests/{script}"), &format!("http://{}/", server.addr), s(file), s(&shot)])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -356,6 +484,23 @@ fn browser_script(script: &str, shot: &str) -> Option<()> {
 #[test]
 fn viewer_in_headless_chromium_generates_and_plays() {
     browser_script("e2e.mjs", "viewer.png");
+}
+
+/// A take written z up, opened in the page, stands along y.
+#[test]
+fn viewer_stands_a_z_up_take_upright() {
+    let dir = tempfile::tempdir().unwrap();
+    let zup = dir.path().join("z_up.bvh");
+    write_z_up(&root().join("assets/examples/wave.bvh"), &zup);
+    browser_script_with("upaxis.mjs", &zup, "viewer-z-up.png");
+}
+
+/// Writes `input` turned to z up (facing −y), as Blender's exporter writes it.
+fn write_z_up(input: &Path, out: &Path) {
+    let options = ug_motion::ReadOptions { up: Some(ug_motion::UpAxis::Y), ..Default::default() };
+    let mut motion = ug_motion::read_bvh(input, &options).unwrap().motion;
+    ug_motion::up::change_basis(&mut motion, ug_motion::up::z_to_y().inverse());
+    ug_motion::write_bvh(out, &motion, &ug_motion::WriteOptions::default()).unwrap();
 }
 
 /// Live mode with a fake microphone playing the speech file: the figure moves while it plays and

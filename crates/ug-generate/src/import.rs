@@ -147,7 +147,8 @@ fn find_diffusion(dir: &Path) -> Result<PathBuf, String> {
 /// encoder's input) and `height.pt`.
 fn skeleton_spec(std_bvh: &Path, profile: &str, height: Option<f64>) -> Result<SkeletonSpec, String> {
     let profile = ProfileSet::builtin().resolve(profile).map_err(|e| e.to_string())?;
-    let file = read_bvh(std_bvh, &ReadOptions { units: Some(Units::Centimeters) }).map_err(|e| e.to_string())?;
+    let file = read_bvh(std_bvh, &ReadOptions { units: Some(Units::Centimeters), up: Some(ug_motion::UpAxis::Y) })
+        .map_err(|e| e.to_string())?;
     let kept = ug_motion::ops::apply_profile(&file.motion, &profile)
         .map_err(|e| format!("{}: {e} (not the reference's {} skeleton)", std_bvh.display(), profile.name))?;
     let skeleton = kept.skeleton();

@@ -243,8 +243,10 @@ impl RunDir {
     }
 
     /// Writes a checkpoint: `write` fills a temporary folder, which is then renamed to
-    /// `checkpoints/step_NNNNNNNNN`, so a checkpoint is either complete or absent. Keeps the
-    /// newest `keep` checkpoints.
+    /// `checkpoints/step_NNNNNNNNN`, so a checkpoint is either complete or absent. Its files are
+    /// synced and listed with their sizes and CRC-32 in `manifest.json`, which
+    /// [`RunDir::verify_checkpoint`] checks. Keeps the newest `keep` checkpoints, and removes
+    /// the unfinished folders a killed process left.
     pub fn checkpoint(
         &self,
         step: usize,
@@ -252,23 +254,120 @@ impl RunDir {
         write: impl FnOnce(&Path) -> Result<(), RunError>,
     ) -> Result<PathBuf, RunError> {
         let dir = self.path.join("checkpoints");
-        let tmp = tempfile::Builder::new().prefix(".incomplete-").tempdir_in(&dir).map_err(io(&dir))?;
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        for entry in std::fs::read_dir(&dir).map_err(io(&dir))?.filter_map(Result::ok) {
+            if entry.file_name().to_string_lossy().starts_with(INCOMPLETE) {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+        }
+        let tmp = tempfile::Builder::new().prefix(INCOMPLETE).tempdir_in(&dir).map_err(io(&dir))?;
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
             std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755)).map_err(io(tmp.path()))?;
         }
         write(tmp.path())?;
+        let manifest = Manifest::of(tmp.path())?;
+        let text = serde_json::to_string_pretty(&manifest)
+            .map_err(|e| RunError::Format { path: tmp.path().join(MANIFEST), message: e.to_string() })?;
+        let manifest_path = tmp.path().join(MANIFEST);
+        write_atomic(&manifest_path, |w| w.write_all(text.as_bytes())).map_err(io(&manifest_path))?;
         let final_path = dir.join(format!("step_{step:09}"));
         if final_path.exists() {
             std::fs::remove_dir_all(&final_path).map_err(io(&final_path))?;
         }
         let tmp_path = tmp.keep();
         std::fs::rename(&tmp_path, &final_path).map_err(io(&final_path))?;
+        #[cfg(unix)]
+        if let Ok(d) = std::fs::File::open(&dir) {
+            // The rename itself reaches the disk.
+            let _ = d.sync_all();
+        }
         let all = self.checkpoints()?;
         for (_, old) in all.iter().take(all.len().saturating_sub(keep.max(1))) {
             std::fs::remove_dir_all(old).map_err(io(old))?;
         }
         Ok(final_path)
+    }
+
+    /// Checks a checkpoint folder against its `manifest.json`: every file listed is present with
+    /// its size and CRC-32. A checkpoint written before manifests existed passes.
+    pub fn verify_checkpoint(dir: &Path) -> Result<(), RunError> {
+        let path = dir.join(MANIFEST);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(RunError::Io { path, source: e }),
+        };
+        let manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| RunError::Format { path: path.clone(), message: e.to_string() })?;
+        for (name, want) in &manifest.files {
+            let file = dir.join(name);
+            let bytes = std::fs::read(&file).map_err(io(&file))?;
+            let found = FileSum::of(&bytes);
+            if found.bytes != want.bytes {
+                return Err(RunError::Format {
+                    path: file,
+                    message: format!(
+                        "{} bytes where the checkpoint wrote {}: the file is truncated or damaged",
+                        found.bytes, want.bytes
+                    ),
+                });
+            }
+            if found.crc32 != want.crc32 {
+                return Err(RunError::Format {
+                    path: file,
+                    message: "its checksum differs from the one the checkpoint wrote: the file is damaged".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Prefix of a checkpoint folder being written.
+const INCOMPLETE: &str = ".incomplete-";
+/// A checkpoint's list of its files.
+const MANIFEST: &str = "manifest.json";
+
+/// Size and CRC-32 of one checkpoint file.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+struct FileSum {
+    bytes: u64,
+    crc32: u32,
+}
+
+impl FileSum {
+    fn of(bytes: &[u8]) -> FileSum {
+        FileSum { bytes: bytes.len() as u64, crc32: crc32fast::hash(bytes) }
+    }
+}
+
+/// `manifest.json`: every file of a checkpoint folder (subfolders included, `/`-separated).
+#[derive(Debug, Default, Serialize, Deserialize)]
+struct Manifest {
+    files: std::collections::BTreeMap<String, FileSum>,
+}
+
+impl Manifest {
+    /// Lists (and syncs) the files under `root`.
+    fn of(root: &Path) -> Result<Manifest, RunError> {
+        let mut manifest = Manifest::default();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(dir) = stack.pop() {
+            for entry in std::fs::read_dir(&dir).map_err(io(&dir))?.filter_map(Result::ok) {
+                let path = entry.path();
+                if path.is_dir() {
+                    stack.push(path);
+                    continue;
+                }
+                let bytes = std::fs::read(&path).map_err(io(&path))?;
+                std::fs::File::open(&path).and_then(|f| f.sync_all()).map_err(io(&path))?;
+                let rel = path.strip_prefix(root).unwrap_or(&path);
+                let name = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+                manifest.files.insert(name, FileSum::of(&bytes));
+            }
+        }
+        Ok(manifest)
     }
 }

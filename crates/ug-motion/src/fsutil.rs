@@ -5,12 +5,25 @@ use std::path::Path;
 
 /// Writes a file atomically: the content goes to a temporary file in the same folder, which is
 /// flushed, synced and then renamed over `path`. A crash or error leaves either the old file or
-/// the complete new one, never a partial file.
+/// the complete new one, never a partial file. On Linux the temporary file has no name until it
+/// is complete (`O_TMPFILE`), so a process killed mid-write leaves nothing behind either; where
+/// the file system cannot do that, it is a hidden `.unigesture-*.tmp` file removed on error.
 pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
+    if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) {
+        return Err(std::io::Error::new(std::io::ErrorKind::IsADirectory, "the output path is a folder"));
+    }
+    #[cfg(target_os = "linux")]
+    if let Some(file) = unnamed::create(dir)? {
+        let mut out = BufWriter::new(file);
+        write(&mut out)?;
+        let file = out.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        return unnamed::link_over(file, dir, path);
+    }
     let tmp = temp_file_in(dir, ".unigesture-")?;
     let mut out = BufWriter::new(tmp);
     write(&mut out)?;
@@ -18,6 +31,61 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| e.error)?;
     Ok(())
+}
+
+/// Unnamed temporary files (`O_TMPFILE`), given a name only once complete.
+#[cfg(target_os = "linux")]
+mod unnamed {
+    use rustix::fs::{AtFlags, CWD, Mode, OFlags};
+    use rustix::io::Errno;
+    use std::fs::File;
+    use std::path::Path;
+
+    /// An unnamed file in `dir`, or `None` where the file system does not support them.
+    pub fn create(dir: &Path) -> std::io::Result<Option<File>> {
+        let flags = OFlags::TMPFILE | OFlags::RDWR | OFlags::CLOEXEC;
+        match rustix::fs::open(dir, flags, Mode::from_raw_mode(0o644)) {
+            Ok(fd) => Ok(Some(File::from(fd))),
+            // Kernels or file systems without O_TMPFILE answer one of these.
+            Err(Errno::OPNOTSUPP | Errno::ISDIR | Errno::INVAL) => Ok(None),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Gives the complete file a hidden name in `dir` through `/proc/self/fd` and renames it over
+    /// `path`; where `/proc` is not mounted, copies it into a named temporary file instead.
+    pub fn link_over(mut file: File, dir: &Path, path: &Path) -> std::io::Result<()> {
+        use std::os::fd::AsRawFd;
+        let proc_path = format!("/proc/self/fd/{}", file.as_raw_fd());
+        for _ in 0..16 {
+            let name = dir.join(format!(".unigesture-{:016x}.tmp", rand_u64()));
+            match rustix::fs::linkat(CWD, proc_path.as_str(), CWD, &name, AtFlags::SYMLINK_FOLLOW) {
+                Ok(()) => {
+                    return std::fs::rename(&name, path).inspect_err(|_| {
+                        let _ = std::fs::remove_file(&name);
+                    });
+                }
+                Err(Errno::EXIST) => continue,
+                Err(Errno::NOENT | Errno::PERM | Errno::ACCESS) => break,
+                Err(e) => return Err(e.into()),
+            }
+        }
+        use std::io::Seek;
+        file.seek(std::io::SeekFrom::Start(0))?;
+        let mut tmp = super::temp_file_in(dir, ".unigesture-")?;
+        std::io::copy(&mut file, tmp.as_file_mut())?;
+        tmp.as_file().sync_all()?;
+        tmp.persist(path).map_err(|e| e.error)?;
+        Ok(())
+    }
+
+    fn rand_u64() -> u64 {
+        use std::hash::{BuildHasher, Hasher};
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos()));
+        h.write_u32(std::process::id());
+        h.finish()
+    }
 }
 
 /// A temporary file in `dir` for an atomic write, created with the permissions of an ordinary
@@ -49,6 +117,33 @@ mod tests {
         });
         assert!(err.is_err());
         assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_folder_as_the_output_is_refused_and_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.bvh");
+        std::fs::create_dir(&out).unwrap();
+        let err = write_atomic(&out, |w| w.write_all(b"x")).unwrap_err();
+        assert_eq!(err.kind(), std::io::ErrorKind::IsADirectory);
+        assert!(out.is_dir());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn the_temporary_file_has_no_name_while_it_is_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.txt");
+        write_atomic(&path, |w| {
+            w.write_all(b"new")?;
+            let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+            assert!(names.is_empty(), "{names:?}");
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"new");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 

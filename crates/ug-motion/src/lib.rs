@@ -3,7 +3,7 @@
 //! unification, foot-contact features and classical retargeting.
 //!
 //! # Conventions
-//! - Lengths are centimetres; y points up; right-handed. After unification characters face +z.
+//! - Lengths are centimetres; y points up (z-up files are turned on reading, [`up`]); right-handed. After unification characters face +z.
 //! - Quaternions are Hamilton, (w, x, y, z); `a * b` applies `b` first. A vector is rotated as
 //!   `q v q*`.
 //! - A joint's local transform is `parent_from_joint`: world rotation `G_j = G_parent·R_j`, world
@@ -21,6 +21,7 @@ pub mod profile_init;
 pub mod rotation;
 pub mod skeleton;
 pub mod units;
+pub mod up;
 
 pub use bvh::{BvhError, BvhFile, BvhStream, ChannelLayout, ReadOptions, WriteOptions, read_bvh, write_bvh};
 pub use motion::{Fk, Motion, MotionError};
@@ -28,3 +29,4 @@ pub use profile::{Profile, ProfileError, ProfileSet};
 pub use rotation::{Axis, Mat3, Quat, RotationOrder, Vec3};
 pub use skeleton::{Joint, Skeleton, SkeletonError};
 pub use units::Units;
+pub use up::UpAxis;

@@ -90,7 +90,7 @@ fn crlf_and_cr_free_variants_parse_identically() {
 
 #[test]
 fn units_can_be_given() {
-    let opts = ReadOptions { units: Some(Units::Centimeters) };
+    let opts = ReadOptions { units: Some(Units::Centimeters), ..ReadOptions::default() };
     let file = parse_bvh(QUIRKS, Path::new("q.bvh"), &opts).unwrap();
     assert!(!file.units_detected);
     assert!((file.motion.skeleton().joint(3).offset.y - 0.5).abs() < 1e-12);

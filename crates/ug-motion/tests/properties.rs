@@ -129,7 +129,7 @@ proptest! {
             }
             rows.push(row);
         }
-        let m = parse_bvh(&text, std::path::Path::new("t.bvh"), &ReadOptions { units: Some(Units::Centimeters) }).unwrap().motion;
+        let m = parse_bvh(&text, std::path::Path::new("t.bvh"), &ReadOptions { units: Some(Units::Centimeters), up: Some(ug_motion::UpAxis::Y) }).unwrap().motion;
         prop_assert_eq!(m.frames(), frames);
         for (f, row) in rows.iter().enumerate() {
             let v: Vec<f64> = row.iter().map(|t| t.parse().unwrap()).collect();
@@ -146,7 +146,7 @@ proptest! {
         let layout = if standard { ChannelLayout::Standard } else { ChannelLayout::Preserve };
         let mut text = Vec::new();
         write_bvh_to(&mut text, &m, &WriteOptions { layout, ..Default::default() }).unwrap();
-        let back = parse_bvh(std::str::from_utf8(&text).unwrap(), "rt.bvh".as_ref(), &ReadOptions { units: Some(Units::Centimeters) }).unwrap().motion;
+        let back = parse_bvh(std::str::from_utf8(&text).unwrap(), "rt.bvh".as_ref(), &ReadOptions { units: Some(Units::Centimeters), up: Some(ug_motion::UpAxis::Y) }).unwrap().motion;
         prop_assert!(max_position_gap(&back, &m) < 1e-4);
         if !standard {
             for j in 0..joints {
@@ -191,9 +191,13 @@ proptest! {
 fn round_trip(m: &Motion) -> Motion {
     let mut text = Vec::new();
     write_bvh_to(&mut text, m, &WriteOptions::default()).unwrap();
-    parse_bvh(std::str::from_utf8(&text).unwrap(), "rt.bvh".as_ref(), &ReadOptions { units: Some(Units::Centimeters) })
-        .unwrap()
-        .motion
+    parse_bvh(
+        std::str::from_utf8(&text).unwrap(),
+        "rt.bvh".as_ref(),
+        &ReadOptions { units: Some(Units::Centimeters), up: Some(ug_motion::UpAxis::Y) },
+    )
+    .unwrap()
+    .motion
 }
 
 /// The same motion with joint `j`'s translation track replaced by its offset.

@@ -26,9 +26,13 @@ fn round_trip(m: &Motion, layout: ChannelLayout) -> Motion {
     let mut text = Vec::new();
     write_bvh_to(&mut text, m, &WriteOptions { layout, ..Default::default() }).unwrap();
     let text = String::from_utf8(text).unwrap();
-    parse_bvh(&text, "round-trip.bvh".as_ref(), &ReadOptions { units: Some(ug_motion::Units::Centimeters) })
-        .unwrap()
-        .motion
+    parse_bvh(
+        &text,
+        "round-trip.bvh".as_ref(),
+        &ReadOptions { units: Some(ug_motion::Units::Centimeters), ..ReadOptions::default() },
+    )
+    .unwrap()
+    .motion
 }
 
 fn assert_same_motion(a: &Motion, b: &Motion, tol: f64, what: &str) {

@@ -11,6 +11,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunError + '_ {
     move |source| RunError::Io { path: path.to_path_buf(), source }
 }
 
+/// The loss log's file name, in a run and in each of its checkpoints.
+const LOSSES: &str = "losses.csv";
+
 /// `losses.csv`: a header `step,name1,name2,…` and one row per step.
 pub struct LossLog {
     path: PathBuf,
@@ -22,8 +25,26 @@ impl LossLog {
     /// Opens the log, keeping only rows with step < `keep_before` (an interrupted run may have
     /// logged steps after its last checkpoint).
     pub fn open(path: PathBuf, names: &[&str], keep_before: usize) -> Result<LossLog, RunError> {
+        LossLog::open_from(path.clone(), &path, names, keep_before)
+    }
+
+    /// Opens the log of a run resumed from the checkpoint folder `checkpoint`: the rows come
+    /// from the copy the checkpoint holds (written with it, so a process killed between the two
+    /// writes loses no row), or from `path` for checkpoints without one.
+    pub fn open_resumed(
+        path: PathBuf,
+        checkpoint: &Path,
+        names: &[&str],
+        keep_before: usize,
+    ) -> Result<LossLog, RunError> {
+        let copy = checkpoint.join(LOSSES);
+        let source = if copy.is_file() { copy } else { path.clone() };
+        LossLog::open_from(path, &source, names, keep_before)
+    }
+
+    fn open_from(path: PathBuf, source: &Path, names: &[&str], keep_before: usize) -> Result<LossLog, RunError> {
         let mut rows = Vec::new();
-        if let Ok(text) = std::fs::read_to_string(&path) {
+        if let Ok(text) = std::fs::read_to_string(source) {
             for line in text.lines().skip(1) {
                 let mut fields = line.split(',');
                 let Some(step) = fields.next().and_then(|s| s.parse::<usize>().ok()) else { continue };
@@ -47,6 +68,15 @@ impl LossLog {
 
     /// Writes the whole log atomically.
     pub fn save(&self) -> Result<(), RunError> {
+        self.save_to(&self.path)
+    }
+
+    /// Writes a copy of the log into a checkpoint folder being written.
+    pub fn save_in_checkpoint(&self, dir: &Path) -> Result<(), RunError> {
+        self.save_to(&dir.join(LOSSES))
+    }
+
+    fn save_to(&self, path: &Path) -> Result<(), RunError> {
         let mut text = format!("step,{}\n", self.names.join(","));
         for (step, values) in &self.rows {
             text.push_str(&step.to_string());
@@ -56,7 +86,7 @@ impl LossLog {
             }
             text.push('\n');
         }
-        write_atomic(&self.path, |w| w.write_all(text.as_bytes())).map_err(io(&self.path))
+        write_atomic(path, |w| w.write_all(text.as_bytes())).map_err(io(path))
     }
 
     /// Draws the curves to a PNG (moving averages over 1% of the steps, for readability).
@@ -216,6 +246,33 @@ pub fn shards(n: usize, parts: usize) -> impl Iterator<Item = std::ops::Range<us
     })
 }
 
+/// The newest checkpoint of `run` that passes [`RunDir::verify_checkpoint`] and that `load`
+/// accepts, as (step, folder, what `load` returned). A checkpoint that fails (truncated by a
+/// killed process, damaged) is named in a warning and the one before it is tried. `None` when
+/// the run has no checkpoint; an error when it has some and none can be read.
+pub fn resume_checkpoint<T>(
+    run: &RunDir,
+    mut load: impl FnMut(&Path) -> Result<T, RunError>,
+) -> Result<Option<(usize, PathBuf, T)>, RunError> {
+    let mut first_error = None;
+    for (step, dir) in run.checkpoints()?.into_iter().rev() {
+        match RunDir::verify_checkpoint(&dir).and_then(|()| load(&dir)) {
+            Ok(t) => return Ok(Some((step, dir, t))),
+            Err(e) => {
+                tracing::warn!("{e}; resuming from the checkpoint before {}", dir.display());
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    match first_error {
+        None => Ok(None),
+        Some(e) => Err(RunError::Other(format!(
+            "{}: none of the run's checkpoints can be read (the newest: {e})",
+            run.path.display()
+        ))),
+    }
+}
+
 /// Trains to `schedule.steps`: a new run first records the untrained model's validation loss; with
 /// `resume` the newest checkpoint is loaded and training continues from its step. Every step
 /// logs its columns and `val` in `losses.csv`; every `checkpoint_every` steps and after the last one the
@@ -229,14 +286,14 @@ pub fn run_steps(
 ) -> Result<TrainReport, RunError> {
     let untrained_val = (!resume).then(|| stepper.validate());
     let mut start = 0;
-    if resume && let Some((s, dir)) = run.latest_checkpoint()? {
-        stepper.load(&dir)?;
-        start = s;
-    }
-    progress.start(start, schedule.steps);
     let mut names = stepper.columns().to_vec();
     names.push("val");
-    let mut log = LossLog::open(run.path.join("losses.csv"), &names, start)?;
+    let mut log = LossLog::open(run.path.join(LOSSES), &names, 0)?;
+    if resume && let Some((s, dir, ())) = resume_checkpoint(run, |dir| stepper.load(dir))? {
+        start = s;
+        log = LossLog::open_resumed(run.path.join(LOSSES), &dir, &names, start)?;
+    }
+    progress.start(start, schedule.steps);
     let clock = std::time::Instant::now();
     let mut step = start;
     while step < schedule.steps {
@@ -249,7 +306,10 @@ pub fn run_steps(
         log.push(step - 1, values);
         progress.step(step, value, val);
         if let Some(val) = val {
-            let path = run.checkpoint(step, schedule.keep, |dir| stepper.save(dir))?;
+            let path = run.checkpoint(step, schedule.keep, |dir| {
+                stepper.save(dir)?;
+                log.save_in_checkpoint(dir)
+            })?;
             log.save()?;
             log.plot(&run.path.join("losses.png"), schedule.title)?;
             progress.checkpoint(step, &path, val);

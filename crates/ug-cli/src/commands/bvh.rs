@@ -208,6 +208,9 @@ struct Info {
     duration_s: f64,
     units: String,
     units_detected: bool,
+    /// The file's up axis (the motion is reported y up whichever it is).
+    up: &'static str,
+    up_detected: bool,
     rest_extent_cm: f64,
     profile: Option<ProfileMatch>,
     closest_profile: Option<ClosestProfile>,
@@ -248,7 +251,7 @@ struct JointInfo {
 
 fn info(args: &InfoArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let files = collect_bvh(&args.paths)?;
-    let options = ReadOptions { units: args.units.units() };
+    let options = ReadOptions { units: args.units.units(), ..ReadOptions::default() };
     let results: Vec<anyhow::Result<Info>> =
         files.par_iter().map(|f| info_of(&f.path, &options, args.joints, ctx)).collect();
     let failed = results.iter().filter(|r| r.is_err()).count();
@@ -333,6 +336,8 @@ fn info_of(path: &Path, options: &ReadOptions, list_joints: bool, ctx: &Context)
         duration_s: m.duration(),
         units: file.units.to_string(),
         units_detected: file.units_detected,
+        up: file.up.name(),
+        up_detected: file.up_detected,
         rest_extent_cm: s.rest_extent(),
         profile,
         closest_profile,
@@ -381,6 +386,9 @@ fn print_info(info: &Info, gap: bool) {
     );
     let how = if info.units_detected { "detected from the rest pose" } else { "given" };
     println!("  units      {} ({how}); rest pose spans {:.1} cm", info.units, info.rest_extent_cm);
+    let how = if info.up_detected { "detected from the rest pose" } else { "given" };
+    let turned = if info.up == "z" { "; read turned to y up" } else { "" };
+    println!("  up axis    {} ({how}{turned})", info.up);
     match (&info.profile, &info.closest_profile) {
         (Some(p), _) => {
             println!("  profile    {} ({} joints kept), height {:.2} cm", p.name, p.kept_joints, p.height_cm);
@@ -461,7 +469,7 @@ fn convert_one(input: &Path, output: &Path, args: &ConvertArgs, ctx: &Context) -
     if output.exists() && same_file(input, output) {
         anyhow::bail!("{}: the output would overwrite the input; choose another path", output.display());
     }
-    let file = read(input, &ReadOptions { units: args.units_in.units() })?;
+    let file = read(input, &ReadOptions { units: args.units_in.units(), ..ReadOptions::default() })?;
     let profile = ctx
         .choose_profile(args.profile.as_deref(), file.motion.skeleton(), args.unify)
         .with_context(|| input.display().to_string())?;
@@ -536,7 +544,7 @@ fn retarget_target(
     source_file: &ug_motion::BvhFile,
     source: &Motion,
 ) -> anyhow::Result<(Motion, ug_motion::Profile)> {
-    let options = ReadOptions { units: args.units_in.units() };
+    let options = ReadOptions { units: args.units_in.units(), ..ReadOptions::default() };
     let target_path = Path::new(&args.to);
     if target_path.is_file() && !args.to.ends_with(".toml") {
         let file = read(target_path, &options)?;
@@ -572,7 +580,7 @@ fn retarget_target(
 }
 
 fn retarget(args: &RetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
-    let options = ReadOptions { units: args.units_in.units() };
+    let options = ReadOptions { units: args.units_in.units(), ..ReadOptions::default() };
     let source_file = read(&args.input, &options)?;
     let source_profile = ctx
         .choose_profile(args.source_profile.as_deref(), source_file.motion.skeleton(), true)?
@@ -613,7 +621,7 @@ fn retarget(args: &RetargetArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
 // positions
 
 fn positions(args: &PositionsArgs) -> anyhow::Result<ExitCode> {
-    let file = read(&args.file, &ReadOptions { units: args.units.units() })?;
+    let file = read(&args.file, &ReadOptions { units: args.units.units(), ..ReadOptions::default() })?;
     let m = &file.motion;
     anyhow::ensure!(m.frames() > 0, "{}: the file has no frames", args.file.display());
     let frames = if args.frames.is_empty() { vec![0, m.frames() / 2, m.frames() - 1] } else { args.frames.clone() };

@@ -6,6 +6,7 @@ pub mod bvh;
 pub mod data;
 pub mod diffusion;
 pub mod eval;
+pub mod http;
 pub mod ik;
 pub mod import;
 pub mod profile;

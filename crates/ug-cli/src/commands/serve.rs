@@ -8,19 +8,26 @@
 //! - `GET /api/live?skeleton=&style=&seed=&rate=&lookahead=`, a WebSocket: microphone samples
 //!   in, streamed motion out ([`App::live`]).
 //!
-//! Requests are handled one at a time on the thread that owns the model. Uploads are capped
-//! before they are read, results live in memory (the newest [`KEEP`]), and nothing a client
-//! sends is ever used as a file path: results are named by a server-side counter.
+//! Each connection has its own thread (at most [`MAX_CONNECTIONS`]; beyond them the answer is
+//! 503), which answers pages, information and results at once, also while a generation runs.
+//! Generations and live sessions go to the one thread that owns the model, through a queue of
+//! `--queue` places: when it is full the answer is 503 with `Retry-After`. Request heads are
+//! capped (431), slow clients time out (408, `--client-timeout`), uploads are capped before they
+//! are read (413), results live in memory (the newest [`KEEP`]), and nothing a client sends is
+//! ever used as a file path: results are named by a server-side counter.
 
 use std::collections::VecDeque;
-use std::io::Read;
+use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{SyncSender, TrySendError};
+use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::Args;
 use serde_json::json;
-use tiny_http::{Header, Method, Request, Response, Server, StatusCode};
 use ug_data::Style;
 use ug_generate::diffusion::GenerateOptions;
 use ug_generate::stream::{StreamConfig, Streamer};
@@ -29,6 +36,7 @@ use ug_models::diffusion::Sampler;
 
 use super::Context;
 use super::FeatureArgs;
+use super::http::{self, Head, Limits, Refusal};
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -58,6 +66,14 @@ pub struct ServeArgs {
     /// The speech of --bvh.
     #[arg(long, value_name = "WAV", requires = "bvh")]
     pub audio: Option<PathBuf>,
+    /// Generations (and live sessions) that may wait while one runs; more are answered 503
+    /// with Retry-After.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub queue: usize,
+    /// Seconds a client has to send a request's head, and again its body, before the answer
+    /// is 408; also how long a live session waits for audio.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub client_timeout: f64,
     /// For a run trained on WavLM features: the same checkpoint.
     #[command(flatten)]
     pub features: FeatureArgs,
@@ -65,6 +81,9 @@ pub struct ServeArgs {
 
 /// Results kept for download.
 const KEEP: usize = 16;
+
+/// Connections served at once; more are answered 503 at once.
+pub const MAX_CONNECTIONS: usize = 64;
 
 /// The embedded page: (URL path, content type, bytes).
 const ASSETS: &[(&str, &str, &[u8])] = &[
@@ -85,18 +104,45 @@ struct Stored {
     name: String,
 }
 
-struct App {
-    generator: Generator,
+/// What every connection's thread reads.
+struct Shared {
     model: String,
+    skeletons: Vec<String>,
+    has_vq: bool,
     max_upload: usize,
     max_seconds: f64,
-    results: VecDeque<Stored>,
-    next_id: u64,
+    limits: Limits,
+    results: Mutex<Results>,
     /// (name, bvh, wav) the page opens with.
     initial: Option<(String, Vec<u8>, Option<Vec<u8>>)>,
+}
+
+#[derive(Default)]
+struct Results {
+    kept: VecDeque<Stored>,
+    next_id: u64,
+}
+
+/// The thread that owns the model.
+struct Worker<'a> {
+    generator: Generator,
+    shared: &'a Shared,
     /// WavLM features for runs trained on them.
     wavlm: Option<std::sync::Arc<ug_generate::features::WavLmFeatures>>,
     feature_cache: std::path::PathBuf,
+}
+
+/// Work for the model's thread.
+enum Job {
+    /// `POST /api/generate`: the query, the uploaded WAV, and where the answer goes.
+    Generate {
+        url: String,
+        wav: Vec<u8>,
+        speech: (Speech, f64),
+        reply: std::sync::mpsc::Sender<(u16, serde_json::Value)>,
+    },
+    /// `GET /api/live` with its WebSocket key, on the connection.
+    Live { url: String, key: String, stream: TcpStream },
 }
 
 /// An error answered to the client: status and a one-line message.
@@ -137,58 +183,158 @@ pub fn run(args: &ServeArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         }
         None => None,
     };
-    let server = Server::http((args.host.as_str(), args.port))
+    anyhow::ensure!(
+        args.client_timeout.is_finite() && args.client_timeout > 0.0,
+        "--client-timeout must be a positive number of seconds"
+    );
+    let listener = TcpListener::bind((args.host.as_str(), args.port))
         .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", args.host, args.port))?;
-    let addr = server.server_addr().to_ip().context("the server has no IP address")?;
-    let model = match &args.run {
-        Some(p) => p.display().to_string(),
-        None => "the embedded demo model".to_string(),
-    };
-    let mut app = App {
-        generator,
-        model,
+    let addr = listener.local_addr().context("the server has no address")?;
+    let shared = Shared {
+        model: match &args.run {
+            Some(p) => p.display().to_string(),
+            None => "the embedded demo model".to_string(),
+        },
+        skeletons: generator.skeleton_names().iter().map(|s| s.to_string()).collect(),
+        has_vq: generator.run().vq.is_some(),
         max_upload: (args.max_upload_mb * 1e6) as usize,
         max_seconds: args.max_seconds,
-        results: VecDeque::new(),
-        next_id: 1,
+        limits: Limits { timeout: Duration::from_secs_f64(args.client_timeout), ..Limits::default() },
+        results: Mutex::new(Results { kept: VecDeque::new(), next_id: 1 }),
         initial,
-        wavlm,
-        feature_cache: feature_cache.path().to_path_buf(),
     };
+    let mut worker = Worker { generator, shared: &shared, wavlm, feature_cache: feature_cache.path().to_path_buf() };
+    let (jobs, queue) = std::sync::mpsc::sync_channel::<Job>(args.queue);
+    let active = AtomicUsize::new(0);
     // The first stdout line is the address (tests and scripts read it).
     println!("unigesture viewer on http://{addr}/ (Ctrl-C to stop)");
     use std::io::Write as _;
     std::io::stdout().flush()?;
-    for request in server.incoming_requests() {
-        let (method, url) = (request.method().clone(), request.url().to_string());
-        let clock = std::time::Instant::now();
-        let status = app.handle(request, ctx);
-        tracing::info!("{method} {url} → {status} in {:.0} ms", clock.elapsed().as_secs_f64() * 1e3);
-    }
+    std::thread::scope(|scope| {
+        scope.spawn(|| {
+            for job in queue {
+                worker.run(job, ctx);
+            }
+        });
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { continue };
+            if active.fetch_add(1, Ordering::SeqCst) >= MAX_CONNECTIONS {
+                active.fetch_sub(1, Ordering::SeqCst);
+                let busy = json!({ "error": "the server is busy; try again shortly" }).to_string();
+                http::respond(&mut stream, 503, "application/json", busy.as_bytes(), &[("Retry-After", "1".into())]);
+                continue;
+            }
+            let (shared, jobs, active) = (&shared, jobs.clone(), &active);
+            scope.spawn(move || {
+                connection(stream, shared, &jobs);
+                active.fetch_sub(1, Ordering::SeqCst);
+            });
+        }
+    });
     Ok(ExitCode::SUCCESS)
 }
 
-fn header(name: &str, value: &str) -> Header {
-    #[allow(clippy::expect_used)]
-    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("a valid header")
+/// Serves one connection: reads its request within the limits and answers it, or passes it to
+/// the model's thread.
+fn connection(mut stream: TcpStream, shared: &Shared, jobs: &SyncSender<Job>) {
+    let clock = std::time::Instant::now();
+    let head = match http::read_head(&mut stream, &shared.limits) {
+        Ok(h) => h,
+        Err(Refusal(status, msg)) => {
+            if let Some(status) = status {
+                respond_json(&mut stream, status, json!({ "error": msg }));
+            }
+            tracing::info!("refused a request: {msg}");
+            return;
+        }
+    };
+    let status = handle(&mut stream, &head, shared, jobs);
+    tracing::info!("{} {} → {status} in {:.0} ms", head.method, head.url, clock.elapsed().as_secs_f64() * 1e3);
 }
 
-fn respond(request: Request, status: u16, content_type: &str, body: Vec<u8>, extra: &[(&str, String)]) -> u16 {
-    let mut response = Response::from_data(body)
-        .with_status_code(StatusCode(status))
-        .with_header(header("Content-Type", content_type))
-        .with_header(header("Cache-Control", "no-store"))
-        .with_header(header("X-Content-Type-Options", "nosniff"));
-    for (k, v) in extra {
-        response.add_header(header(k, v));
-    }
-    // A client that went away is not the server's problem.
-    let _ = request.respond(response);
+fn respond(stream: &mut TcpStream, status: u16, content_type: &str, body: &[u8], extra: &[(&str, String)]) -> u16 {
+    http::respond(stream, status, content_type, body, extra);
     status
 }
 
-fn respond_json(request: Request, status: u16, value: serde_json::Value) -> u16 {
-    respond(request, status, "application/json", value.to_string().into_bytes(), &[])
+fn respond_json(stream: &mut TcpStream, status: u16, value: serde_json::Value) -> u16 {
+    respond(stream, status, "application/json", value.to_string().as_bytes(), &[])
+}
+
+/// The answer while the model's queue is full.
+fn busy(stream: &mut TcpStream) -> u16 {
+    let msg = json!({ "error": "the generator is busy with other requests; try again shortly" });
+    respond(stream, 503, "application/json", msg.to_string().as_bytes(), &[("Retry-After", "5".into())])
+}
+
+fn handle(stream: &mut TcpStream, head: &Head, shared: &Shared, jobs: &SyncSender<Job>) -> u16 {
+    let url = head.url.as_str();
+    let path = head.path();
+    let method = head.method.as_str();
+    if let Some((_, kind, body)) = ASSETS.iter().find(|(p, _, _)| *p == path || (path == "/index.html" && *p == "/")) {
+        return match method {
+            "GET" => respond(stream, 200, kind, body, &[]),
+            "HEAD" => respond(stream, 200, kind, b"", &[]),
+            _ => respond(stream, 405, "text/plain", b"GET only", &[]),
+        };
+    }
+    match (method, path) {
+        ("GET", "/api/info") => respond_json(stream, 200, shared.info()),
+        ("POST", "/api/generate") => {
+            let wav = match http::read_body(stream, head, shared.max_upload, &shared.limits) {
+                Ok(b) => b,
+                Err(Refusal(Some(status), msg)) => return respond_json(stream, status, json!({ "error": msg })),
+                Err(Refusal(None, _)) => return 499,
+            };
+            // Decoded here, so a bad upload never waits for the model.
+            let speech = match shared.upload_speech(&wav) {
+                Ok(s) => s,
+                Err(HttpError(status, msg)) => return respond_json(stream, status, json!({ "error": msg })),
+            };
+            let (reply, answer) = std::sync::mpsc::channel();
+            match jobs.try_send(Job::Generate { url: url.to_string(), wav, speech, reply }) {
+                Ok(()) => match answer.recv() {
+                    Ok((status, value)) => respond_json(stream, status, value),
+                    Err(_) => respond_json(stream, 500, json!({ "error": "the generator stopped" })),
+                },
+                Err(TrySendError::Full(_)) => busy(stream),
+                Err(TrySendError::Disconnected(_)) => {
+                    respond_json(stream, 500, json!({ "error": "the generator stopped" }))
+                }
+            }
+        }
+        ("GET", p) if p.starts_with("/api/result/") => shared.result(stream, &p["/api/result/".len()..], url),
+        ("GET", "/api/initial.bvh") => match &shared.initial {
+            Some((_, bvh, _)) => respond(stream, 200, "text/plain; charset=utf-8", bvh, &[]),
+            None => respond(stream, 404, "text/plain", b"no initial file", &[]),
+        },
+        ("GET", "/api/initial.wav") => match shared.initial.as_ref().and_then(|i| i.2.as_ref()) {
+            Some(wav) => respond(stream, 200, "audio/wav", wav, &[]),
+            None => respond(stream, 404, "text/plain", b"no initial audio", &[]),
+        },
+        ("GET", "/api/live") => {
+            let upgrade = head.header("Upgrade").is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
+            let Some(key) = head.header("Sec-WebSocket-Key").filter(|_| upgrade) else {
+                return respond(
+                    stream,
+                    426,
+                    "text/plain",
+                    b"Live mode needs a WebSocket connection",
+                    &[("Upgrade", "websocket".to_string())],
+                );
+            };
+            let Ok(conn) = stream.try_clone() else { return 500 };
+            match jobs.try_send(Job::Live { url: url.to_string(), key: key.to_string(), stream: conn }) {
+                Ok(()) => 101,
+                Err(TrySendError::Full(_)) => busy(stream),
+                Err(TrySendError::Disconnected(_)) => {
+                    respond_json(stream, 500, json!({ "error": "the generator stopped" }))
+                }
+            }
+        }
+        ("GET", "/favicon.ico") => respond(stream, 204, "text/plain", b"", &[]),
+        _ => respond(stream, 404, "text/plain", format!("not found: {path}").as_bytes(), &[]),
+    }
 }
 
 /// `key=value` pairs of a query string, percent-decoded.
@@ -228,40 +374,22 @@ fn decode(s: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
-impl App {
-    fn handle(&mut self, request: Request, ctx: &Context) -> u16 {
-        let url = request.url().to_string();
-        let path = url.split('?').next().unwrap_or("/").to_string();
-        let method = request.method().clone();
-        if let Some((_, kind, body)) =
-            ASSETS.iter().find(|(p, _, _)| *p == path || (path == "/index.html" && *p == "/"))
-        {
-            if method != Method::Get && method != Method::Head {
-                return respond(request, 405, "text/plain", b"GET only".to_vec(), &[]);
+impl Worker<'_> {
+    fn run(&mut self, job: Job, ctx: &Context) {
+        match job {
+            Job::Generate { url, wav, speech, reply } => {
+                let answer = match self
+                    .options(&url)
+                    .and_then(|(o, ik, name)| self.generate_from(&wav, speech, o, ik, &name, ctx))
+                {
+                    Ok(v) => (200, v),
+                    Err(HttpError(status, msg)) => (status, json!({ "error": msg })),
+                };
+                let _ = reply.send(answer);
             }
-            return respond(request, 200, kind, body.to_vec(), &[]);
-        }
-        match (method, path.as_str()) {
-            (Method::Get, "/api/info") => {
-                let info = self.info();
-                respond_json(request, 200, info)
+            Job::Live { url, key, mut stream } => {
+                let _ = self.live(&mut stream, &url, &key);
             }
-            (Method::Post, "/api/generate") => match self.generate(request, &url, ctx) {
-                Ok((request, value)) => respond_json(request, 200, value),
-                Err((request, HttpError(status, msg))) => respond_json(request, status, json!({ "error": msg })),
-            },
-            (Method::Get, p) if p.starts_with("/api/result/") => self.result(request, &p["/api/result/".len()..], &url),
-            (Method::Get, "/api/initial.bvh") => match &self.initial {
-                Some((_, bvh, _)) => respond(request, 200, "text/plain; charset=utf-8", bvh.clone(), &[]),
-                None => respond(request, 404, "text/plain", b"no initial file".to_vec(), &[]),
-            },
-            (Method::Get, "/api/initial.wav") => match self.initial.as_ref().and_then(|i| i.2.as_ref()) {
-                Some(wav) => respond(request, 200, "audio/wav", wav.clone(), &[]),
-                None => respond(request, 404, "text/plain", b"no initial audio".to_vec(), &[]),
-            },
-            (Method::Get, "/api/live") => self.live(request, &url),
-            (Method::Get, "/favicon.ico") => respond(request, 204, "text/plain", Vec::new(), &[]),
-            _ => respond(request, 404, "text/plain", format!("not found: {path}").into_bytes(), &[]),
         }
     }
 
@@ -270,35 +398,32 @@ impl App {
     /// as it is made (`unigesture stream`'s JSON: a `skeleton` message, then `frames` messages of
     /// frame objects, then `end`). The query takes `skeleton`, `style`, `seed`, `rate` and
     /// `lookahead`. One session runs at a time, on the thread that owns the model.
-    fn live(&mut self, request: Request, url: &str) -> u16 {
-        let field = |name: &'static str| {
-            request.headers().iter().find(|h| h.field.equiv(name)).map(|h| h.value.as_str().to_string())
-        };
-        let upgrade = field("Upgrade").is_some_and(|v| v.eq_ignore_ascii_case("websocket"));
-        let Some(key) = field("Sec-WebSocket-Key").filter(|_| upgrade) else {
-            return respond(
-                request,
-                426,
-                "text/plain",
-                b"Live mode needs a WebSocket connection".to_vec(),
-                &[("Upgrade", "websocket".to_string())],
-            );
-        };
+    fn live(&mut self, stream: &mut TcpStream, url: &str, key: &str) -> u16 {
         let (options, config, rate) = match self.live_options(url) {
             Ok(v) => v,
-            Err(HttpError(status, msg)) => return respond_json(request, status, json!({ "error": msg })),
+            Err(HttpError(status, msg)) => return respond_json(stream, status, json!({ "error": msg })),
         };
-        let accept = tungstenite::handshake::derive_accept_key(key.as_bytes());
-        let response = Response::empty(StatusCode(101)).with_header(header("Sec-WebSocket-Accept", &accept));
-        let stream = request.upgrade("websocket", response);
+        if http::accept_websocket(stream, key).is_err() {
+            return 499;
+        }
+        // A page that stops sending audio for this long has gone away.
+        let _ = stream.set_read_timeout(Some(self.shared.limits.timeout.max(Duration::from_secs(30))));
+        let _ = stream.set_write_timeout(Some(Duration::from_secs(30)));
+        let Ok(socket) = stream.try_clone() else { return 500 };
         let limits = tungstenite::protocol::WebSocketConfig::default()
             .max_message_size(Some(1 << 20))
             .max_frame_size(Some(1 << 20));
-        let mut ws = tungstenite::WebSocket::from_raw_socket(stream, tungstenite::protocol::Role::Server, Some(limits));
+        let mut ws = tungstenite::WebSocket::from_raw_socket(socket, tungstenite::protocol::Role::Server, Some(limits));
         if let Err(e) = self.live_session(&mut ws, options, config, rate) {
             // A page that went away ends its session; anything else is reported to it.
             if let Some(tungstenite::Error::Io(io)) = e.downcast_ref::<tungstenite::Error>()
-                && matches!(io.kind(), std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset)
+                && matches!(
+                    io.kind(),
+                    std::io::ErrorKind::BrokenPipe
+                        | std::io::ErrorKind::ConnectionReset
+                        | std::io::ErrorKind::WouldBlock
+                        | std::io::ErrorKind::TimedOut
+                )
             {
                 tracing::info!("live session: the page went away");
                 return 101;
@@ -313,7 +438,7 @@ impl App {
         101
     }
 
-    /// The options of a live session: [`App::options`]'s, `rate` (the page's sample rate) and
+    /// The options of a live session: [`Worker::options`]'s, `rate` (the page's sample rate) and
     /// `lookahead` (seconds).
     fn live_options(&self, url: &str) -> Result<(GenerateOptions, StreamConfig, u32), HttpError> {
         let (mut rate, mut lookahead) = (16_000u32, StreamConfig::default().lookahead);
@@ -348,7 +473,7 @@ impl App {
 
     fn live_session(
         &self,
-        ws: &mut tungstenite::WebSocket<Box<dyn tiny_http::ReadWrite + Send>>,
+        ws: &mut tungstenite::WebSocket<TcpStream>,
         options: GenerateOptions,
         config: StreamConfig,
         rate: u32,
@@ -399,24 +524,6 @@ impl App {
         Ok(())
     }
 
-    fn info(&self) -> serde_json::Value {
-        let skeletons: Vec<&str> = self.generator.skeleton_names();
-        let initial = self.initial.as_ref().map(|(name, _, wav)| {
-            json!({ "name": name, "bvh": "/api/initial.bvh", "audio": wav.as_ref().map(|_| "/api/initial.wav") })
-        });
-        json!({
-            "model": self.model,
-            "skeletons": skeletons,
-            "styles": Style::ALL.map(|s| s.name()),
-            "defaults": { "style": "Neutral", "gamma": 1.0, "seed": 123456, "steps": 50 },
-            "steps": [10, 20, 25, 40, 50, 100, 125, 200, 250, 500, 1000],
-            "max_upload_bytes": self.max_upload,
-            "max_seconds": self.max_seconds,
-            "has_vq": self.generator.run().vq.is_some(),
-            "initial": initial,
-        })
-    }
-
     fn options(&self, url: &str) -> Result<(GenerateOptions, bool, String), HttpError> {
         let mut o = GenerateOptions::default();
         let (mut ik, mut gamma, mut style_to) = (false, None, None);
@@ -450,68 +557,19 @@ impl App {
             (None, Some(_)) => return Err(bad("gamma needs style_to (the style to blend with)")),
             (None, None) => {}
         }
-        let name = format!("{}-{}", self.generator.skeleton_names()[o.skeleton], o.style.name().to_ascii_lowercase());
+        let name = format!("{}-{}", self.shared.skeletons[o.skeleton], o.style.name().to_ascii_lowercase());
         Ok((o, ik, name))
-    }
-
-    #[allow(clippy::result_large_err)]
-    fn generate(
-        &mut self,
-        mut request: Request,
-        url: &str,
-        ctx: &Context,
-    ) -> Result<(Request, serde_json::Value), (Request, HttpError)> {
-        let (options, ik, name) = match self.options(url) {
-            Ok(o) => o,
-            Err(e) => return Err((request, e)),
-        };
-        if let Some(len) = request.body_length()
-            && len > self.max_upload
-        {
-            let msg = format!("the upload is {len} bytes; the limit is {} (see --max-upload-mb)", self.max_upload);
-            return Err((request, HttpError(413, msg)));
-        }
-        let mut wav = Vec::new();
-        let read = request.as_reader().take(self.max_upload as u64 + 1).read_to_end(&mut wav);
-        if let Err(e) = read {
-            return Err((request, bad(format!("reading the upload: {e}"))));
-        }
-        if wav.len() > self.max_upload {
-            let msg = format!("the upload exceeds the limit of {} bytes (see --max-upload-mb)", self.max_upload);
-            return Err((request, HttpError(413, msg)));
-        }
-        match self.generate_from(&wav, options, ik, &name, ctx) {
-            Ok(v) => Ok((request, v)),
-            Err(e) => Err((request, e)),
-        }
-    }
-
-    /// The uploaded WAV as speech, checked against the length limits.
-    fn upload_speech(&self, wav: &[u8]) -> Result<(Speech, f64), HttpError> {
-        let audio = ug_audio::decode_wav(wav.to_vec(), Path::new("the upload")).map_err(|e| bad(e.to_string()))?;
-        let seconds = audio.duration();
-        if seconds > self.max_seconds {
-            return Err(bad(format!(
-                "the speech is {seconds:.1} s long; the limit is {} s (see --max-seconds)",
-                self.max_seconds
-            )));
-        }
-        if seconds < 0.1 {
-            return Err(bad(format!("the speech is only {seconds:.3} s long")));
-        }
-        let samples = ug_audio::to_16k(&audio).map_err(|e| bad(e.to_string()))?;
-        Ok((Speech { samples }, seconds))
     }
 
     fn generate_from(
         &mut self,
         wav: &[u8],
+        (speech, seconds): (Speech, f64),
         options: GenerateOptions,
         ik: bool,
         name: &str,
         ctx: &Context,
     ) -> Result<serde_json::Value, HttpError> {
-        let (speech, seconds) = self.upload_speech(wav)?;
         let clock = std::time::Instant::now();
         let mut options = options;
         match &self.wavlm {
@@ -535,13 +593,17 @@ impl App {
             output.ik.as_ref().map(|r| [super::ik::skating(&r.before).speed, super::ik::skating(&output.motion).speed]);
         let bvh = output.bvh().map_err(|e| HttpError(500, e.to_string()))?;
         let motion = output.motion;
-        let id = self.next_id;
-        self.next_id += 1;
-        let file = format!("unigesture-{id}-{name}.bvh");
-        self.results.push_back(Stored { id, bvh, wav: wav.to_vec(), name: file.clone() });
-        while self.results.len() > KEEP {
-            self.results.pop_front();
-        }
+        let (id, file) = {
+            let mut results = self.shared.results.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let id = results.next_id;
+            results.next_id += 1;
+            let file = format!("unigesture-{id}-{name}.bvh");
+            results.kept.push_back(Stored { id, bvh, wav: wav.to_vec(), name: file.clone() });
+            while results.kept.len() > KEEP {
+                results.kept.pop_front();
+            }
+            (id, file)
+        };
         Ok(json!({
             "id": id,
             "frames": motion.frames(),
@@ -555,25 +617,66 @@ impl App {
             "foot_skating": skating,
         }))
     }
+}
 
-    fn result(&self, request: Request, tail: &str, url: &str) -> u16 {
+impl Shared {
+    /// The uploaded WAV as speech, checked against the length limits.
+    fn upload_speech(&self, wav: &[u8]) -> Result<(Speech, f64), HttpError> {
+        let audio = ug_audio::decode_wav(wav.to_vec(), Path::new("the upload")).map_err(|e| bad(e.to_string()))?;
+        let seconds = audio.duration();
+        if seconds > self.max_seconds {
+            return Err(bad(format!(
+                "the speech is {seconds:.1} s long; the limit is {} s (see --max-seconds)",
+                self.max_seconds
+            )));
+        }
+        if seconds < 0.1 {
+            return Err(bad(format!("the speech is only {seconds:.3} s long")));
+        }
+        let samples = ug_audio::to_16k(&audio).map_err(|e| bad(e.to_string()))?;
+        Ok((Speech { samples }, seconds))
+    }
+
+    fn info(&self) -> serde_json::Value {
+        let initial = self.initial.as_ref().map(|(name, _, wav)| {
+            json!({ "name": name, "bvh": "/api/initial.bvh", "audio": wav.as_ref().map(|_| "/api/initial.wav") })
+        });
+        json!({
+            "model": self.model,
+            "skeletons": self.skeletons,
+            "styles": Style::ALL.map(|s| s.name()),
+            "defaults": { "style": "Neutral", "gamma": 1.0, "seed": 123456, "steps": 50 },
+            "steps": [10, 20, 25, 40, 50, 100, 125, 200, 250, 500, 1000],
+            "max_upload_bytes": self.max_upload,
+            "max_seconds": self.max_seconds,
+            "has_vq": self.has_vq,
+            "initial": initial,
+        })
+    }
+
+    fn result(&self, stream: &mut TcpStream, tail: &str, url: &str) -> u16 {
         let (id, ext) = tail.split_once('.').unwrap_or((tail, ""));
-        let stored = id.parse::<u64>().ok().filter(|_| id.bytes().all(|b| b.is_ascii_digit()));
-        let Some(stored) = stored.and_then(|id| self.results.iter().find(|r| r.id == id)) else {
-            return respond(request, 404, "text/plain", b"no such result (the newest 16 are kept)".to_vec(), &[]);
+        let id = id.parse::<u64>().ok().filter(|_| id.bytes().all(|b| b.is_ascii_digit()));
+        let found = {
+            let results = self.results.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            id.and_then(|id| results.kept.iter().find(|r| r.id == id))
+                .map(|r| (r.name.clone(), if ext == "wav" { r.wav.clone() } else { r.bvh.clone() }))
+        };
+        let Some((name, bytes)) = found else {
+            return respond(stream, 404, "text/plain", b"no such result (the newest 16 are kept)", &[]);
         };
         let download = query(url).iter().any(|(k, v)| k == "download" && v == "1");
         match ext {
             "bvh" => {
                 let extra: Vec<(&str, String)> = if download {
-                    vec![("Content-Disposition", format!("attachment; filename=\"{}\"", stored.name))]
+                    vec![("Content-Disposition", format!("attachment; filename=\"{name}\""))]
                 } else {
                     Vec::new()
                 };
-                respond(request, 200, "text/plain; charset=utf-8", stored.bvh.clone(), &extra)
+                respond(stream, 200, "text/plain; charset=utf-8", &bytes, &extra)
             }
-            "wav" => respond(request, 200, "audio/wav", stored.wav.clone(), &[]),
-            _ => respond(request, 404, "text/plain", b"results are .bvh or .wav".to_vec(), &[]),
+            "wav" => respond(stream, 200, "audio/wav", &bytes, &[]),
+            _ => respond(stream, 404, "text/plain", b"results are .bvh or .wav", &[]),
         }
     }
 }

@@ -9,12 +9,16 @@ use crate::motion::Motion;
 use crate::rotation::{Axis, Quat, RotationOrder, Vec3};
 use crate::skeleton::{Joint, Skeleton};
 use crate::units::Units;
+use crate::up::UpAxis;
 
 /// How to read a BVH file.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ReadOptions {
     /// The file's length unit; `None` guesses it from the rest pose's size ([`Units::detect`]).
     pub units: Option<Units>,
+    /// The file's up axis; `None` takes the process default ([`crate::up::set_default_up`]) or
+    /// else guesses it from the rest pose ([`UpAxis::detect`]). A z-up file is turned to y up.
+    pub up: Option<UpAxis>,
 }
 
 /// A BVH file as read: the motion (converted to centimetres) and what the file declared.
@@ -28,6 +32,10 @@ pub struct BvhFile {
     pub units: Units,
     /// Whether `units` was guessed rather than given.
     pub units_detected: bool,
+    /// The up axis the file is written with (the motion is y up whichever it is).
+    pub up: UpAxis,
+    /// Whether `up` was guessed rather than given.
+    pub up_detected: bool,
 }
 
 impl BvhFile {
@@ -65,9 +73,16 @@ pub fn parse_bvh(text: &str, path: &Path, options: &ReadOptions) -> Result<BvhFi
         None => (Units::detect(skeleton.rest_extent()), true),
     };
     skeleton.scale(units.to_cm());
-    let motion = build_motion(skeleton, &channels, &values, frame_time, units.to_cm())
+    let (up, up_detected) = match options.up.or_else(crate::up::default_up) {
+        Some(u) => (u, false),
+        None => (UpAxis::detect(&skeleton), true),
+    };
+    let mut motion = build_motion(skeleton, &channels, &values, frame_time, units.to_cm())
         .map_err(|source| BvhError::Motion { path: path.into(), source })?;
-    Ok(BvhFile { motion, channels, units, units_detected })
+    if up == UpAxis::Z {
+        crate::up::z_up_to_y_up(&mut motion);
+    }
+    Ok(BvhFile { motion, channels, units, units_detected, up, up_detected })
 }
 
 struct RawJoint {

@@ -53,8 +53,9 @@ struct State {
     step: usize,
 }
 
-fn save_checkpoint(run: &RunDir, state: &State, keep: usize) -> Result<std::path::PathBuf, RunError> {
+fn save_checkpoint(run: &RunDir, state: &State, log: &LossLog, keep: usize) -> Result<std::path::PathBuf, RunError> {
     run.checkpoint(state.step, keep, |dir| {
+        log.save_in_checkpoint(dir)?;
         state.model.clone().save_file(dir.join("generator.bpk")).map_err(other)?;
         state.discs.clone().save_file(dir.join("discriminators.bpk")).map_err(other)?;
         state.optim_g.save(dir.join("optim_generator.bpk")).map_err(other)?;
@@ -100,7 +101,7 @@ fn init_state(
     run: &RunDir,
     resume: bool,
     device: &Device,
-) -> Result<State, RunError> {
+) -> Result<(State, Option<std::path::PathBuf>), RunError> {
     let model = RetargetModel::new(&config.model, specs, config.seed, device).map_err(other)?;
     let discs = Discriminators::new(&config.model, specs, config.seed, device).map_err(other)?;
     let fresh = State {
@@ -111,15 +112,22 @@ fn init_state(
         pools: (0..specs.len()).map(|_| ImagePool::new(config.pool_size)).collect(),
         step: 0,
     };
-    let latest = if resume { run.latest_checkpoint()? } else { None };
-    let Some((step, dir)) = latest else { return Ok(fresh) };
-    Ok(State {
-        model: fresh.model.try_load_file(dir.join("generator.bpk")).map_err(other)?,
-        discs: fresh.discs.try_load_file(dir.join("discriminators.bpk")).map_err(other)?,
-        optim_g: fresh.optim_g.load(dir.join("optim_generator.bpk")).map_err(other)?,
-        optim_d: fresh.optim_d.load(dir.join("optim_discriminators.bpk")).map_err(other)?,
-        pools: load_pools(&dir.join("pools.safetensors"), specs.len(), config.pool_size)?,
-        step,
+    if !resume {
+        return Ok((fresh, None));
+    }
+    let loaded = crate::run::resume_checkpoint(run, |dir| {
+        Ok(State {
+            model: fresh.model.clone().try_load_file(dir.join("generator.bpk")).map_err(other)?,
+            discs: fresh.discs.clone().try_load_file(dir.join("discriminators.bpk")).map_err(other)?,
+            optim_g: adam().load(dir.join("optim_generator.bpk")).map_err(other)?,
+            optim_d: adam().load(dir.join("optim_discriminators.bpk")).map_err(other)?,
+            pools: load_pools(&dir.join("pools.safetensors"), specs.len(), config.pool_size)?,
+            step: 0,
+        })
+    })?;
+    Ok(match loaded {
+        Some((step, dir, state)) => (State { step, ..state }, Some(dir)),
+        None => (fresh, None),
     })
 }
 
@@ -185,9 +193,12 @@ pub fn train_retarget_on(
         .map(|dev| data.iter().map(|d| SkeletonCtx::new(&d.spec, &d.mean, &d.std, dev)).collect::<Result<Vec<_>, _>>())
         .collect::<Result<_, _>>()
         .map_err(other)?;
-    let mut state = init_state(&config, &specs, &run, resume, &device)?;
+    let (mut state, resumed_from) = init_state(&config, &specs, &run, resume, &device)?;
     let started_at = state.step;
-    let mut log = LossLog::open(run.path.join("losses.csv"), &Losses::NAMES, started_at)?;
+    let mut log = match &resumed_from {
+        Some(dir) => LossLog::open_resumed(run.path.join("losses.csv"), dir, &Losses::NAMES, started_at)?,
+        None => LossLog::open(run.path.join("losses.csv"), &Losses::NAMES, started_at)?,
+    };
     progress.start(started_at, config.steps);
     let clock = std::time::Instant::now();
     while state.step < config.steps {
@@ -196,7 +207,7 @@ pub fn train_retarget_on(
         state.step += 1;
         progress.step(state.step, &losses);
         if state.step % config.checkpoint_every == 0 || state.step == config.steps {
-            let path = save_checkpoint(&run, &state, config.keep_checkpoints)?;
+            let path = save_checkpoint(&run, &state, &log, config.keep_checkpoints)?;
             log.save()?;
             log.plot(&run.path.join("losses.png"), "retargeting losses")?;
             progress.checkpoint(state.step, &path);
