@@ -255,11 +255,14 @@ pub fn resume_checkpoint<T>(
     mut load: impl FnMut(&Path) -> Result<T, RunError>,
 ) -> Result<Option<(usize, PathBuf, T)>, RunError> {
     let mut first_error = None;
-    for (step, dir) in run.checkpoints()?.into_iter().rev() {
+    let all = run.checkpoints()?;
+    for (k, (step, dir)) in all.into_iter().enumerate().rev() {
         match RunDir::verify_checkpoint(&dir).and_then(|()| load(&dir)) {
             Ok(t) => return Ok(Some((step, dir, t))),
             Err(e) => {
-                tracing::warn!("{e}; resuming from the checkpoint before {}", dir.display());
+                if k > 0 {
+                    tracing::warn!("{e}; resuming from the checkpoint before {}", dir.display());
+                }
                 first_error.get_or_insert(e);
             }
         }
