@@ -141,12 +141,8 @@ pub fn sniff_wav(bytes: &[u8], path: &Path) -> Result<WavFormat, AudioError> {
         }
         return Err(AudioError::NotWav { path: path_buf(), start: printable_start(bytes) });
     }
-    let mut pos = 12;
-    while pos + 8 <= bytes.len() {
-        let id = &bytes[pos..pos + 4];
-        let size = u32::from_le_bytes([bytes[pos + 4], bytes[pos + 5], bytes[pos + 6], bytes[pos + 7]]) as usize;
-        let body = pos + 8;
-        if id == b"fmt " {
+    for Chunk { id, size, body, .. } in chunks(bytes) {
+        if id == *b"fmt " {
             if size < 16 || body + 16 > bytes.len() {
                 let detail =
                     format!("the 'fmt ' chunk is cut short ({} of 16 bytes)", bytes.len().saturating_sub(body));
@@ -167,7 +163,6 @@ pub fn sniff_wav(bytes: &[u8], path: &Path) -> Result<WavFormat, AudioError> {
                 bits_per_sample: u16_at(14),
             });
         }
-        pos = body + size + (size & 1);
     }
     Err(AudioError::Truncated { path: path_buf(), detail: "no 'fmt ' chunk before the end of the file".into() })
 }
@@ -201,40 +196,64 @@ fn normalise_header(bytes: &mut [u8], path: &Path) -> Result<(), AudioError> {
     if !rf64 && &bytes[0..4] != b"RIFF" {
         return Ok(());
     }
-    let u32_at = |b: &[u8], o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
     let mut data64 = None;
-    let mut pos = 12;
-    while pos + 8 <= bytes.len() {
-        let size = u32_at(bytes, pos + 4) as usize;
-        let body = pos + 8;
-        match &bytes[pos..pos + 4] {
+    let mut data = None;
+    for Chunk { id, start, size, body } in chunks(bytes) {
+        match &id {
             b"ds64" if body + 16 <= bytes.len() => {
                 let mut d = [0u8; 8];
                 d.copy_from_slice(&bytes[body + 8..body + 16]);
                 data64 = Some(u64::from_le_bytes(d));
             }
             b"data" => {
-                let remaining = (bytes.len() - body) as u64;
-                let declared = match (rf64, size as u32) {
-                    (true, u32::MAX) => data64.unwrap_or(remaining),
-                    (_, 0 | u32::MAX) => remaining,
-                    (_, n) => u64::from(n),
-                };
-                if declared > MAX_DATA {
-                    return Err(AudioError::TooLarge { path: path.into(), gib: declared as f64 / GIB });
-                }
-                let size = declared.min(remaining) as u32;
-                bytes[pos + 4..pos + 8].copy_from_slice(&size.to_le_bytes());
-                let riff = (bytes.len() - 8).min(u32::MAX as usize) as u32;
-                bytes[0..4].copy_from_slice(b"RIFF");
-                bytes[4..8].copy_from_slice(&riff.to_le_bytes());
-                return Ok(());
+                data = Some((start, size, body));
+                break;
             }
             _ => {}
         }
-        pos = body + size + (size & 1);
     }
+    let Some((start, size, body)) = data else { return Ok(()) };
+    let remaining = (bytes.len() - body) as u64;
+    let declared = match (rf64, size as u32) {
+        (true, u32::MAX) => data64.unwrap_or(remaining),
+        (_, 0 | u32::MAX) => remaining,
+        (_, n) => u64::from(n),
+    };
+    if declared > MAX_DATA {
+        return Err(AudioError::TooLarge { path: path.into(), gib: declared as f64 / GIB });
+    }
+    let size = declared.min(remaining) as u32;
+    bytes[start + 4..start + 8].copy_from_slice(&size.to_le_bytes());
+    let riff = (bytes.len() - 8).min(u32::MAX as usize) as u32;
+    bytes[0..4].copy_from_slice(b"RIFF");
+    bytes[4..8].copy_from_slice(&riff.to_le_bytes());
     Ok(())
+}
+
+/// One RIFF chunk: its id, where its header starts, its declared size and where its body starts.
+struct Chunk {
+    id: [u8; 4],
+    start: usize,
+    size: usize,
+    body: usize,
+}
+
+/// The chunks after a RIFF/RF64 `....WAVE` header, in order, while a whole chunk header fits
+/// (bodies are padded to an even length; a size past the end ends the walk there).
+fn chunks(bytes: &[u8]) -> impl Iterator<Item = Chunk> + '_ {
+    let mut pos = 12;
+    std::iter::from_fn(move || {
+        if pos + 8 > bytes.len() {
+            return None;
+        }
+        let start = pos;
+        let mut id = [0u8; 4];
+        id.copy_from_slice(&bytes[pos..pos + 4]);
+        let size = u32::from_le_bytes([bytes[pos + 4], bytes[pos + 5], bytes[pos + 6], bytes[pos + 7]]) as usize;
+        let body = pos + 8;
+        pos = body.saturating_add(size).saturating_add(size & 1);
+        Some(Chunk { id, start, size, body })
+    })
 }
 
 /// Decodes WAV bytes and mixes them to mono; `path` names the source in errors.

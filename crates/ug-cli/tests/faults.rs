@@ -202,7 +202,7 @@ fn outputs_that_cannot_be_written_fail_in_one_line_and_keep_the_old_file() {
 
 /// Spawns the binary with `args`, waits until `ready` holds (polling every 2 ms), then kills it
 /// with SIGKILL; returns whether the kill came before the process ended by itself.
-fn kill_when(args: &[&str], ready: impl Fn() -> bool) -> bool {
+fn kill_when(args: &[String], ready: impl Fn() -> bool) -> bool {
     let mut child: Child = bin().args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let start = Instant::now();
     loop {
@@ -253,8 +253,7 @@ fn corpus(dir: &Path, minutes: &str, take_seconds: &str) -> (PathBuf, PathBuf) {
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let corpus = dir.join("corpus");
-    let prepare = prepare_args(&synth, &corpus);
-    let out = run(&prepare.iter().map(String::as_str).collect::<Vec<_>>());
+    let out = bin().args(prepare_args(&synth, &corpus)).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     (synth, corpus)
 }
@@ -265,6 +264,17 @@ fn prepare_args(synth: &Path, out: &Path) -> Vec<String> {
     ["-q", "prepare", "--skeleton", &zeggs, "--skeleton", &trinity, "--out", s(out)].map(String::from).to_vec()
 }
 
+/// `train STAGE INPUT_FLAG INPUT --run RUN` with the tiny preset at batch 2 for `steps` steps,
+/// checkpointing every `every`.
+fn train_args(stage: &str, input_flag: &str, input: &Path, run: &Path, steps: usize, every: usize) -> Vec<String> {
+    let (steps, every) = (steps.to_string(), every.to_string());
+    ["train", stage, input_flag, s(input), "--run", s(run), "--preset", "tiny", "--batch", "2"]
+        .into_iter()
+        .chain(["--steps", &steps, "--checkpoint-every", &every])
+        .map(String::from)
+        .collect()
+}
+
 /// Retargeting and diffusion training killed with SIGKILL after a checkpoint and resumed write
 /// the uninterrupted run's `losses.csv`, byte for byte; a checkpoint damaged by the kill is
 /// detected, named in a warning, and the one before it used.
@@ -272,32 +282,12 @@ fn prepare_args(synth: &Path, out: &Path) -> Vec<String> {
 fn killed_training_resumes_to_the_uninterrupted_losses() {
     let dir = tempfile::tempdir().unwrap();
     let (_, corpus) = corpus(dir.path(), "0.15", "4..5");
-    let retarget = |run: &Path| {
-        [
-            "train",
-            "retarget",
-            "--corpus",
-            s(&corpus),
-            "--run",
-            s(run),
-            "--preset",
-            "tiny",
-            "--batch",
-            "2",
-            "--steps",
-            "60",
-            "--checkpoint-every",
-            "10",
-        ]
-        .map(String::from)
-    };
+    let retarget = |run: &Path| train_args("retarget", "--corpus", &corpus, run, 60, 10);
     let whole = dir.path().join("retarget_whole");
     let out = bin().args(retarget(&whole)).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let killed = dir.path().join("retarget_killed");
-    let args = retarget(&killed);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    assert!(kill_when(&args, || !checkpoints(&killed).is_empty()), "the run ended before the kill");
+    assert!(kill_when(&retarget(&killed), || !checkpoints(&killed).is_empty()), "the run ended before the kill");
     let out = run(&["train", "retarget", "--run", s(&killed), "--resume", "--steps", "60"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let losses = |run: &Path| std::fs::read_to_string(run.join("losses.csv")).unwrap();
@@ -308,32 +298,12 @@ fn killed_training_resumes_to_the_uninterrupted_losses() {
     let out = run(&["encode", "--corpus", s(&corpus), "--run", s(&whole)]);
     assert!(out.status.success(), "{}", stderr(&out));
     let latents = whole.join("latents");
-    let diffusion = |run: &Path| {
-        [
-            "train",
-            "diffusion",
-            "--latents",
-            s(&latents),
-            "--run",
-            s(run),
-            "--preset",
-            "tiny",
-            "--batch",
-            "2",
-            "--steps",
-            "40",
-            "--checkpoint-every",
-            "5",
-        ]
-        .map(String::from)
-    };
+    let diffusion = |run: &Path| train_args("diffusion", "--latents", &latents, run, 40, 5);
     let whole_d = dir.path().join("diffusion_whole");
     let out = bin().args(diffusion(&whole_d)).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let killed_d = dir.path().join("diffusion_killed");
-    let args = diffusion(&killed_d);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    assert!(kill_when(&args, || checkpoints(&killed_d).len() >= 2), "the run ended before the kill");
+    assert!(kill_when(&diffusion(&killed_d), || checkpoints(&killed_d).len() >= 2), "the run ended before the kill");
     // The kill damaged the newest checkpoint: cut one of its files short.
     let newest = checkpoints(&killed_d).pop().unwrap();
     let weights = newest.join("denoiser.bpk");
@@ -364,12 +334,11 @@ fn prepare_killed_midway_gives_the_same_corpus_on_rerun() {
     assert!(total >= 4, "{total} shards");
     let killed = dir.path().join("killed");
     let args = prepare_args(&synth, &killed);
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let was_killed = kill_when(&args, || std::fs::read_dir(killed.join("shards")).is_ok_and(|r| r.count() >= 1));
     if was_killed {
         assert!(!killed.join("corpus.json").exists(), "a killed prepare has no index yet");
     }
-    let out = run(&args);
+    let out = bin().args(&args).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let (a, b) = (tree(&whole), tree(&killed));
     assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>());

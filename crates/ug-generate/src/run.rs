@@ -352,6 +352,7 @@ struct Manifest {
 impl Manifest {
     /// Lists (and syncs) the files under `root`.
     fn of(root: &Path) -> Result<Manifest, RunError> {
+        use std::io::Read as _;
         let mut manifest = Manifest::default();
         let mut stack = vec![root.to_path_buf()];
         while let Some(dir) = stack.pop() {
@@ -361,8 +362,10 @@ impl Manifest {
                     stack.push(path);
                     continue;
                 }
-                let bytes = std::fs::read(&path).map_err(io(&path))?;
-                std::fs::File::open(&path).and_then(|f| f.sync_all()).map_err(io(&path))?;
+                let mut bytes = Vec::new();
+                std::fs::File::open(&path)
+                    .and_then(|mut f| f.read_to_end(&mut bytes).and_then(|_| f.sync_all()))
+                    .map_err(io(&path))?;
                 let rel = path.strip_prefix(root).unwrap_or(&path);
                 let name = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
                 manifest.files.insert(name, FileSum::of(&bytes));

@@ -52,23 +52,19 @@ mod unnamed {
         }
     }
 
-    /// Gives the complete file a hidden name in `dir` through `/proc/self/fd` and renames it over
-    /// `path`; where `/proc` is not mounted, copies it into a named temporary file instead.
+    /// Gives the complete file a hidden name in `dir` through `/proc/self/fd` (a random one,
+    /// chosen by `tempfile`) and renames it over `path`; where `/proc` is not mounted, copies it
+    /// into a named temporary file instead.
     pub fn link_over(mut file: File, dir: &Path, path: &Path) -> std::io::Result<()> {
         use std::os::fd::AsRawFd;
         let proc_path = format!("/proc/self/fd/{}", file.as_raw_fd());
-        for _ in 0..16 {
-            let name = dir.join(format!(".unigesture-{:016x}.tmp", rand_u64()));
-            match rustix::fs::linkat(CWD, proc_path.as_str(), CWD, &name, AtFlags::SYMLINK_FOLLOW) {
-                Ok(()) => {
-                    return std::fs::rename(&name, path).inspect_err(|_| {
-                        let _ = std::fs::remove_file(&name);
-                    });
-                }
-                Err(Errno::EXIST) => continue,
-                Err(Errno::NOENT | Errno::PERM | Errno::ACCESS) => break,
-                Err(e) => return Err(e.into()),
-            }
+        let linked = tempfile::Builder::new().prefix(".unigesture-").suffix(".tmp").make_in(dir, |name| {
+            rustix::fs::linkat(CWD, proc_path.as_str(), CWD, name, AtFlags::SYMLINK_FOLLOW).map_err(Into::into)
+        });
+        match linked {
+            Ok(named) => return named.persist(path).map(drop).map_err(|e| e.error),
+            Err(e) if matches!(Errno::from_io_error(&e), Some(Errno::NOENT | Errno::PERM | Errno::ACCESS)) => {}
+            Err(e) => return Err(e),
         }
         use std::io::Seek;
         file.seek(std::io::SeekFrom::Start(0))?;
@@ -77,14 +73,6 @@ mod unnamed {
         tmp.as_file().sync_all()?;
         tmp.persist(path).map_err(|e| e.error)?;
         Ok(())
-    }
-
-    fn rand_u64() -> u64 {
-        use std::hash::{BuildHasher, Hasher};
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos()));
-        h.write_u32(std::process::id());
-        h.finish()
     }
 }
 

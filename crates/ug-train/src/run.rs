@@ -288,14 +288,13 @@ pub fn run_steps(
     progress: &dyn Progress,
 ) -> Result<TrainReport, RunError> {
     let untrained_val = (!resume).then(|| stepper.validate());
-    let mut start = 0;
     let mut names = stepper.columns().to_vec();
     names.push("val");
-    let mut log = LossLog::open(run.path.join(LOSSES), &names, 0)?;
-    if resume && let Some((s, dir, ())) = resume_checkpoint(run, |dir| stepper.load(dir))? {
-        start = s;
-        log = LossLog::open_resumed(run.path.join(LOSSES), &dir, &names, start)?;
-    }
+    let resumed = if resume { resume_checkpoint(run, |dir| stepper.load(dir))? } else { None };
+    let (start, mut log) = match resumed {
+        Some((s, dir, ())) => (s, LossLog::open_resumed(run.path.join(LOSSES), &dir, &names, s)?),
+        None => (0, LossLog::open(run.path.join(LOSSES), &names, 0)?),
+    };
     progress.start(start, schedule.steps);
     let clock = std::time::Instant::now();
     let mut step = start;

@@ -261,6 +261,11 @@ fn respond_json(stream: &mut TcpStream, status: u16, value: serde_json::Value) -
     respond(stream, status, "application/json", value.to_string().as_bytes(), &[])
 }
 
+/// The answer when the model's thread has ended.
+fn stopped(stream: &mut TcpStream) -> u16 {
+    respond_json(stream, 500, json!({ "error": "the generator stopped" }))
+}
+
 /// The answer while the model's queue is full.
 fn busy(stream: &mut TcpStream) -> u16 {
     let msg = json!({ "error": "the generator is busy with other requests; try again shortly" });
@@ -295,12 +300,10 @@ fn handle(stream: &mut TcpStream, head: &Head, shared: &Shared, jobs: &SyncSende
             match jobs.try_send(Job::Generate { url: url.to_string(), wav, speech, reply }) {
                 Ok(()) => match answer.recv() {
                     Ok((status, value)) => respond_json(stream, status, value),
-                    Err(_) => respond_json(stream, 500, json!({ "error": "the generator stopped" })),
+                    Err(_) => stopped(stream),
                 },
                 Err(TrySendError::Full(_)) => busy(stream),
-                Err(TrySendError::Disconnected(_)) => {
-                    respond_json(stream, 500, json!({ "error": "the generator stopped" }))
-                }
+                Err(TrySendError::Disconnected(_)) => stopped(stream),
             }
         }
         ("GET", p) if p.starts_with("/api/result/") => shared.result(stream, &p["/api/result/".len()..], url),
@@ -327,9 +330,7 @@ fn handle(stream: &mut TcpStream, head: &Head, shared: &Shared, jobs: &SyncSende
             match jobs.try_send(Job::Live { url: url.to_string(), key: key.to_string(), stream: conn }) {
                 Ok(()) => 101,
                 Err(TrySendError::Full(_)) => busy(stream),
-                Err(TrySendError::Disconnected(_)) => {
-                    respond_json(stream, 500, json!({ "error": "the generator stopped" }))
-                }
+                Err(TrySendError::Disconnected(_)) => stopped(stream),
             }
         }
         ("GET", "/favicon.ico") => respond(stream, 204, "text/plain", b"", &[]),
