@@ -13,7 +13,7 @@ pub mod wav;
 pub use fbank::{Fbank96, Features};
 pub use interp::{interpolate_frames, pool_frames};
 pub use resample::{SAMPLE_RATE, StreamResampler, resample, to_16k};
-pub use wav::{Audio, AudioError, decode_wav, read_wav, wav_pcm16_bytes};
+pub use wav::{Audio, AudioError, WavReader, decode_wav, read_wav, wav_pcm16_bytes};
 
 /// Reads a WAV file and returns its mono samples at 16 kHz.
 pub fn load_16k(path: impl AsRef<std::path::Path>) -> Result<Vec<f32>, LoadError> {

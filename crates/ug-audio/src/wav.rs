@@ -188,7 +188,8 @@ pub fn read_wav(path: impl AsRef<Path>) -> Result<Audio, AudioError> {
 /// a `data` size of 0 or 0xFFFFFFFF (the writer never came back to fill it in) means "to the
 /// end of the file", as does one that runs past the end; an RF64 file whose data fits 4 GiB is
 /// read as RIFF with the size its `ds64` chunk gives; larger data is refused.
-fn normalise_header(bytes: &mut [u8], path: &Path) -> Result<(), AudioError> {
+/// `bytes` is the start of a file of `total` bytes (the whole file, or its header).
+fn normalise_header(bytes: &mut [u8], total: u64, path: &Path) -> Result<(), AudioError> {
     if bytes.len() < 12 || &bytes[8..12] != b"WAVE" {
         return Ok(());
     }
@@ -213,7 +214,7 @@ fn normalise_header(bytes: &mut [u8], path: &Path) -> Result<(), AudioError> {
         }
     }
     let Some((start, size, body)) = data else { return Ok(()) };
-    let remaining = (bytes.len() - body) as u64;
+    let remaining = total.saturating_sub(body as u64);
     let declared = match (rf64, size as u32) {
         (true, u32::MAX) => data64.unwrap_or(remaining),
         (_, 0 | u32::MAX) => remaining,
@@ -224,7 +225,7 @@ fn normalise_header(bytes: &mut [u8], path: &Path) -> Result<(), AudioError> {
     }
     let size = declared.min(remaining) as u32;
     bytes[start + 4..start + 8].copy_from_slice(&size.to_le_bytes());
-    let riff = (bytes.len() - 8).min(u32::MAX as usize) as u32;
+    let riff = total.saturating_sub(8).min(u64::from(u32::MAX)) as u32;
     bytes[0..4].copy_from_slice(b"RIFF");
     bytes[4..8].copy_from_slice(&riff.to_le_bytes());
     Ok(())
@@ -258,47 +259,218 @@ fn chunks(bytes: &[u8]) -> impl Iterator<Item = Chunk> + '_ {
 
 /// Decodes WAV bytes and mixes them to mono; `path` names the source in errors.
 pub fn decode_wav(mut bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError> {
-    normalise_header(&mut bytes, path)?;
+    let total = bytes.len() as u64;
+    normalise_header(&mut bytes, total, path)?;
     let format = sniff_wav(&bytes, path)?;
     if !format.supported() {
         return Err(AudioError::Unsupported { path: path.into(), what: format.encoding() });
     }
-    let decode_err = |e: SymphoniaError| match e {
-        SymphoniaError::Unsupported(what) => AudioError::Unsupported { path: path.into(), what: what.into() },
-        other => AudioError::Decode { path: path.into(), message: other.to_string() },
-    };
-    let mss = MediaSourceStream::new(Box::new(Cursor::new(bytes)), Default::default());
-    let mut hint = Hint::new();
-    hint.with_extension("wav");
-    let mut reader = symphonia::default::get_probe()
-        .probe(&hint, mss, FormatOptions::default(), MetadataOptions::default())
-        .map_err(decode_err)?;
-    let track = reader
-        .default_track(TrackType::Audio)
-        .ok_or_else(|| AudioError::Decode { path: path.into(), message: "no audio track".into() })?;
-    let params = track
-        .codec_params
-        .as_ref()
-        .and_then(|p| p.audio())
-        .ok_or_else(|| AudioError::Decode { path: path.into(), message: "no audio codec parameters".into() })?;
-    let mut decoder = symphonia::default::get_codecs()
-        .make_audio_decoder(params, &AudioDecoderOptions::default())
-        .map_err(decode_err)?;
-    let track_id = track.id;
     let channels = usize::from(format.channels.max(1));
+    let mut blocks = Decoder::new(Box::new(Cursor::new(bytes)), path)?;
     let mut interleaved: Vec<f32> = Vec::new();
-    let mut chunk: Vec<f32> = Vec::new();
-    while let Some(packet) = reader.next_packet().map_err(decode_err)? {
-        if packet.track_id != track_id {
-            continue;
-        }
-        let buf = decoder.decode(&packet).map_err(decode_err)?;
-        chunk.resize(buf.samples_interleaved(), 0.0);
-        buf.copy_to_slice_interleaved(&mut chunk);
-        interleaved.extend_from_slice(&chunk);
-    }
+    while blocks.next_interleaved(&mut interleaved)? {}
     let samples = interleaved.chunks_exact(channels).map(|frame| frame.iter().sum::<f32>() / channels as f32).collect();
     Ok(Audio { samples, sample_rate: format.sample_rate, channels, encoding: format.encoding() })
+}
+
+/// Symphonia's WAV reader and PCM decoder on a source, packet by packet.
+struct Decoder {
+    path: PathBuf,
+    reader: Box<dyn symphonia::core::formats::FormatReader>,
+    decoder: Box<dyn symphonia::core::codecs::audio::AudioDecoder>,
+    track_id: u32,
+    chunk: Vec<f32>,
+}
+
+impl Decoder {
+    fn new(source: Box<dyn symphonia::core::io::MediaSource>, path: &Path) -> Result<Decoder, AudioError> {
+        let decode_err = |e: SymphoniaError| decode_error(e, path);
+        let mss = MediaSourceStream::new(source, Default::default());
+        let mut hint = Hint::new();
+        hint.with_extension("wav");
+        let reader = symphonia::default::get_probe()
+            .probe(&hint, mss, FormatOptions::default(), MetadataOptions::default())
+            .map_err(decode_err)?;
+        let track = reader
+            .default_track(TrackType::Audio)
+            .ok_or_else(|| AudioError::Decode { path: path.into(), message: "no audio track".into() })?;
+        let params = track
+            .codec_params
+            .as_ref()
+            .and_then(|p| p.audio())
+            .ok_or_else(|| AudioError::Decode { path: path.into(), message: "no audio codec parameters".into() })?;
+        let decoder = symphonia::default::get_codecs()
+            .make_audio_decoder(params, &AudioDecoderOptions::default())
+            .map_err(decode_err)?;
+        let track_id = track.id;
+        Ok(Decoder { path: path.into(), reader, decoder, track_id, chunk: Vec::new() })
+    }
+
+    /// Appends the next packet's interleaved samples to `out`; false at the end of the data.
+    fn next_interleaved(&mut self, out: &mut Vec<f32>) -> Result<bool, AudioError> {
+        loop {
+            let Some(packet) = self.reader.next_packet().map_err(|e| decode_error(e, &self.path))? else {
+                return Ok(false);
+            };
+            if packet.track_id != self.track_id {
+                continue;
+            }
+            let buf = self.decoder.decode(&packet).map_err(|e| decode_error(e, &self.path))?;
+            self.chunk.resize(buf.samples_interleaved(), 0.0);
+            buf.copy_to_slice_interleaved(&mut self.chunk);
+            out.extend_from_slice(&self.chunk);
+            return Ok(true);
+        }
+    }
+}
+
+fn decode_error(e: SymphoniaError, path: &Path) -> AudioError {
+    match e {
+        SymphoniaError::Unsupported(what) => AudioError::Unsupported { path: path.into(), what: what.into() },
+        other => AudioError::Decode { path: path.into(), message: other.to_string() },
+    }
+}
+
+/// The most header bytes (every chunk before `data`) [`WavReader`] reads to find the data.
+const MAX_HEADER: u64 = 1 << 20;
+
+/// A WAV file decoded block by block and mixed to mono, with memory that does not grow with
+/// the file: the same header handling, decoder and mixing as [`read_wav`], so the blocks put
+/// together are [`read_wav`]'s samples.
+///
+/// ```no_run
+/// let mut wav = ug_audio::wav::WavReader::open("talk.wav")?;
+/// println!("{} samples at {} Hz", wav.samples(), wav.format().sample_rate);
+/// while let Some(block) = wav.next_block()? {
+///     // `block`: mono samples in [−1, 1], in order
+/// }
+/// # Ok::<(), ug_audio::AudioError>(())
+/// ```
+pub struct WavReader {
+    format: WavFormat,
+    samples: u64,
+    decoder: Decoder,
+    channels: usize,
+    interleaved: Vec<f32>,
+}
+
+impl std::fmt::Debug for WavReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "WavReader({}, {:?}, {} samples)", self.decoder.path.display(), self.format, self.samples)
+    }
+}
+
+impl WavReader {
+    /// Opens `path` and reads its header; the data is decoded by [`WavReader::next_block`].
+    pub fn open(path: impl AsRef<Path>) -> Result<WavReader, AudioError> {
+        use std::io::Read;
+        let path = path.as_ref();
+        let io = |source| AudioError::Io { path: path.into(), source };
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        let total = file.metadata().map_err(io)?.len();
+        if total > MAX_DATA + 4096 {
+            return Err(AudioError::TooLarge { path: path.into(), gib: total as f64 / GIB });
+        }
+        let mut head = Vec::new();
+        (&mut file).take(total.min(MAX_HEADER)).read_to_end(&mut head).map_err(io)?;
+        normalise_header(&mut head, total, path)?;
+        let format = sniff_wav(&head, path)?;
+        if !format.supported() {
+            return Err(AudioError::Unsupported { path: path.into(), what: format.encoding() });
+        }
+        let Some(data) = chunks(&head).find(|c| c.id == *b"data") else {
+            return Err(AudioError::Truncated {
+                path: path.into(),
+                detail: format!("no 'data' chunk in its first {} bytes", head.len()),
+            });
+        };
+        let channels = usize::from(format.channels.max(1));
+        let frame = (channels * usize::from(format.bits_per_sample).div_ceil(8)).max(1) as u64;
+        let samples = data.size as u64 / frame;
+        let source = Patched { head, file, pos: 0, len: total };
+        let decoder = Decoder::new(Box::new(source), path)?;
+        Ok(WavReader { format, samples, decoder, channels, interleaved: Vec::new() })
+    }
+
+    /// The file's format.
+    pub fn format(&self) -> WavFormat {
+        self.format
+    }
+
+    /// Mono samples in the file (its sample frames).
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// Duration in seconds.
+    pub fn duration(&self) -> f64 {
+        self.samples as f64 / f64::from(self.format.sample_rate.max(1))
+    }
+
+    /// The next decoded samples, mixed to mono; `None` after the last.
+    pub fn next_block(&mut self) -> Result<Option<Vec<f32>>, AudioError> {
+        let channels = self.channels;
+        while self.interleaved.len() < channels {
+            if !self.decoder.next_interleaved(&mut self.interleaved)? {
+                return Ok(None);
+            }
+        }
+        let whole = self.interleaved.len() / channels * channels;
+        let block = self.interleaved[..whole]
+            .chunks_exact(channels)
+            .map(|frame| frame.iter().sum::<f32>() / channels as f32)
+            .collect();
+        self.interleaved.drain(..whole);
+        Ok(Some(block))
+    }
+}
+
+/// A file read through its header as [`normalise_header`] left it.
+struct Patched {
+    head: Vec<u8>,
+    file: std::fs::File,
+    pos: u64,
+    len: u64,
+}
+
+impl std::io::Read for Patched {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::io::Seek;
+        let head = self.head.len() as u64;
+        let n = if self.pos < head {
+            let from = &self.head[self.pos as usize..];
+            let n = from.len().min(buf.len());
+            buf[..n].copy_from_slice(&from[..n]);
+            n
+        } else {
+            self.file.seek(std::io::SeekFrom::Start(self.pos))?;
+            self.file.read(buf)?
+        };
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+impl std::io::Seek for Patched {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        let pos = match to {
+            std::io::SeekFrom::Start(p) => Some(p),
+            std::io::SeekFrom::End(d) => self.len.checked_add_signed(d),
+            std::io::SeekFrom::Current(d) => self.pos.checked_add_signed(d),
+        };
+        self.pos = pos.ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before the start"))?;
+        Ok(self.pos)
+    }
+}
+
+impl symphonia::core::io::MediaSource for Patched {
+    fn is_seekable(&self) -> bool {
+        true
+    }
+
+    fn byte_len(&self) -> Option<u64> {
+        Some(self.len)
+    }
 }
 
 /// Encodes mono samples as a 16-bit PCM WAV file in memory (samples clipped to [−1, 1]). Write
@@ -382,5 +554,63 @@ mod tests {
         file.set_len(5 << 30).unwrap();
         let err = read_wav(&path).unwrap_err().to_string();
         assert!(err.contains("5.0 GiB") && err.contains("split"), "{err}");
+    }
+
+    /// `samples` (interleaved) as a WAV file of `bits`-bit integers or 32-bit floats.
+    fn wav_of(samples: &[f32], channels: u16, rate: u32, bits: u16, float: bool) -> Vec<u8> {
+        let format = if float { hound::SampleFormat::Float } else { hound::SampleFormat::Int };
+        let spec = hound::WavSpec { channels, sample_rate: rate, bits_per_sample: bits, sample_format: format };
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut w = hound::WavWriter::new(&mut out, spec).unwrap();
+        for &s in samples {
+            match (float, bits) {
+                (true, _) => w.write_sample(s).unwrap(),
+                (false, 8) => w.write_sample((s * 127.0) as i8).unwrap(),
+                (false, 16) => w.write_sample((s * 32767.0) as i16).unwrap(),
+                (false, _) => w.write_sample((s * ((1i64 << (bits - 1)) - 1) as f32) as i32).unwrap(),
+            }
+        }
+        w.finalize().unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn the_block_reader_gives_the_whole_file_samples() {
+        let dir = tempfile::tempdir().unwrap();
+        let long: Vec<f32> = (0..40_000).map(|i| (i as f32 * 0.013).sin() * 0.7).collect();
+        for (channels, rate, bits, float) in
+            [(1, 16_000, 16, false), (2, 48_000, 24, false), (1, 22_050, 8, false), (2, 44_100, 32, true)]
+        {
+            let mut bytes = wav_of(&long, channels, rate, bits, float);
+            let path = dir.path().join(format!("{channels}-{bits}-{float}.wav"));
+            std::fs::write(&path, &bytes).unwrap();
+            let whole = read_wav(&path).unwrap();
+            let mut reader = WavReader::open(&path).unwrap();
+            assert_eq!(reader.samples() as usize, whole.samples.len(), "{path:?}");
+            assert_eq!(reader.format().sample_rate, rate);
+            let mut blocks = Vec::new();
+            let mut count = 0;
+            while let Some(b) = reader.next_block().unwrap() {
+                blocks.extend(b);
+                count += 1;
+            }
+            assert!(count > 1, "{path:?}: one block");
+            assert_eq!(blocks, whole.samples, "{path:?}");
+            // A streaming writer's data size of 0: read to the end, as read_wav does.
+            let d = data_at(&bytes);
+            bytes[d + 4..d + 8].copy_from_slice(&0u32.to_le_bytes());
+            std::fs::write(&path, &bytes).unwrap();
+            let mut reader = WavReader::open(&path).unwrap();
+            assert_eq!(reader.samples() as usize, whole.samples.len());
+            let mut again = Vec::new();
+            while let Some(b) = reader.next_block().unwrap() {
+                again.extend(b);
+            }
+            assert_eq!(again, whole.samples);
+        }
+        // Bad files get read_wav's errors.
+        let path = dir.path().join("text.wav");
+        std::fs::write(&path, b"hello, this is not audio").unwrap();
+        assert_eq!(WavReader::open(&path).unwrap_err().to_string(), read_wav(&path).unwrap_err().to_string());
     }
 }

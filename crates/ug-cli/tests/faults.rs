@@ -366,6 +366,11 @@ fn killed_writers_leave_no_partial_output() {
     let want = frames(&long);
     let cases: Vec<(&str, Vec<String>, &str)> = vec![
         ("generate", vec!["generate".into(), "--audio".into(), s(&wav).into(), "--out".into()], "out.bvh"),
+        (
+            "generate in segments",
+            vec!["generate".into(), "--audio".into(), s(&wav).into(), "--segment".into(), "4".into(), "--out".into()],
+            "seg.bvh",
+        ),
         ("ik", vec!["ik".into(), s(&long).into()], "out.bvh"),
         ("render", vec!["render".into(), s(&long).into(), "--out".into()], "out.gif"),
     ];
@@ -404,6 +409,51 @@ fn killed_writers_leave_no_partial_output() {
             }
         }
     }
+}
+
+/// Runs `cmd` to its end and returns whether it succeeded and its peak resident memory (kB),
+/// from the kernel's accounting of that one child.
+#[allow(clippy::zombie_processes)] // reaped by wait4 below
+fn peak_rss_kb(cmd: &mut Command) -> (bool, i64) {
+    let child = cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // wait4 is the one call that gives a single child's peak memory; std has no wrapper for it.
+    #[allow(unsafe_code)]
+    // SAFETY: `status` and `usage` are valid for writes; `pid` is our unreaped child.
+    let (reaped, usage) = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        (libc::wait4(pid, &mut status, 0, &mut usage), usage)
+    };
+    assert_eq!(reaped, pid);
+    (libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, usage.ru_maxrss)
+}
+
+/// An input's length does not grow `generate`'s memory: in segments, 1 and 8 minutes of speech
+/// peak within a few megabytes of each other, while the whole-file path grows with the input.
+#[test]
+fn long_speech_is_generated_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let peak = |minutes: f64, segment: &str| {
+        let wav = dir.path().join(format!("{minutes}.wav"));
+        if !wav.exists() {
+            write_wav(&wav, minutes * 60.0);
+        }
+        let out = dir.path().join(format!("{minutes}-{segment}.bvh"));
+        let args = ["generate", "--audio", s(&wav), "--out", s(&out), "--sampler", "distilled", "--segment", segment];
+        let t = Instant::now();
+        let (ok, kb) = peak_rss_kb(bin().args(args));
+        assert!(ok, "generate {minutes} min --segment {segment} failed");
+        let info = run(&["bvh", "info", "--json", s(&out)]);
+        let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+        assert_eq!(v[0]["frames"].as_u64().unwrap(), (minutes * 60.0 * 30.0) as u64);
+        eprintln!("{minutes} min, --segment {segment}: peak {:.1} MB in {:.1?}", kb as f64 / 1024.0, t.elapsed());
+        kb as f64 / 1024.0
+    };
+    let (short, long) = (peak(1.0, "20"), peak(8.0, "20"));
+    let whole = peak(8.0, "0");
+    assert!(long < short + 8.0, "in segments: {short:.1} MB for 1 min, {long:.1} MB for 8 min");
+    assert!(whole > long + 30.0, "whole: {whole:.1} MB for 8 min against {long:.1} MB in segments");
 }
 
 /// A take written z up (as Blender's exporter writes it) is detected, reported by `bvh info`,

@@ -780,7 +780,7 @@ impl DiffusionRun {
 }
 
 /// Latent frames (7.5 fps, at least one) that cover `samples` samples of 16 kHz speech.
-fn latent_frames_for(samples: usize) -> usize {
+pub(crate) fn latent_frames_for(samples: usize) -> usize {
     (samples as f64 / 16_000.0 * 7.5).ceil().max(1.0) as usize
 }
 
@@ -878,16 +878,30 @@ impl<'a> WindowStream<'a> {
     /// Samples the next window from the speech given so far (`audio`, 16 kHz mono, from the
     /// start) and makes its last frames the seed of the one after.
     pub fn next_window(&mut self, audio: &[f32]) -> Result<WindowTrace, RunError> {
+        self.next_window_from(audio, 0)
+    }
+
+    /// [`WindowStream::next_window`] on part of the speech: `audio` holds the samples from
+    /// sample `offset` on, at least up to [`WindowStream::samples_needed`] (or to the end of the
+    /// speech). Speech features precomputed for the whole file need `offset` 0.
+    pub fn next_window_from(&mut self, audio: &[f32], offset: i64) -> Result<WindowTrace, RunError> {
         let run = self.run;
         let c = &run.config.model;
         let (x_dim, window, new) = (c.x_dim, c.window, c.new_frames());
         // Window i covers samples [64000·i − 12800, 64000·i + 64000) for the paper's sizes.
         let start = self.start_sample();
+        if offset > 0 && (self.precomputed.is_some() || start < offset) {
+            return Err(other(format!(
+                "window {} reads speech from sample {start}, before the {offset} kept (or from precomputed features)",
+                self.index
+            )));
+        }
         let cut = self.precomputed.as_ref().map(|(f, dims)| (f.as_slice(), *dims));
+        let local = start - offset;
         let mut features = match &self.options.window_wavlm {
             // The reference: WavLM on the window's own 4.8 s, interpolated to its frames.
-            Some(w) if run.is_compat() => w.0.window_features(audio, start, window),
-            _ => window_speech(&self.fb, audio, cut, start, window, run.config.pool_audio, run.config.onset_audio),
+            Some(w) if run.is_compat() => w.0.window_features(audio, local, window),
+            _ => window_speech(&self.fb, audio, cut, local, window, run.config.pool_audio, run.config.onset_audio),
         };
         standardise(&mut features, &run.audio_mean, &run.audio_std);
         let (frames, t) =

@@ -19,6 +19,7 @@ pub mod latents;
 pub mod pipeline;
 pub mod retarget;
 pub mod run;
+pub mod segmented;
 pub mod stream;
 pub mod vq;
 pub mod weights;

@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum};
 use ug_data::Style;
 use ug_generate::diffusion::GenerateOptions;
 use ug_generate::latents::LatentIndex;
+use ug_generate::segmented::SpeechReader;
 use ug_generate::{Generator, Output, Request, Speech};
 use ug_models::diffusion::Sampler;
 use ug_train::diffusion::{DiffusionTrainConfig, DistillConfig, distill, train_diffusion_on};
@@ -157,6 +158,12 @@ pub struct GenerateArgs {
     /// --style (what its sampler does; for matching its output with an imported run).
     #[arg(long, conflicts_with_all = ["style_to", "guidance"])]
     pub compat_style_relaxed3: bool,
+    /// Speech longer than this many seconds is generated in segments of this length, in memory
+    /// that does not grow with the input: the speech is read as it is needed and the motion
+    /// written as it is made (not with --ik, --codes-out, --force-codes or precomputed WavLM
+    /// features, which need the whole file). 0 generates every input whole.
+    #[arg(long, value_name = "SECONDS", default_value_t = 300.0)]
+    pub segment: f64,
 }
 
 /// See [`GenerateArgs::sampler`].
@@ -453,9 +460,21 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     // Check every input before generating anything.
     style(&args.style)?;
     sampler(args, None)?;
+    anyhow::ensure!(
+        args.segment.is_finite() && args.segment >= 0.0,
+        "--segment {}: give seconds, 0 or more",
+        args.segment
+    );
+    // Short inputs are decoded now, long ones opened (their headers read) and decoded as they
+    // are generated.
     let mut speech = Vec::new();
     for path in &args.audio {
-        speech.push(Speech::from_wav(path)?);
+        let reader = SpeechReader::open(path)?;
+        speech.push(if args.segment > 0.0 && reader.seconds() > args.segment {
+            Input::Long(Box::new(reader))
+        } else {
+            Input::Whole(Speech::from_wav(path)?)
+        });
     }
     let several = args.audio.len() > 1;
     let mut generator = open_generator_with(args.run.as_deref(), args.retarget.as_deref())?;
@@ -472,10 +491,38 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     }
     let cache = args.feature_cache.clone().unwrap_or_else(default_feature_cache);
     let progress = ctx.bar("{msg} [{bar:25}] window {pos}/{len}, ETA {eta}");
-    for (path, speech) in args.audio.iter().zip(&speech) {
+    for (path, input) in args.audio.iter().zip(speech) {
         let out = output_path(several, &args.out, path, "bvh")?;
         progress.set_message(path.display().to_string());
         let clock = std::time::Instant::now();
+        let wavlm_whole = wavlm.is_some() && !generator.run().is_compat();
+        let speech = match input {
+            Input::Long(mut reader)
+                if !(request.ik
+                    || wavlm_whole
+                    || args.codes_out.is_some()
+                    || !request.options.force_codes.is_empty()) =>
+            {
+                let summary = generate_long(&generator, &mut reader, &request, args.segment, &out, &progress)?;
+                if !ctx.quiet {
+                    let (seconds, elapsed) = (reader.seconds(), clock.elapsed().as_secs_f64());
+                    let line = format!(
+                        "{} → {}: {seconds:.2} s of speech, {} frames for '{}' in {elapsed:.1} s (real-time factor {:.2}), in {} segments",
+                        path.display(),
+                        out.display(),
+                        summary.frames,
+                        generator.run().retarget.skeletons[request.options.skeleton].spec.name,
+                        elapsed / seconds.max(1e-9),
+                        summary.segments,
+                    );
+                    progress.suspend(|| println!("{line}"));
+                }
+                continue;
+            }
+            Input::Long(_) => Speech::from_wav(path)?,
+            Input::Whole(speech) => speech,
+        };
+        let speech = &speech;
         if let Some(w) = wavlm.as_ref().filter(|_| !generator.run().is_compat()) {
             let (f, _) = w.features(&speech.samples, &cache)?;
             request.options.audio_features = Some(std::sync::Arc::new(f));
@@ -495,6 +542,39 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
     }
     progress.finish_and_clear();
     Ok(ExitCode::SUCCESS)
+}
+
+/// One input of `generate`: decoded whole, or opened to be read as it is generated.
+enum Input {
+    Whole(Speech),
+    Long(Box<SpeechReader>),
+}
+
+/// Generates `reader`'s speech in segments of `segment` seconds into the BVH file `out`, written
+/// as the motion is made (its frames in a temporary file beside it) and put in place when done.
+fn generate_long(
+    generator: &Generator,
+    reader: &mut SpeechReader,
+    request: &ug_generate::Request,
+    segment: f64,
+    out: &Path,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<ug_generate::segmented::SegmentedSummary> {
+    let mut bvh = ug_motion::BvhStream::new(out, ug_motion::WriteOptions::default())?;
+    let frames = ((segment * 7.5).round() as usize).max(2);
+    let summary = ug_generate::segmented::generate_segmented(
+        generator,
+        reader,
+        request,
+        frames,
+        &|i, n| {
+            progress.set_length(n as u64);
+            progress.set_position(i as u64);
+        },
+        &mut |motion| Ok(bvh.append(motion)?),
+    )?;
+    bvh.finish()?;
+    Ok(summary)
 }
 
 /// What `generate` prints for one input: duration, frames, speed and, with the IK, its summary.

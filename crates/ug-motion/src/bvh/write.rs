@@ -137,12 +137,13 @@ fn frame_line(text: &mut Vec<u8>, motion: &Motion, f: usize, plan: &Plan, angles
 }
 
 /// A BVH file written while its motion is still being made: [`BvhStream::append`] takes
-/// frames as they come (kept in a temporary file beside the output, not in memory) and
+/// frames as they come (kept in an unnamed temporary file beside the output, not in memory,
+/// which a killed process leaves nothing of) and
 /// [`BvhStream::finish`] writes the whole file atomically, its header counting the frames.
 /// Every piece must have the skeleton, rotation orders and translated joints of the first.
 pub struct BvhStream {
     path: std::path::PathBuf,
-    frames_file: tempfile::NamedTempFile,
+    frames_file: std::fs::File,
     options: WriteOptions,
     header: Vec<u8>,
     plan: Option<Plan>,
@@ -159,8 +160,7 @@ impl BvhStream {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => std::path::PathBuf::from("."),
         };
-        let frames_file =
-            tempfile::NamedTempFile::new_in(&dir).map_err(|source| BvhError::Io { path: path.clone(), source })?;
+        let frames_file = tempfile::tempfile_in(&dir).map_err(|source| BvhError::Io { path: path.clone(), source })?;
         Ok(BvhStream {
             path,
             frames_file,
@@ -210,11 +210,11 @@ impl BvhStream {
     }
 
     /// Writes the file: the hierarchy, the frame count and every frame appended.
-    pub fn finish(mut self) -> Result<(), BvhError> {
+    pub fn finish(self) -> Result<(), BvhError> {
         use std::io::Seek;
         let io = |source| BvhError::Io { path: self.path.clone(), source };
-        self.frames_file.flush().map_err(io)?;
-        let mut frames = self.frames_file.reopen().map_err(io)?;
+        let mut frames = &self.frames_file;
+        frames.flush().map_err(io)?;
         frames.seek(std::io::SeekFrom::Start(0)).map_err(io)?;
         let d = self.options.decimals;
         write_atomic(&self.path, |w| {
