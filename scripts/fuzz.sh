@@ -2,7 +2,8 @@
 # Runs every fuzz target of fuzz/ for SECONDS each (default 600), two at a time, and prints each
 # target's executions and coverage. Needs cargo-fuzz (`cargo install cargo-fuzz`); on the stable
 # toolchain RUSTC_BOOTSTRAP=1 stands in for nightly. Seed corpora come from the project's own
-# files (assets/, profiles/, a synthetic corpus's shards); crashes land in fuzz/artifacts/TARGET/.
+# files (assets/, profiles/, the demo model's shards, the reference fixtures' .npy and .pt
+# files); crashes land in fuzz/artifacts/TARGET/.
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET ...]
 set -euo pipefail
@@ -10,7 +11,7 @@ cd "$(dirname "$0")/../fuzz"
 seconds=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head)
+[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head npy pytorch_zip)
 export RUSTC_BOOTSTRAP=1
 unset CARGO_TARGET_DIR
 
@@ -22,6 +23,8 @@ seed() {
     wav) cp ../assets/speech/*.wav "$dir"/ ;;
     profile_toml) cp ../profiles/*.toml ../assets/profiles/*.toml "$dir"/ ;;
     safetensors) find ../models -name '*.safetensors' -size -2M -exec cp {} "$dir"/ \; ;;
+    npy) find ../crates -name '*.npy' -size -1024k -exec cp {} "$dir"/ \; ;;
+    pytorch_zip) find ../crates -name '*.pt' -size -2M | head -20 | while read -r f; do cp "$f" "$dir/$(echo "$f" | tr / _)"; done ;;
     http_head)
       printf 'GET /api/info HTTP/1.1\r\nHost: x\r\n\r\n' > "$dir/get"
       printf 'POST /api/generate?style=Happy&steps=10 HTTP/1.1\r\nContent-Length: 4\r\n\r\nRIFF' > "$dir/post"

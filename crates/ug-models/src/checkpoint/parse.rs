@@ -70,17 +70,20 @@ pub fn parse_npy(bytes: &[u8]) -> Result<Entry, String> {
         "<i8" => "I64",
         other => return Err(format!("element type '{other}' (float32, float64, int32 or int64 expected)")),
     };
-    let size: usize = shape.iter().product();
     let width = if matches!(dtype, "F32" | "I32") { 4 } else { 8 };
+    let (size, bytes_needed) = shape
+        .iter()
+        .try_fold(1usize, |acc, &n| acc.checked_mul(n))
+        .and_then(|size| Some((size, size.checked_mul(width)?)))
+        .ok_or_else(|| format!("shape {shape:?} has more elements than memory can hold"))?;
     let data = &bytes[start + header_len..];
-    if data.len() < size * width {
+    if data.len() < bytes_needed {
         return Err(format!(
-            "{} bytes of data for shape {shape:?} ({} expected; truncated file?)",
-            data.len(),
-            size * width
+            "{} bytes of data for shape {shape:?} ({bytes_needed} expected; truncated file?)",
+            data.len()
         ));
     }
-    let mut values = to_f32(&data[..size * width], dtype)?;
+    let mut values = to_f32(&data[..bytes_needed], dtype)?;
     if fortran && shape.len() > 1 {
         // Column-major storage: element (i0, i1, …) sits at i0 + n0·(i1 + n1·(…)).
         let stored = std::mem::take(&mut values);
@@ -144,5 +147,15 @@ mod npy_tests {
         assert!(parse_npy(&npy("<f4", "(3,)", &data)).unwrap_err().contains("truncated"));
         assert!(parse_npy(&npy(">f4", "(2,)", &data)).unwrap_err().contains("'>f4'"));
         assert!(parse_npy(b"not numpy").unwrap_err().contains("magic"));
+    }
+
+    /// A header whose shape multiplies past `usize` (or whose bytes do) is refused with a line,
+    /// not a wrapped size that reads past the data.
+    #[test]
+    fn a_shape_whose_size_overflows_is_refused() {
+        for shape in ["(4294967296, 4294967297)", "(4611686018427387904,)", "(3, 6148914691236517206)"] {
+            let err = parse_npy(&npy("<f4", shape, &[0; 16])).unwrap_err();
+            assert!(err.contains("more elements than memory can hold"), "{shape}: {err}");
+        }
     }
 }

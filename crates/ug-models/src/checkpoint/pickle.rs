@@ -367,8 +367,15 @@ pub fn read_zip(bytes: &[u8], key: Option<&str>) -> Result<StateDict, String> {
         .find(|n| n.ends_with("/data.pkl") || n == "data.pkl")
         .ok_or_else(|| err("no data.pkl in the archive"))?;
     let root = pkl.trim_end_matches("data.pkl").to_string();
+    // PyTorch stores its entries uncompressed; a compressed one may expand to this much at most.
+    let limit = (bytes.len() as u64).saturating_mul(64);
     let mut data = Vec::new();
-    archive.by_name(&pkl).map_err(|e| err(e.to_string()))?.read_to_end(&mut data).map_err(|e| err(e.to_string()))?;
+    archive
+        .by_name(&pkl)
+        .map_err(|e| err(e.to_string()))?
+        .take(limit)
+        .read_to_end(&mut data)
+        .map_err(|e| err(e.to_string()))?;
     let mut machine = Machine { stack: Vec::new(), memo: HashMap::new() };
     let mut top = machine.run(&data)?;
     if let Some(k) = key {
@@ -393,13 +400,29 @@ pub fn read_zip(bytes: &[u8], key: Option<&str>) -> Result<StateDict, String> {
             archive
                 .by_name(&format!("{root}data/{key}"))
                 .map_err(|e| err(format!("tensor '{name}': storage {key}: {e} (truncated file?)")))?
+                .take(limit)
                 .read_to_end(&mut b)
                 .map_err(|e| err(format!("tensor '{name}': storage {key}: {e}")))?;
             storages.insert(key.clone(), b);
         }
         let storage = &storages[&key];
         let size = element_size(dtype);
-        let n: usize = shape.iter().product();
+        let held = storage.len() / size;
+        // Every element's index within the storage: offset + Σ (dᵢ − 1)·sᵢ at most, checked so
+        // that a damaged header is an error rather than a wrapped index or a huge allocation.
+        let too_big = || err(format!("tensor '{name}': shape {shape:?} has more elements than memory can hold"));
+        let n = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).ok_or_else(too_big)?;
+        let reach = shape
+            .iter()
+            .zip(&stride)
+            .try_fold(offset, |a, (&d, &s)| a.checked_add(d.saturating_sub(1).checked_mul(s)?));
+        if n > 0 && (stride.len() < shape.len() || reach.is_none_or(|r| r >= held)) {
+            return Err(err(format!("tensor '{name}' reaches past its storage (truncated file?)")));
+        }
+        // More elements than the storage holds only by repeating some (a stride of 0).
+        if n > held && (stride.iter().all(|&s| s != 0) || n > 1 << 28) {
+            return Err(too_big());
+        }
         let mut raw = Vec::with_capacity(n * size);
         for flat in 0..n {
             let (mut rest, mut at) = (flat, offset);
@@ -444,6 +467,62 @@ mod tests {
         assert!(super::read_zip(&bytes, Some("model_dict")).is_ok());
         for cut in [bytes.len() / 2, bytes.len() - 100, 200] {
             assert!(super::read_zip(&bytes[..cut], Some("model_dict")).is_err(), "cut at {cut}");
+        }
+    }
+
+    /// A ZIP checkpoint of one float tensor `w` with the given header values (as a damaged or
+    /// hostile file may give them) over a storage of four floats.
+    fn checkpoint(offset: u8, shape: &[u64], stride: &[u64]) -> Vec<u8> {
+        use std::io::Write;
+        let int = |v: u64| [&[0x8a, 8][..], &v.to_le_bytes()].concat();
+        let text = |t: &str| [&[b'X'][..], &(t.len() as u32).to_le_bytes(), t.as_bytes()].concat();
+        let mut p: Vec<u8> = vec![0x80, 2, b'}', b'('];
+        p.extend(text("w"));
+        p.extend(b"ctorch._utils\n_rebuild_tensor_v2\n(");
+        p.extend(b"(");
+        p.extend(text("storage"));
+        p.extend(b"ctorch\nFloatStorage\n");
+        p.extend(text("0"));
+        p.extend(text("cpu"));
+        p.extend(int(4));
+        p.extend(b"tQ");
+        p.extend([b'K', offset]);
+        p.push(b'(');
+        shape.iter().for_each(|&d| p.extend(int(d)));
+        p.extend(b"t(");
+        stride.iter().for_each(|&d| p.extend(int(d)));
+        p.extend(b"ttRu.");
+        let mut out = std::io::Cursor::new(Vec::new());
+        let mut zip = zip::ZipWriter::new(&mut out);
+        let stored = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        zip.start_file("archive/data.pkl", stored).unwrap();
+        zip.write_all(&p).unwrap();
+        zip.start_file("archive/data/0", stored).unwrap();
+        zip.write_all(&[1.0f32, 2.0, 3.0, 4.0].iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+        zip.finish().unwrap();
+        out.into_inner()
+    }
+
+    /// Sizes, strides and offsets that reach past the storage or multiply past memory are
+    /// errors, not wrapped indices or an allocation the size of the header's claim.
+    #[test]
+    fn tensor_headers_past_their_storage_are_refused() {
+        let ok = super::read_zip(&checkpoint(0, &[2, 2], &[1, 2]), None).unwrap();
+        assert_eq!(ok["w"].shape, vec![2, 2]);
+        assert_eq!(ok["w"].values, vec![1.0, 3.0, 2.0, 4.0]);
+        let repeated = super::read_zip(&checkpoint(1, &[3], &[0]), None).unwrap();
+        assert_eq!(repeated["w"].values, vec![2.0; 3]);
+        for (offset, shape, stride, what) in [
+            (0, vec![1u64 << 40, 1 << 40], vec![1u64, 1], "more elements than memory can hold"),
+            (0, vec![1 << 30], vec![0], "more elements than memory can hold"),
+            (0, vec![1 << 40], vec![1], "reaches past its storage"),
+            (0, vec![2, 3], vec![3, 1], "reaches past its storage"),
+            (4, vec![1], vec![1], "reaches past its storage"),
+            (0, vec![2, 2], vec![1], "reaches past its storage"),
+            (0, vec![2], vec![1 << 62], "reaches past its storage"),
+        ] {
+            let err = super::read_zip(&checkpoint(offset, &shape, &stride), None).unwrap_err();
+            assert!(err.contains(what), "offset {offset}, shape {shape:?}, stride {stride:?}: {err}");
         }
     }
 }
