@@ -33,6 +33,7 @@ use std::path::{Path, PathBuf};
 use ug_audio::StreamResampler;
 use ug_audio::wav::WavReader;
 use ug_data::representation::edge_motion;
+use ug_models::diffusion::{splice_compat_window, splice_window};
 use ug_motion::Motion;
 
 use crate::diffusion::{WindowStream, latent_frames_for};
@@ -189,24 +190,11 @@ pub fn generate_segmented(
         peak = peak.max(audio.len());
         let w = stream.next_window_from(&audio, offset)?.x0;
         // Splicing, as `splice` and `splice_compat` do for the whole list of windows.
-        let mut x0: Vec<f32> = Vec::with_capacity(window * x_dim);
-        if compat {
-            x0.extend_from_slice(&w[..new * x_dim]);
-            if let Some(p) = &previous {
-                for d in 0..x_dim {
-                    x0[d] = 0.5 * p[new * x_dim + d] + 0.5 * w[d];
-                }
-            }
+        let mut x0 = if compat {
+            splice_compat_window(previous.as_deref(), &w, x_dim, new)
         } else {
-            if let Some(p) = &previous {
-                for j in 0..seed {
-                    let (a, b) = ((seed - j) as f32 / (seed + 1) as f32, (j + 1) as f32 / (seed + 1) as f32);
-                    x0.extend((0..x_dim).map(|d| p[(new + j) * x_dim + d] * a + w[j * x_dim + d] * b));
-                }
-            }
-            let end = if i + 1 == windows { window } else { new };
-            x0.extend_from_slice(&w[seed * x_dim..end * x_dim]);
-        }
+            splice_window(previous.as_deref(), &w, x_dim, seed, window, i + 1 == windows)
+        };
         previous = Some(w);
         x0.truncate((latent_total - spliced).min(x0.len() / x_dim) * x_dim);
         spliced += x0.len() / x_dim;

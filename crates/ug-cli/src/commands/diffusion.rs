@@ -505,16 +505,16 @@ pub fn generate(args: &GenerateArgs, ctx: &Context) -> anyhow::Result<ExitCode> 
             {
                 let summary = generate_long(&generator, &mut reader, &request, args.segment, &out, &progress)?;
                 if !ctx.quiet {
-                    let (seconds, elapsed) = (reader.seconds(), clock.elapsed().as_secs_f64());
-                    let line = format!(
-                        "{} → {}: {seconds:.2} s of speech, {} frames for '{}' in {elapsed:.1} s (real-time factor {:.2}), in {} segments",
-                        path.display(),
-                        out.display(),
+                    let skeleton = &generator.run().retarget.skeletons[request.options.skeleton].spec.name;
+                    let line = speech_line(
+                        path,
+                        &out,
+                        reader.seconds(),
                         summary.frames,
-                        generator.run().retarget.skeletons[request.options.skeleton].spec.name,
-                        elapsed / seconds.max(1e-9),
-                        summary.segments,
+                        skeleton,
+                        clock.elapsed().as_secs_f64(),
                     );
+                    let line = format!("{line}, in {} segments", summary.segments);
                     progress.suspend(|| println!("{line}"));
                 }
                 continue;
@@ -586,17 +586,18 @@ fn summary_line(path: &Path, out: &Path, speech: &Speech, output: &Output, elaps
         }
         None => String::new(),
     };
-    let seconds = speech.seconds();
-    Ok(format!(
-        "{} → {}: {:.2} s of speech, {} frames for '{}' in {:.1} s (real-time factor {:.2}){ik_line}",
+    let line = speech_line(path, out, speech.seconds(), output.generated.frames, &output.skeleton, elapsed);
+    Ok(format!("{line}{ik_line}"))
+}
+
+/// The part of `generate`'s line for one input that every path prints.
+fn speech_line(path: &Path, out: &Path, seconds: f64, frames: usize, skeleton: &str, elapsed: f64) -> String {
+    format!(
+        "{} → {}: {seconds:.2} s of speech, {frames} frames for '{skeleton}' in {elapsed:.1} s (real-time factor {:.2})",
         path.display(),
         out.display(),
-        seconds,
-        output.generated.frames,
-        output.skeleton,
-        elapsed,
         elapsed / seconds.max(1e-9)
-    ))
+    )
 }
 
 /// `$XDG_CACHE_HOME/unigesture/wavlm`, else `~/.cache/unigesture/wavlm`, else a folder in the

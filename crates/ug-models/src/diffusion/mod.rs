@@ -193,20 +193,36 @@ pub fn x0_target_for(profile: crate::RunProfile, latent: &[f32], channels: usize
 /// frames (weights (seed−j)/(seed+1) and (j+1)/(seed+1)), then its frames [seed, new), and the
 /// last window's tail [new, window); trimmed to `frames`.
 pub fn splice(windows: &[Vec<f32>], dims: usize, seed: usize, window: usize, frames: usize) -> Vec<f32> {
-    let new = window - seed;
     let mut out: Vec<f32> = Vec::with_capacity(frames * dims);
     for (i, w) in windows.iter().enumerate() {
-        if i > 0 {
-            let prev = &windows[i - 1];
-            for j in 0..seed {
-                let (a, b) = ((seed - j) as f32 / (seed + 1) as f32, (j + 1) as f32 / (seed + 1) as f32);
-                out.extend((0..dims).map(|d| prev[(new + j) * dims + d] * a + w[j * dims + d] * b));
-            }
-        }
-        let end = if i + 1 == windows.len() { window } else { new };
-        out.extend_from_slice(&w[seed * dims..end * dims]);
+        let previous = i.checked_sub(1).map(|p| windows[p].as_slice());
+        out.extend(splice_window(previous, w, dims, seed, window, i + 1 == windows.len()));
     }
     out.truncate(frames * dims);
+    out
+}
+
+/// The frames [`splice`] takes from window `w` given the window before it (`None` for the
+/// first): the crossfade of its seed frames, then its frames [seed, new), or [seed, window) when
+/// it is the `last`. For splicing windows as they are sampled.
+pub fn splice_window(
+    previous: Option<&[f32]>,
+    w: &[f32],
+    dims: usize,
+    seed: usize,
+    window: usize,
+    last: bool,
+) -> Vec<f32> {
+    let new = window - seed;
+    let mut out: Vec<f32> = Vec::with_capacity(window * dims);
+    if let Some(prev) = previous {
+        for j in 0..seed {
+            let (a, b) = ((seed - j) as f32 / (seed + 1) as f32, (j + 1) as f32 / (seed + 1) as f32);
+            out.extend((0..dims).map(|d| prev[(new + j) * dims + d] * a + w[j * dims + d] * b));
+        }
+    }
+    let end = if last { window } else { new };
+    out.extend_from_slice(&w[seed * dims..end * dims]);
     out
 }
 
@@ -217,13 +233,19 @@ pub fn splice(windows: &[Vec<f32>], dims: usize, seed: usize, window: usize, fra
 pub fn splice_compat(windows: &[Vec<f32>], dims: usize, new: usize) -> Vec<f32> {
     let mut out: Vec<f32> = Vec::with_capacity(windows.len() * new * dims);
     for (i, w) in windows.iter().enumerate() {
-        let start = out.len();
-        out.extend_from_slice(&w[..new * dims]);
-        if i > 0 {
-            let prev = &windows[i - 1];
-            for d in 0..dims {
-                out[start + d] = 0.5 * prev[new * dims + d] + 0.5 * w[d];
-            }
+        let previous = i.checked_sub(1).map(|p| windows[p].as_slice());
+        out.extend(splice_compat_window(previous, w, dims, new));
+    }
+    out
+}
+
+/// The frames [`splice_compat`] takes from window `w` given the window before it (`None` for the
+/// first).
+pub fn splice_compat_window(previous: Option<&[f32]>, w: &[f32], dims: usize, new: usize) -> Vec<f32> {
+    let mut out = w[..new * dims].to_vec();
+    if let Some(prev) = previous {
+        for d in 0..dims {
+            out[d] = 0.5 * prev[new * dims + d] + 0.5 * w[d];
         }
     }
     out
