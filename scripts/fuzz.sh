@@ -11,7 +11,7 @@ cd "$(dirname "$0")/../fuzz"
 seconds=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head npy pytorch_zip)
+[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head npy pytorch_zip burn_pytorch)
 export RUSTC_BOOTSTRAP=1
 unset CARGO_TARGET_DIR
 
@@ -24,7 +24,7 @@ seed() {
     profile_toml) cp ../profiles/*.toml ../assets/profiles/*.toml "$dir"/ ;;
     safetensors) find ../models -name '*.safetensors' -size -2M -exec cp {} "$dir"/ \; ;;
     npy) find ../crates -name '*.npy' -size -1024k -exec cp {} "$dir"/ \; ;;
-    pytorch_zip) find ../crates -name '*.pt' -size -2M | head -20 | while read -r f; do cp "$f" "$dir/$(echo "$f" | tr / _)"; done ;;
+    pytorch_zip | burn_pytorch) find ../crates -name '*.pt' -size -2M | head -20 | while read -r f; do cp "$f" "$dir/$(echo "$f" | tr / _)"; done ;;
     http_head)
       printf 'GET /api/info HTTP/1.1\r\nHost: x\r\n\r\n' > "$dir/get"
       printf 'POST /api/generate?style=Happy&steps=10 HTTP/1.1\r\nContent-Length: 4\r\n\r\nRIFF' > "$dir/post"

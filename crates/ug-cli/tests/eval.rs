@@ -139,6 +139,47 @@ fn eval_orders_ground_truth_shifted_and_random_motion() {
         .unwrap();
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains("no BVH file"), "{err}");
+
+    // Read in parts of 6 s (the takes run 15 to 25 s), the figures are the whole takes': the
+    // CCA moments merge exactly; what straddles a part boundary (a speed, a jerk, a window)
+    // is all that is lost.
+    let parted = d.join("parted");
+    let whole = d.join("whole");
+    for (dir, part) in [(&parted, "6"), (&whole, "0")] {
+        let args = ["eval", "--pred", &shifted_arg, "--pred", &random_arg, "--gt", s(&gt), "--audio", s(&gt)];
+        run(&[&args[..], &["--fgd", s(&fgd), "--part", part, "--out", s(dir), "-q"]].concat());
+    }
+    let read = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap()
+    };
+    let (p, w) = (read(&parted), read(&whole));
+    let default = &v["methods"][0];
+    for (row_p, row_w) in [
+        (&p["ground_truth"], &w["ground_truth"]),
+        (&p["methods"][0], &w["methods"][0]),
+        (&p["methods"][1], &w["methods"][1]),
+    ] {
+        let name = row_w["name"].as_str().unwrap();
+        for key in ["global_cca", "cca_per_sequence"] {
+            let (a, b) = (figure(row_p, key), figure(row_w, key));
+            assert!((a - b).abs() < 1e-9, "{name} {key}: {a} in parts, {b} whole");
+        }
+        for (key, tolerance) in
+            [("jerk", 0.05), ("acceleration", 0.05), ("diversity", 0.1), ("foot_skating", 0.05), ("beat_align", 0.1)]
+        {
+            let (a, b) = (figure(row_p, key), figure(row_w, key));
+            assert!((a - b).abs() <= tolerance * b.abs().max(1e-9), "{name} {key}: {a} in parts, {b} whole");
+        }
+        // Hellinger's 1180 bins of 0.05 cm/s are sparse: a few speeds more or less move it by
+        // thousandths.
+        let (a, b) = (figure(row_p, "hellinger"), figure(row_w, "hellinger"));
+        assert!((a - b).abs() <= 0.01, "{name} hellinger: {a} in parts, {b} whole");
+        let (a, b) = (figure(row_p, "fgd"), figure(row_w, "fgd"));
+        assert!((a - b).abs() <= 0.1 * b.abs() + 1e-6, "{name} fgd: {a} in parts, {b} whole");
+    }
+    // The default part (300 s) reads these takes whole.
+    assert_eq!(figure(default, "jerk"), figure(&w["methods"][0], "jerk"));
+    assert_eq!(figure(default, "fgd"), figure(&w["methods"][0], "fgd"));
 }
 
 /// `bench quality` with the embedded demo model on a small two-skeleton corpus: the ground truth

@@ -374,6 +374,16 @@ fn killed_writers_leave_no_partial_output() {
         ("ik", vec!["ik".into(), s(&long).into()], "out.bvh"),
         ("render", vec!["render".into(), s(&long).into(), "--out".into()], "out.gif"),
     ];
+    let mut cases = cases;
+    let ffmpeg =
+        std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("ffmpeg").is_file()));
+    if ffmpeg {
+        let args = ["render", s(&long), "--audio", s(&wav), "--size", "160x160", "--out"];
+        cases.push(("render mp4", args.map(String::from).to_vec(), "out.mp4"));
+    } else {
+        assert!(std::env::var("UNIGESTURE_REQUIRE_FFMPEG").as_deref() != Ok("1"), "ffmpeg is not on the PATH");
+        eprintln!("skipping the MP4 case: ffmpeg is not on the PATH");
+    }
     for (what, args, name) in cases {
         // How long an uninterrupted run takes, then kills spread over that time.
         let folder = dir.path().join(what);
@@ -400,6 +410,9 @@ fn killed_writers_leave_no_partial_output() {
                     let bytes = std::fs::read(&target).unwrap();
                     if what == "render" {
                         assert_eq!(bytes, complete, "{what} killed after {delay:?}: a different GIF");
+                    } else if what == "render mp4" {
+                        let whole = bytes.len() == complete.len() && bytes.get(4..8) == Some(b"ftyp".as_slice());
+                        assert!(whole, "{what} killed after {delay:?}: {} bytes of {}", bytes.len(), complete.len());
                     } else {
                         assert_eq!(frames(&target), want, "{what} killed after {delay:?}");
                     }
@@ -454,6 +467,61 @@ fn long_speech_is_generated_in_bounded_memory() {
     let whole = peak(8.0, "0");
     assert!(long < short + 8.0, "in segments: {short:.1} MB for 1 min, {long:.1} MB for 8 min");
     assert!(whole > long + 30.0, "whole: {whole:.1} MB for 8 min against {long:.1} MB in segments");
+}
+
+/// A take's length does not grow the memory of `prepare` and `eval`: read in parts of 20 s, a
+/// 1-minute and a 4-minute take peak within a few megabytes of each other, while read whole the
+/// longer take costs more.
+#[test]
+fn long_takes_are_prepared_and_evaluated_in_bounded_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = |minutes: &str| {
+        let out = dir.path().join(format!("synth{minutes}"));
+        let seconds = format!("{0}..{0}", minutes.parse::<f64>().unwrap() * 60.0);
+        let args = ["synth", "--profile", "zeggs", "--minutes", minutes, "--take-seconds", &seconds];
+        let done = run(&[&args[..], &["--speech", "procedural", "--out", s(&out), "-q"]].concat());
+        assert!(done.status.success(), "{}", stderr(&done));
+        out.join("zeggs")
+    };
+    let (short, long) = (synth("1"), synth("4"));
+    let peak = |what: &str, take: &Path, part: &str| {
+        let out =
+            dir.path().join(format!("{what}-{}-{part}", take.parent().unwrap().file_name().unwrap().to_string_lossy()));
+        let source = format!("zeggs={}", s(take));
+        let args: Vec<&str> = match what {
+            "prepare" => vec!["-q", "prepare", "--skeleton", &source, "--out", s(&out), "--part", part],
+            _ => vec![
+                "-q",
+                "eval",
+                "--pred",
+                s(take),
+                "--gt",
+                s(take),
+                "--audio",
+                s(take),
+                "--out",
+                s(&out),
+                "--part",
+                part,
+            ],
+        };
+        let (ok, kb) = peak_rss_kb(bin().args(&args));
+        assert!(ok, "{what} {} --part {part} failed", take.display());
+        let mb = kb as f64 / 1024.0;
+        eprintln!("{what} {} --part {part}: peak {mb:.1} MB", take.display());
+        mb
+    };
+    for what in ["prepare", "eval"] {
+        let (a, b, whole) = (peak(what, &short, "20"), peak(what, &long, "20"), peak(what, &long, "0"));
+        assert!(b < a + 8.0, "{what} in parts: {a:.1} MB for 1 min, {b:.1} MB for 4 min");
+        assert!(whole > b + 20.0, "{what} whole: {whole:.1} MB for 4 min against {b:.1} MB in parts");
+    }
+    // The corpus of the long take has its parts, in one split.
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("prepare-synth4-20/corpus.json")).unwrap()).unwrap();
+    let takes = index["takes"].as_array().unwrap();
+    assert_eq!(takes.len(), 12);
+    assert!(takes.iter().all(|t| t["split"] == takes[0]["split"] && t["part"]["of"] == 12));
 }
 
 /// A take written z up (as Blender's exporter writes it) is detected, reported by `bvh info`,

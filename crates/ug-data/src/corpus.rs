@@ -120,6 +120,24 @@ pub struct TakeEntry {
     pub bvh: String,
     /// The WAV file it came from.
     pub wav: String,
+    /// For a take longer than the preparation's part length: which part of it this is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<Part>,
+}
+
+/// Where a part of a long take lies in it (`prepare` cuts takes longer than its part length
+/// into consecutive parts, each a take of the corpus).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Part {
+    /// The file stem of the whole take (every part of it is in the same split).
+    pub take: String,
+    /// 1-based part number.
+    pub index: usize,
+    /// Parts of the take.
+    pub of: usize,
+    /// Seconds into the take where the part starts.
+    pub start_s: f64,
 }
 
 /// A file that was not prepared, and why.

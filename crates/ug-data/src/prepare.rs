@@ -6,6 +6,11 @@
 //! features, the 16 kHz audio and its FBANK96 features. Shards are named by the SHA-256 of their
 //! inputs, so a re-run only computes takes whose files or profile changed, and writes the same
 //! bytes.
+//!
+//! A take longer than [`PrepareOptions::part_seconds`] (motion or speech) is read block by block
+//! and prepared as consecutive parts of that length, each a take of the corpus ([`Part`]) in the
+//! split of the whole file: preparation then holds one part at a time, whatever the length of
+//! the recording, and so do the stages that load a take's shard.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -13,15 +18,15 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
-use ug_audio::{Fbank96, decode_wav, to_16k};
-use ug_motion::bvh::parse_bvh;
+use ug_audio::{Fbank96, SpeechReader, decode_wav, to_16k};
+use ug_motion::bvh::{BvhReader, parse_bvh};
 use ug_motion::fsutil::write_atomic;
 use ug_motion::ops::{CONTACT_FEATURES, Unification, apply_profile, contact_features, resample, unify_with};
 use ug_motion::{Motion, Profile, ReadOptions};
 
 use crate::corpus::{
-    CorpusIndex, FORMAT_VERSION, FeatureInfo, INDEX_FILE, SkeletonEntry, SkippedEntry, TakeEntry, tensors_from_bytes,
-    tensors_to_bytes,
+    CorpusIndex, FORMAT_VERSION, FeatureInfo, INDEX_FILE, Part, SkeletonEntry, SkippedEntry, TakeEntry,
+    tensors_from_bytes, tensors_to_bytes,
 };
 use crate::representation::{channels, edge_frames};
 use crate::split::assign_splits;
@@ -32,6 +37,10 @@ use crate::styles::Style;
 const PREPARE_VERSION: &str = "unigesture-prepare-1";
 /// Motion frames per latent frame.
 const LATENT: usize = 4;
+/// The default [`PrepareOptions::part_seconds`]: five minutes.
+pub const PART_SECONDS: f64 = 300.0;
+/// Frames of a long take read at a time (each block is cut to the profile's joints at once).
+const BLOCK_FRAMES: usize = 1024;
 
 /// What to do with takes whose style label is not one of the seven.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -54,6 +63,9 @@ pub struct PrepareOptions {
     /// The rest-pose unification: the paper's (default) or the reference's, for the networks of
     /// an imported compat run (SPEC §2.4).
     pub unification: Unification,
+    /// Takes longer than this (motion or speech, in seconds) are prepared as consecutive parts of
+    /// this length ([`PART_SECONDS`] by default; infinite or 0: never cut).
+    pub part_seconds: f64,
 }
 
 /// Progress callbacks (a progress bar in the binary).
@@ -152,10 +164,21 @@ pub fn prepare_take(
 ) -> Result<PreparedTake, String> {
     let file = parse_bvh(bvh_text, bvh_path, &ReadOptions::default()).map_err(|e| e.to_string())?;
     let kept = apply_profile(&file.motion, profile).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
-    let (unified, _) = unify_with(&kept, profile, unification).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
-    let mut motion = resample(&unified, 30.0).map_err(|e| e.to_string())?;
+    let motion = conform(&kept, bvh_path, profile, unification)?;
     let audio = decode_wav(wav, wav_path).map_err(|e| e.to_string())?;
-    let mut samples = to_16k(&audio).map_err(|e| format!("{}: {e}", wav_path.display()))?;
+    let samples = to_16k(&audio).map_err(|e| format!("{}: {e}", wav_path.display()))?;
+    take_of(motion, samples, profile)
+}
+
+/// The profile's joints of a motion brought to the common rest pose at 30 fps.
+fn conform(kept: &Motion, bvh_path: &Path, profile: &Profile, unification: Unification) -> Result<Motion, String> {
+    let (unified, _) = unify_with(kept, profile, unification).map_err(|e| format!("{}: {e}", bvh_path.display()))?;
+    resample(&unified, 30.0).map_err(|e| e.to_string())
+}
+
+/// A take from its 30 fps motion and 16 kHz speech: both cut to whole latent frames of the
+/// shorter, and the features of each.
+fn take_of(mut motion: Motion, mut samples: Vec<f32>, profile: &Profile) -> Result<PreparedTake, String> {
     let latent = (motion.frames() / LATENT).min((samples.len() as f64 * 7.5 / 16_000.0).floor() as usize);
     if latent == 0 {
         return Err(format!(
@@ -228,6 +251,44 @@ fn input_hash(profile_toml: &str, stem: &str, bvh: &[u8], wav: &[u8], unificatio
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// The SHA-256 of a take's inputs, as [`input_hash`] gives it, reading the files block by block.
+fn input_hash_of_files(
+    profile_toml: &str,
+    stem: &str,
+    bvh: &Path,
+    wav: &Path,
+    unification: Unification,
+) -> Result<String, String> {
+    use std::io::Read;
+    let mut h = Sha256::new();
+    let how = if unification == Unification::Paper { "" } else { unification.name() };
+    for part in [PREPARE_VERSION, profile_toml, stem] {
+        h.update((part.len() as u64).to_le_bytes());
+        h.update(part.as_bytes());
+    }
+    for path in [bvh, wav] {
+        let fail = |e: std::io::Error| format!("{}: {e}", path.display());
+        let mut file = std::fs::File::open(path).map_err(fail)?;
+        let len = file.metadata().map_err(fail)?.len();
+        h.update(len.to_le_bytes());
+        let (mut buf, mut read) = (vec![0u8; 1 << 20], 0u64);
+        loop {
+            let n = file.read(&mut buf).map_err(fail)?;
+            if n == 0 {
+                break;
+            }
+            h.update(&buf[..n]);
+            read += n as u64;
+        }
+        if read != len {
+            return Err(format!("{}: the file changed while it was read ({len} bytes, then {read})", path.display()));
+        }
+    }
+    h.update((how.len() as u64).to_le_bytes());
+    h.update(how.as_bytes());
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
 #[derive(serde::Serialize, serde::Deserialize)]
 struct ShardMeta {
     name: String,
@@ -235,53 +296,206 @@ struct ShardMeta {
     trimmed_s: f64,
     height_cm: f64,
     parents: Vec<i64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    part: Option<PartMeta>,
 }
 
-/// Prepares one job: from its cached shard when the inputs are unchanged, else from scratch.
+/// Where a part's shard lies in its take.
+#[derive(Clone, Copy, serde::Serialize, serde::Deserialize)]
+struct PartMeta {
+    index: usize,
+    last: bool,
+    start_s: f64,
+}
+
+/// A take's index entry as prepared (its style and split are set when the corpus is assembled).
+struct EntryOf<'a> {
+    job: &'a Job,
+    profile: &'a Profile,
+    name: String,
+    shard: String,
+    hash: String,
+    part: Option<Part>,
+}
+
+impl EntryOf<'_> {
+    fn entry(&self, frames: usize, audio: usize, features: usize, trimmed_s: f64) -> TakeEntry {
+        TakeEntry {
+            name: self.name.clone(),
+            skeleton: self.profile.name.clone(),
+            style_label: String::new(),
+            style: 0,
+            split: crate::split::Split::Train,
+            frames,
+            duration_s: frames as f64 / 30.0,
+            audio_samples: audio,
+            feature_frames: features,
+            trimmed_s,
+            shard: self.shard.clone(),
+            hash: self.hash.clone(),
+            bvh: self.job.bvh.display().to_string(),
+            wav: self.job.wav.display().to_string(),
+            part: self.part.clone(),
+        }
+    }
+}
+
+/// Prepares one job: from its cached shards when the inputs are unchanged, else from scratch;
+/// a long take as its parts.
 fn run_job(
     job: &Job,
     profile: &Profile,
     profile_toml: &str,
     out: &Path,
     unification: Unification,
-) -> Result<Done, String> {
+    part_seconds: f64,
+) -> Result<Vec<Done>, String> {
+    if let Some(per_part) = part_frames(job, part_seconds)? {
+        return run_parts(job, profile, profile_toml, out, unification, per_part);
+    }
     let bvh = std::fs::read(&job.bvh).map_err(|e| format!("{}: {e}", job.bvh.display()))?;
     let wav = std::fs::read(&job.wav).map_err(|e| format!("{}: {e}", job.wav.display()))?;
     let hash = input_hash(profile_toml, &job.stem, &bvh, &wav, unification);
     let shard = format!("shards/{}.safetensors", &hash[..32]);
     let path = out.join(&shard);
-    let entry = |frames: usize, audio: usize, features: usize, trimmed_s: f64| TakeEntry {
-        name: job.stem.clone(),
-        skeleton: profile.name.clone(),
-        style_label: String::new(),
-        style: 0,
-        split: crate::split::Split::Train,
-        frames,
-        duration_s: frames as f64 / 30.0,
-        audio_samples: audio,
-        feature_frames: features,
-        trimmed_s,
-        shard: shard.clone(),
-        hash: hash.clone(),
-        bvh: job.bvh.display().to_string(),
-        wav: job.wav.display().to_string(),
-    };
-    if let Some(done) = from_cache(&path, profile, &entry) {
-        return Ok(done);
+    let of = EntryOf { job, profile, name: job.stem.clone(), shard, hash, part: None };
+    if let Some((done, _)) = from_cache(&path, profile, &of) {
+        return Ok(vec![done]);
     }
     let take = prepare_take(&String::from_utf8_lossy(&bvh), &job.bvh, wav, &job.wav, profile, unification)?;
+    Ok(vec![store(&take, &path, &of, None)?])
+}
+
+/// Source frames per part when the take runs longer than `part_seconds` (from the headers).
+fn part_frames(job: &Job, part_seconds: f64) -> Result<Option<usize>, String> {
+    if !(part_seconds.is_finite() && part_seconds > 0.0) {
+        return Ok(None);
+    }
+    let bvh = BvhReader::open(&job.bvh, &ReadOptions::default()).map_err(|e| e.to_string())?;
+    let motion_s = bvh.declared_frames() as f64 * bvh.frame_time();
+    // A WAV whose header cannot be read is reported by the whole-file reader.
+    let speech_s = SpeechReader::open(&job.wav).map_or(0.0, |s| s.seconds());
+    let per_part = ((part_seconds / bvh.frame_time()).round() as usize).max(LATENT);
+    Ok((motion_s.max(speech_s) > part_seconds).then_some(per_part))
+}
+
+/// Prepares a long take as consecutive parts of `per_part` source frames, reading the BVH and
+/// the WAV block by block; each part's shard is written when the next part is known to exist.
+fn run_parts(
+    job: &Job,
+    profile: &Profile,
+    profile_toml: &str,
+    out: &Path,
+    unification: Unification,
+    per_part: usize,
+) -> Result<Vec<Done>, String> {
+    let hash = input_hash_of_files(profile_toml, &job.stem, &job.bvh, &job.wav, unification)?;
+    let entry_of = |index: usize, start_s: f64| {
+        let mut h = Sha256::new();
+        h.update(hash.as_bytes());
+        h.update((index as u64).to_le_bytes());
+        h.update((per_part as u64).to_le_bytes());
+        let part_hash: String = h.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        EntryOf {
+            job,
+            profile,
+            name: format!("{}.part{index:02}", job.stem),
+            shard: format!("shards/{}.safetensors", &part_hash[..32]),
+            hash: part_hash,
+            part: Some(Part { take: job.stem.clone(), index, of: 0, start_s }),
+        }
+    };
+    let finish = |mut done: Vec<Done>| {
+        let of = done.len();
+        for d in &mut done {
+            if let Some(p) = &mut d.entry.part {
+                p.of = of;
+            }
+        }
+        done
+    };
+    let mut cached = Vec::new();
+    loop {
+        let of = entry_of(cached.len() + 1, 0.0);
+        let Some((mut done, meta)) = from_cache(&out.join(&of.shard), profile, &of) else { break };
+        let Some(part) = meta.part else { break };
+        if let Some(p) = &mut done.entry.part {
+            p.start_s = part.start_s;
+        }
+        cached.push(done);
+        if part.last {
+            return Ok(finish(cached));
+        }
+    }
+    let mut bvh = BvhReader::open(&job.bvh, &ReadOptions::default()).map_err(|e| e.to_string())?;
+    let mut speech = SpeechReader::open(&job.wav).map_err(|e| e.to_string())?;
+    let ft = bvh.frame_time();
+    let mut done = Vec::new();
+    let mut pending: Option<(PreparedTake, EntryOf<'_>)> = None;
+    let mut frames_read = 0usize;
+    let mut samples_read = 0usize;
+    loop {
+        let mut motion: Option<Motion> = None;
+        let mut frames = 0;
+        while frames < per_part {
+            let Some(block) = bvh.next_block(BLOCK_FRAMES.min(per_part - frames)).map_err(|e| e.to_string())? else {
+                break;
+            };
+            frames += block.frames();
+            let kept = apply_profile(&block, profile).map_err(|e| format!("{}: {e}", job.bvh.display()))?;
+            match &mut motion {
+                Some(m) => m.append(&kept).map_err(|e| e.to_string())?,
+                None => motion = Some(kept),
+            }
+        }
+        let Some(kept) = motion else { break };
+        let start_s = frames_read as f64 * ft;
+        frames_read += frames;
+        let wanted = (frames_read as f64 * ft * 16_000.0).round() as usize - samples_read;
+        let samples = speech.read(wanted).map_err(|e| e.to_string())?;
+        samples_read += samples.len();
+        let audio_ended = samples.len() < wanted;
+        let index = done.len() + usize::from(pending.is_some()) + 1;
+        let take = match take_of(conform(&kept, &job.bvh, profile, unification)?, samples, profile) {
+            Ok(take) => take,
+            // A tail shorter than a latent frame is left out.
+            Err(_) if index > 1 => break,
+            Err(e) => return Err(e),
+        };
+        if let Some((take, of)) = pending.take() {
+            done.push(store(&take, &out.join(&of.shard), &of, Some(false))?);
+        }
+        pending = Some((take, entry_of(index, start_s)));
+        if audio_ended {
+            break;
+        }
+    }
+    let (mut take, of) = pending.ok_or_else(|| format!("{}: no frames", job.bvh.display()))?;
+    // What was not read of the longer file counts as trimmed.
+    let motion_left = (bvh.declared_frames() - bvh.frames_read()) as f64 * ft;
+    let speech_left = speech.seconds() - samples_read as f64 / 16_000.0;
+    take.trimmed_s += motion_left.max(speech_left).max(0.0);
+    done.push(store(&take, &out.join(&of.shard), &of, Some(true))?);
+    Ok(finish(done))
+}
+
+/// Writes a take's shard and returns what the index needs of it; `last` says whether a part is
+/// its take's last.
+fn store(take: &PreparedTake, path: &Path, of: &EntryOf<'_>, last: Option<bool>) -> Result<Done, String> {
     let s = take.motion.skeleton();
     let (frames, c) = (take.motion.frames(), channels(s.len()));
     let flat_offsets: Vec<f32> =
         s.joints().iter().flat_map(|j| j.offset.iter().map(|&x| x as f32).collect::<Vec<_>>()).collect();
     // The index lists the offsets as stored (f32), so cached and fresh runs write the same index.
     let offsets: Vec<[f64; 3]> = flat_offsets.chunks_exact(3).map(|o| [o[0], o[1], o[2]].map(f64::from)).collect();
+    let part = of.part.as_ref().zip(last).map(|(p, last)| PartMeta { index: p.index, last, start_s: p.start_s });
     let meta = ShardMeta {
-        name: job.stem.clone(),
-        skeleton: profile.name.clone(),
+        name: of.name.clone(),
+        skeleton: of.profile.name.clone(),
         trimmed_s: take.trimmed_s,
         height_cm: take.height,
         parents: s.parent_array(),
+        part,
     };
     let meta_json = serde_json::to_string(&meta).map_err(|e| e.to_string())?;
     let bytes = tensors_to_bytes(
@@ -294,9 +508,9 @@ fn run_job(
         ],
         &meta_json,
     )?;
-    write_atomic(&path, |w| w.write_all(&bytes)).map_err(|e| format!("{}: {e}", path.display()))?;
+    write_atomic(path, |w| w.write_all(&bytes)).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(Done {
-        entry: entry(frames, take.audio.len(), take.fbank96.frames, take.trimmed_s),
+        entry: of.entry(frames, take.audio.len(), take.fbank96.frames, take.trimmed_s),
         offsets,
         parents: meta.parents,
         height: take.height,
@@ -305,7 +519,7 @@ fn run_job(
     })
 }
 
-fn from_cache(path: &Path, profile: &Profile, entry: &dyn Fn(usize, usize, usize, f64) -> TakeEntry) -> Option<Done> {
+fn from_cache(path: &Path, profile: &Profile, of: &EntryOf<'_>) -> Option<(Done, ShardMeta)> {
     let bytes = std::fs::read(path).ok()?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).ok()?;
     let meta: ShardMeta = serde_json::from_str(header.metadata().as_ref()?.get("unigesture")?).ok()?;
@@ -315,14 +529,15 @@ fn from_cache(path: &Path, profile: &Profile, entry: &dyn Fn(usize, usize, usize
     let audio = t.remove("audio")?.0.first().copied()?;
     let features = t.remove("fbank96")?.0.first().copied()?;
     let offsets = t.remove("offsets")?.1.chunks_exact(3).map(|o| [o[0], o[1], o[2]].map(f64::from)).collect();
-    (meta.skeleton == profile.name).then(|| Done {
-        entry: entry(frames, audio, features, meta.trimmed_s),
+    let done = Done {
+        entry: of.entry(frames, audio, features, meta.trimmed_s),
         offsets,
-        parents: meta.parents,
+        parents: meta.parents.clone(),
         height: meta.height_cm,
         moments: Moments::of_take(&motion, c),
         cached: true,
-    })
+    };
+    (meta.skeleton == profile.name).then_some((done, meta))
 }
 
 /// Prepares a corpus. Takes that fail are skipped and listed in the index with their reason.
@@ -358,11 +573,12 @@ pub fn prepare(options: &PrepareOptions, progress: &dyn Progress) -> Result<Prep
     }
     progress.start(styled.len());
     let toml_of: Vec<String> = options.sources.iter().map(|(p, _)| toml::to_string(p).unwrap_or_default()).collect();
-    let results: Vec<(usize, Result<Done, String>)> = styled
+    let results: Vec<(usize, Result<Vec<Done>, String>)> = styled
         .par_iter()
         .enumerate()
         .map(|(i, (job, _, _))| {
-            let r = run_job(job, &options.sources[job.skeleton].0, &toml_of[job.skeleton], out, options.unification);
+            let (profile, toml) = (&options.sources[job.skeleton].0, &toml_of[job.skeleton]);
+            let r = run_job(job, profile, toml, out, options.unification, options.part_seconds);
             progress.done(&job.stem);
             (i, r)
         })
@@ -371,7 +587,7 @@ pub fn prepare(options: &PrepareOptions, progress: &dyn Progress) -> Result<Prep
     for (i, r) in results {
         let (job, label, style) = &styled[i];
         match r {
-            Ok(d) => done.push((d, label.clone(), *style)),
+            Ok(parts) => done.extend(parts.into_iter().map(|d| (d, label.clone(), *style))),
             Err(reason) => skipped.push(SkippedEntry { path: job.bvh.display().to_string(), reason }),
         }
     }
@@ -398,7 +614,18 @@ fn assemble(
     let names: Vec<String> = names.into_iter().map(str::to_string).collect();
     for name in &names {
         let group: Vec<&(Done, String, Style)> = done.iter().filter(|(d, _, _)| &d.entry.skeleton == name).collect();
-        let splits = assign_splits(&group.iter().map(|(d, _, _)| d.entry.name.clone()).collect::<Vec<_>>());
+        // Split by file: the parts of a long take go where the take goes.
+        let file_of = |d: &Done| d.entry.part.as_ref().map_or(&d.entry.name, |p| &p.take).clone();
+        let files: Vec<String> =
+            group.iter().map(|(d, _, _)| file_of(d)).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        let file_splits = assign_splits(&files);
+        let splits: Vec<crate::split::Split> = group
+            .iter()
+            .map(|(d, _, _)| {
+                let f = file_of(d);
+                files.iter().position(|x| *x == f).map_or(crate::split::Split::Train, |i| file_splits[i])
+            })
+            .collect();
         let profile = options
             .sources
             .iter()

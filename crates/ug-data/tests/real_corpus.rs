@@ -58,6 +58,7 @@ fn real_zeggs_and_its_trinity_retarget_prepare_end_to_end() {
             out: out.clone(),
             unknown_style: UnknownStyle::Neutral,
             unification: Default::default(),
+            part_seconds: ug_data::prepare::PART_SECONDS,
         },
         &Silent,
     )

@@ -114,7 +114,13 @@ fn styles_shape_the_gesture_as_documented() {
 fn prepare_dirs(synth: &Path, out: &Path, unknown: UnknownStyle) -> ug_data::PrepareReport {
     let sources = profiles().into_iter().map(|p| (p.clone(), synth.join(&p.name))).collect();
     prepare(
-        &PrepareOptions { sources, out: out.to_path_buf(), unknown_style: unknown, unification: Default::default() },
+        &PrepareOptions {
+            sources,
+            out: out.to_path_buf(),
+            unknown_style: unknown,
+            unification: Default::default(),
+            part_seconds: ug_data::prepare::PART_SECONDS,
+        },
         &Silent,
     )
     .unwrap()
@@ -397,4 +403,89 @@ fn skeleton_layout_follows_edge_fk_when_branch_copies_disagree() {
         |p: &[ug_motion::Vec3]| (p[feet[0]] - expected[feet[0]]).norm().max((p[feet[1]] - expected[feet[1]]).norm());
     let ours = off(&(0..n).map(|j| fk.position(0, j)).collect::<Vec<_>>());
     assert!(off(&first_copy) > 3.0 * ours.max(0.1), "first copy {} cm, averaged {ours} cm", off(&first_copy));
+}
+
+/// A take longer than the part length is prepared as consecutive parts, each a take of the
+/// corpus in the whole file's split, whose motion and audio are the whole take's from its start
+/// on; the parts are cached like whole takes, and a take no longer than the part stays whole.
+#[test]
+fn long_takes_are_prepared_in_parts() {
+    let root = tempfile::tempdir().unwrap();
+    let synth = root.path().join("synth");
+    let zeggs = ProfileSet::builtin().resolve("zeggs").unwrap();
+    let options = SynthOptions {
+        profiles: vec![zeggs.clone()],
+        minutes: 0.75,
+        out: synth.clone(),
+        seed: 3,
+        speech: SpeechSource::Procedural,
+        take_seconds: (45.0, 45.0),
+        paired: false,
+    };
+    synth_corpus(&options, &Silent).unwrap();
+    let run = |out: &Path, part_seconds: f64| {
+        let sources = vec![(zeggs.clone(), synth.join("zeggs"))];
+        let options = PrepareOptions {
+            sources,
+            out: out.to_path_buf(),
+            unknown_style: UnknownStyle::Skip,
+            unification: Default::default(),
+            part_seconds,
+        };
+        prepare(&options, &Silent).unwrap()
+    };
+    let (whole_dir, parts_dir) = (root.path().join("whole"), root.path().join("parts"));
+    let whole = run(&whole_dir, f64::INFINITY);
+    assert_eq!(whole.index.takes.len(), 1);
+    assert_eq!(
+        files(&whole_dir),
+        files(&{
+            let same = root.path().join("same");
+            run(&same, 60.0);
+            same
+        }),
+        "a take shorter than the part is prepared whole"
+    );
+    let parts = run(&parts_dir, 20.0);
+    let stem = &whole.index.takes[0].name;
+    let names: Vec<&str> = parts.index.takes.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(names, [format!("{stem}.part01"), format!("{stem}.part02"), format!("{stem}.part03")]);
+    let (wc, pc) = (Corpus::open(&whole_dir).unwrap(), Corpus::open(&parts_dir).unwrap());
+    let w = wc.load_take(&wc.index.takes[0]).unwrap();
+    let c = w.channels;
+    let mut frames = 0;
+    for (k, take) in pc.index.takes.iter().enumerate() {
+        let part = take.part.as_ref().unwrap();
+        assert_eq!((part.take.as_str(), part.index, part.of), (stem.as_str(), k + 1, 3));
+        assert!((part.start_s - 20.0 * k as f64).abs() < 1e-4, "{}", part.start_s);
+        assert_eq!(take.split, wc.index.takes[0].split);
+        let p = pc.load_take(take).unwrap();
+        let at = (part.start_s * 30.0).round() as usize;
+        assert_eq!(p.motion.len(), take.frames * c);
+        // Each part is re-centred on its first frame's root (x, z), as a take is.
+        let whole_rows = w.motion[at * c..].chunks_exact(c);
+        let (x0, z0) = (w.motion[at * c + c - 3], w.motion[at * c + c - 1]);
+        let mut gap = 0.0f32;
+        for (a, b) in p.motion.chunks_exact(c).zip(whole_rows) {
+            let shifted = [b[c - 3] - x0, b[c - 2], b[c - 1] - z0];
+            let rows = a[..c - 3].iter().zip(&b[..c - 3]).chain(a[c - 3..].iter().zip(&shifted));
+            gap = rows.map(|(a, b)| (a - b).abs()).fold(gap, f32::max);
+        }
+        assert!(gap < 1e-3, "part {}: motion differs from the whole take's by {gap}", k + 1);
+        let s0 = (part.start_s * 16_000.0).round() as usize;
+        let gap = p.audio.iter().zip(&w.audio[s0..]).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(gap < 1e-4, "part {}: audio differs from the whole take's by {gap}", k + 1);
+        assert_eq!(p.audio.len(), take.frames * 16_000 / 30);
+        frames += take.frames;
+    }
+    assert_eq!(&pc.index.takes[..2].iter().map(|t| t.frames).collect::<Vec<_>>(), &[600, 600]);
+    assert!(frames.abs_diff(whole.index.takes[0].frames) < 8, "{frames} frames in parts");
+    let before = files(&parts_dir);
+    let again = run(&parts_dir, 20.0);
+    assert_eq!((again.computed, again.cached), (0, 3));
+    assert_eq!(files(&parts_dir), before, "a re-run writes the same bytes");
+    // Another part length makes other parts and removes the old ones.
+    let other = run(&parts_dir, 30.0);
+    assert_eq!((other.computed, other.index.takes.len()), (2, 2));
+    assert_eq!(std::fs::read_dir(parts_dir.join("shards")).unwrap().count(), 2);
 }

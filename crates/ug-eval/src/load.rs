@@ -43,6 +43,54 @@ pub fn read_positions(path: &Path) -> Result<Positions, crate::EvalError> {
     Ok(positions_of_motion(&m))
 }
 
+/// A BVH file's joint positions at 30 fps read part by part ([`ug_motion::BvhReader`]'s blocks,
+/// resampled part by part where the file has another rate), for evaluating a take of any
+/// length in bounded memory. Read whole, it gives [`read_positions`]'s positions.
+pub struct PositionReader {
+    path: PathBuf,
+    reader: ug_motion::BvhReader,
+    empty: Motion,
+}
+
+impl PositionReader {
+    /// Opens `path` and reads its header.
+    pub fn open(path: &Path) -> Result<PositionReader, crate::EvalError> {
+        let input = |e: ug_motion::BvhError| crate::EvalError::Input(e.to_string());
+        let reader = ug_motion::BvhReader::open(path, &ReadOptions::default()).map_err(input)?;
+        let empty = reader.empty_motion().map_err(input)?;
+        Ok(PositionReader { path: path.to_path_buf(), reader, empty })
+    }
+
+    /// The joint names, in the file's order.
+    pub fn names(&self) -> Vec<String> {
+        self.empty.skeleton().joints().iter().map(|j| j.name.clone()).collect()
+    }
+
+    /// The duration the header declares, in seconds.
+    pub fn seconds(&self) -> f64 {
+        self.reader.declared_frames() as f64 * self.reader.frame_time()
+    }
+
+    /// The positions from where the last read ended up to `until_s` seconds into the file (to
+    /// its end with `None`), at 30 fps.
+    pub fn read_until(&mut self, until_s: Option<f64>) -> Result<Positions, crate::EvalError> {
+        let input = |e: ug_motion::BvhError| crate::EvalError::Input(e.to_string());
+        let ft = self.reader.frame_time();
+        let end = until_s.map_or(usize::MAX, |t| (t / ft).round() as usize);
+        let mut m = self.empty.clone();
+        while self.reader.frames_read() < end {
+            let want = (end - self.reader.frames_read()).min(1024);
+            let Some(block) = self.reader.next_block(want).map_err(input)? else { break };
+            m.append(&block).map_err(|e| crate::EvalError::Input(format!("{}: {e}", self.path.display())))?;
+        }
+        if (m.fps() - FPS).abs() > 1e-6 && m.frames() > 0 {
+            m = ug_motion::ops::resample(&m, FPS)
+                .map_err(|e| crate::EvalError::Input(format!("{}: {e}", self.path.display())))?;
+        }
+        Ok(positions_of_motion(&m))
+    }
+}
+
 pub use ug_data::representation::Layout;
 
 /// The skeleton of a corpus's skeleton entry.

@@ -111,6 +111,7 @@ pub struct SuiteResult {
 }
 
 /// Everything one sequence contributes.
+#[derive(Clone, Debug)]
 struct Summary {
     moments: Moments,
     cca: f64,
@@ -122,6 +123,62 @@ struct Summary {
     histogram: Vec<Vec<f64>>,
     beat_align: Option<f64>,
     skating: (f64, usize),
+    /// Frames of the motion summarised, and audio beats scored: the weights of [`Summary::merge`].
+    frames: usize,
+    beats: usize,
+}
+
+/// The frame-weighted mean of two per-sequence averages over `frames − lost` terms each (a
+/// side with no terms, whose average is NaN, has no weight).
+fn weighted(a: f64, fa: usize, b: f64, fb: usize, lost: usize) -> f64 {
+    let (wa, wb) = (fa.saturating_sub(lost) as f64, fb.saturating_sub(lost) as f64);
+    match (wa > 0.0 && a.is_finite(), wb > 0.0 && b.is_finite()) {
+        (true, true) => (a * wa + b * wb) / (wa + wb),
+        (true, false) => a,
+        (false, true) => b,
+        (false, false) => a,
+    }
+}
+
+impl Summary {
+    /// The summary of a sequence whose consecutive parts `self` and `next` summarise: the moments
+    /// merged (so CCA is the whole sequence's), FGD windows and speed histograms pooled, averages
+    /// over frames weighted by their frames and Beat Align by its audio beats.
+    fn merge(self, next: Summary) -> Summary {
+        let (fa, fb) = (self.frames, next.frames);
+        let moments = Moments::merge([&self.moments, &next.moments]).unwrap_or(self.moments);
+        let fgd = match (self.fgd, next.fgd) {
+            (Some(mut a), Some(b)) => {
+                a.extend(b);
+                Some(a)
+            }
+            _ => None,
+        };
+        let kinetic = self.kinetic.iter().zip(&next.kinetic).map(|(&a, &b)| weighted(a, fa, b, fb, 1)).collect();
+        let mut histogram = self.histogram;
+        for (row, more) in histogram.iter_mut().zip(&next.histogram) {
+            row.iter_mut().zip(more).for_each(|(a, b)| *a += b);
+        }
+        let beat_align = match (self.beat_align, next.beat_align) {
+            (Some(a), Some(b)) if self.beats + next.beats > 0 => {
+                Some((a * self.beats as f64 + b * next.beats as f64) / (self.beats + next.beats) as f64)
+            }
+            (a, b) => a.or(b),
+        };
+        Summary {
+            cca: moments.score(),
+            moments,
+            fgd,
+            kinetic,
+            jerk: weighted(self.jerk, fa, next.jerk, fb, 3),
+            acceleration: weighted(self.acceleration, fa, next.acceleration, fb, 2),
+            histogram,
+            beat_align,
+            skating: (self.skating.0 + next.skating.0, self.skating.1 + next.skating.1),
+            frames: fa + fb,
+            beats: self.beats + next.beats,
+        }
+    }
 }
 
 fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Result<Summary, crate::EvalError> {
@@ -132,14 +189,15 @@ fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Resu
         Protocol::Paper => vec![hellinger::curve(pred, protocol)?],
         Protocol::Compat => hellinger::joint_histograms(pred, fps),
     };
-    let beat_align = gt.onsets.as_ref().and_then(|onsets| {
-        beat::beat_align(&beat::audio_beats(onsets, protocol), &beat::motion_beats(&pred.truncated(t)))
-    });
+    let audio_beats = gt.onsets.as_ref().map(|onsets| beat::audio_beats(onsets, protocol));
+    let beat_align =
+        audio_beats.as_ref().and_then(|audio| beat::beat_align(audio, &beat::motion_beats(&pred.truncated(t))));
     let feet = skating::foot_joints(pred);
     let s = skating::foot_skating(pred, &feet, crate::load::FPS);
+    let moments = Moments::of_pair(pred, &gt.positions);
     Ok(Summary {
-        moments: Moments::of_pair(pred, &gt.positions),
-        cca: crate::cca::pair_cca(pred, &gt.positions),
+        cca: moments.score(),
+        moments,
         fgd: None,
         kinetic: kinetic::kinetic_features(pred, protocol),
         jerk: smoothness::average_jerk(pred, fps),
@@ -147,25 +205,83 @@ fn summarise(pred: &Positions, gt: &GroundTruth, options: &SuiteOptions) -> Resu
         histogram,
         beat_align,
         skating: (s.speed * s.contact_steps as f64, s.contact_steps),
+        frames: pred.frames(),
+        beats: audio_beats.map_or(0, |a| a.len()),
     })
 }
 
-fn summarise_all(
-    seqs: &[&Positions],
-    gts: &[GroundTruth],
-    options: &SuiteOptions,
-) -> Result<Vec<Summary>, crate::EvalError> {
-    let mut out: Vec<Summary> = seqs
-        .par_iter()
-        .zip(gts)
-        .map(|(p, g)| summarise(p, g, options).map_err(|e| crate::EvalError::Input(format!("{}: {e}", g.name))))
-        .collect::<Result<_, _>>()?;
-    if let Some(net) = options.fgd {
-        for ((s, p), g) in out.iter_mut().zip(seqs).zip(gts) {
-            s.fgd = Some(net.features(p).map_err(|e| crate::EvalError::Input(format!("{}: {e}", g.name)))?);
+/// What one sequence contributes to an evaluation: its ground truth's summary and each
+/// method's. Summaries are small (moments, FGD features, histograms, averages), so a caller can
+/// read a sequence, summarise it and let it go ([`evaluate_summaries`]); a long sequence can be
+/// summarised part by part and the parts merged ([`SequenceSummary::merge`]).
+#[derive(Clone, Debug)]
+pub struct SequenceSummary {
+    name: String,
+    frames: usize,
+    has_onsets: bool,
+    gt: Summary,
+    methods: Vec<Summary>,
+}
+
+impl SequenceSummary {
+    /// Summarises the ground truth `gt` and the methods' motions `preds` for it (in the order of
+    /// the methods), with FGD features when `options` has an FGD network.
+    pub fn new(gt: &GroundTruth, preds: &[&Positions], options: &SuiteOptions) -> Result<Self, crate::EvalError> {
+        let mut s = SequenceSummary::without_fgd(gt, preds, options)?;
+        s.add_fgd(gt, preds, options)?;
+        Ok(s)
+    }
+
+    fn without_fgd(gt: &GroundTruth, preds: &[&Positions], options: &SuiteOptions) -> Result<Self, crate::EvalError> {
+        let sides: Vec<&Positions> = std::iter::once(&gt.positions).chain(preds.iter().copied()).collect();
+        let mut all: Vec<Summary> = sides
+            .par_iter()
+            .map(|p| summarise(p, gt, options).map_err(|e| crate::EvalError::Input(format!("{}: {e}", gt.name))))
+            .collect::<Result<_, _>>()?;
+        let gt_summary = all.remove(0);
+        Ok(SequenceSummary {
+            name: gt.name.clone(),
+            frames: gt.positions.frames(),
+            has_onsets: gt.onsets.is_some(),
+            gt: gt_summary,
+            methods: all,
+        })
+    }
+
+    fn add_fgd(
+        &mut self,
+        gt: &GroundTruth,
+        preds: &[&Positions],
+        options: &SuiteOptions,
+    ) -> Result<(), crate::EvalError> {
+        let Some(net) = options.fgd else { return Ok(()) };
+        let sides = std::iter::once(&gt.positions).chain(preds.iter().copied());
+        for (s, p) in std::iter::once(&mut self.gt).chain(self.methods.iter_mut()).zip(sides) {
+            s.fgd = Some(net.features(p).map_err(|e| crate::EvalError::Input(format!("{}: {e}", gt.name)))?);
+        }
+        Ok(())
+    }
+
+    /// Joins the summary of the next part of the same sequence (same methods, in order).
+    pub fn merge(self, next: SequenceSummary) -> SequenceSummary {
+        SequenceSummary {
+            name: self.name,
+            frames: self.frames + next.frames,
+            has_onsets: self.has_onsets && next.has_onsets,
+            gt: self.gt.merge(next.gt),
+            methods: self.methods.into_iter().zip(next.methods).map(|(a, b)| a.merge(b)).collect(),
         }
     }
-    Ok(out)
+
+    /// The sequence's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Frames of its ground truth.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
 }
 
 /// The aggregates of one method over the sequences `idx` (the ground-truth side over the same).
@@ -301,18 +417,56 @@ pub fn evaluate(
             }
         }
     }
+    let preds = |i: usize| -> Vec<&Positions> { methods.iter().map(|m| &m.sequences[i]).collect() };
+    let mut sequences: Vec<SequenceSummary> = (0..gt.len())
+        .into_par_iter()
+        .map(|i| SequenceSummary::without_fgd(&gt[i], &preds(i), options))
+        .collect::<Result<_, _>>()?;
+    for (i, s) in sequences.iter_mut().enumerate() {
+        s.add_fgd(&gt[i], &preds(i), options)?;
+    }
+    let names: Vec<String> = methods.iter().map(|m| m.name.clone()).collect();
+    evaluate_summaries(&names, sequences, joints, options)
+}
+
+/// Evaluates the methods named `methods` from the summaries of each sequence ([`evaluate`]'s
+/// figures, for a caller that summarised the sequences one at a time); `joints` is the number of
+/// joints compared, for the report.
+pub fn evaluate_summaries(
+    methods: &[String],
+    sequences: Vec<SequenceSummary>,
+    joints: usize,
+    options: &SuiteOptions,
+) -> Result<SuiteResult, crate::EvalError> {
+    if sequences.is_empty() {
+        return Err(crate::EvalError::Input("no sequences to evaluate".into()));
+    }
+    if let Some(s) = sequences.iter().find(|s| s.methods.len() != methods.len()) {
+        return Err(crate::EvalError::Input(format!(
+            "{}: summaries of {} methods for {} named",
+            s.name,
+            s.methods.len(),
+            methods.len()
+        )));
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let n = gt.len();
+    let n = sequences.len();
     let draws: Vec<Vec<usize>> =
         (0..options.bootstrap).map(|_| (0..n).map(|_| rng.random_range(0..n)).collect()).collect();
-    let gt_refs: Vec<&Positions> = gt.iter().map(|g| &g.positions).collect();
-    let gt_summary = summarise_all(&gt_refs, gt, options)?;
+    let frames = sequences.iter().map(|s| s.frames).sum();
+    let no_onsets = sequences.iter().all(|s| !s.has_onsets);
+    let mut gt_summary = Vec::with_capacity(n);
+    let mut per_method: Vec<Vec<Summary>> = vec![Vec::with_capacity(n); methods.len()];
+    for s in sequences {
+        gt_summary.push(s.gt);
+        for (m, summary) in per_method.iter_mut().zip(s.methods) {
+            m.push(summary);
+        }
+    }
     let ground_truth = scores("Ground truth", &gt_summary, &gt_summary, &draws, options.protocol)?;
     let mut out = Vec::new();
-    for m in methods {
-        let refs: Vec<&Positions> = m.sequences.iter().collect();
-        let s = summarise_all(&refs, gt, options)?;
-        out.push(scores(&m.name, &s, &gt_summary, &draws, options.protocol)?);
+    for (name, s) in methods.iter().zip(&per_method) {
+        out.push(scores(name, s, &gt_summary, &draws, options.protocol)?);
     }
     let mut notes = Vec::new();
     if options.fgd.is_none() {
@@ -320,7 +474,7 @@ pub fn evaluate(
     } else if ground_truth.fgd.is_none() {
         notes.push("FGD not computed: fewer than two windows longer than the network's window".into());
     }
-    if gt.iter().all(|g| g.onsets.is_none()) {
+    if no_onsets {
         notes.push("Beat Align Score not computed: no speech was given".into());
     }
     if n < 2 {
@@ -329,7 +483,7 @@ pub fn evaluate(
     Ok(SuiteResult {
         protocol: options.protocol,
         sequences: n,
-        frames: gt.iter().map(|g| g.positions.frames()).sum(),
+        frames,
         joints,
         bootstrap: options.bootstrap,
         ground_truth,

@@ -28,10 +28,7 @@
 //! # Ok::<(), ug_generate::GenerateError>(())
 //! ```
 
-use std::path::{Path, PathBuf};
-
-use ug_audio::StreamResampler;
-use ug_audio::wav::WavReader;
+pub use ug_audio::SpeechReader;
 use ug_data::representation::edge_motion;
 use ug_models::diffusion::{splice_compat_window, splice_window};
 use ug_motion::Motion;
@@ -42,71 +39,6 @@ use crate::{GenerateError, Generator, Request};
 /// Latent frames (133 ms each) decoded on each side of a segment besides its own: more than the
 /// reach of the retargeting decoder's and the VQ-VAE's convolutions.
 pub const CONTEXT: usize = 32;
-
-/// Speech read from a WAV file block by block, at 16 kHz mono: [`WavReader`]'s blocks, resampled
-/// by [`StreamResampler`] when the file has another rate.
-#[derive(Debug)]
-pub struct SpeechReader {
-    path: PathBuf,
-    wav: WavReader,
-    resampler: Option<StreamResampler>,
-    samples: usize,
-    done: bool,
-}
-
-impl SpeechReader {
-    /// Opens `path` and reads its header.
-    pub fn open(path: impl AsRef<Path>) -> Result<SpeechReader, GenerateError> {
-        let path = path.as_ref().to_path_buf();
-        let wav = WavReader::open(&path).map_err(ug_audio::LoadError::from)?;
-        let rate = wav.format().sample_rate;
-        let target = ug_audio::SAMPLE_RATE;
-        let resampler = if rate == target {
-            None
-        } else {
-            Some(StreamResampler::new(rate, target).map_err(ug_audio::LoadError::from)?)
-        };
-        // The resampler gives ⌈N·16000/rate⌉ samples, as the whole-file resampler does.
-        let samples = (wav.samples() as f64 * f64::from(target) / f64::from(rate.max(1))).ceil() as usize;
-        Ok(SpeechReader { path, wav, resampler, samples, done: false })
-    }
-
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// 16 kHz samples in all.
-    pub fn samples(&self) -> usize {
-        self.samples
-    }
-
-    /// The duration in seconds.
-    pub fn seconds(&self) -> f64 {
-        self.samples as f64 / 16_000.0
-    }
-
-    /// The next 16 kHz samples; `None` after the last.
-    pub fn next_block(&mut self) -> Result<Option<Vec<f32>>, GenerateError> {
-        if self.done {
-            return Ok(None);
-        }
-        let block = self.wav.next_block().map_err(ug_audio::LoadError::from)?;
-        let out = match (block, &mut self.resampler) {
-            (Some(b), None) => b,
-            (Some(b), Some(r)) => r.push(&b).map_err(ug_audio::LoadError::from)?,
-            (None, None) => {
-                self.done = true;
-                return Ok(None);
-            }
-            (None, Some(r)) => {
-                self.done = true;
-                r.finish().map_err(ug_audio::LoadError::from)?
-            }
-        };
-        Ok(Some(out))
-    }
-}
 
 /// What [`generate_segmented`] made.
 #[derive(Clone, Debug, PartialEq, Eq)]

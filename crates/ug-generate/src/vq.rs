@@ -87,6 +87,22 @@ impl VqTrainConfig {
 
     /// Checks the sizes.
     pub fn validate(&self) -> Result<(), ModelError> {
+        let m = &self.model;
+        let sizes = [
+            ("channels", m.channels),
+            ("width", m.width),
+            ("code_width", m.code_width.unwrap_or(0)),
+            ("depth", m.depth),
+            ("codes", m.codes),
+            ("window", self.window),
+        ];
+        ug_models::check_sizes("the VQ-VAE", &sizes)?;
+        if m.depth > 64 || m.channels == 0 || m.width == 0 || m.codes == 0 {
+            return Err(ModelError::Config(format!(
+                "the VQ-VAE: {} channels, width {}, depth {} and {} codes do not make a network",
+                m.channels, m.width, m.depth, m.codes
+            )));
+        }
         if self.window < 4 || !self.window.is_multiple_of(2) {
             return Err(ModelError::Config(format!(
                 "window {} must be even and at least 4 latent frames",
@@ -137,6 +153,7 @@ impl VqRun {
     pub fn open(path: &Path) -> Result<VqRun, RunError> {
         let run = RunDir::open_stage(path, "vqvae", "a VQ-VAE run")?;
         let config: VqTrainConfig = run.read_toml("config.toml")?;
+        config.validate().map_err(|e| other(format!("{}: {e}", path.join("config.toml").display())))?;
         let device = ug_models::default_device();
         let fresh = ug_models::seeded(&device, 0, || VqVae::new(&config.model, &device));
         let (model, step, book) = match crate::weights::import(fresh.clone(), &run)? {

@@ -133,6 +133,7 @@ impl FgdConfig {
 
     /// Checks sizes.
     pub fn validate(&self) -> Result<(), crate::ModelError> {
+        crate::check_sizes("the FGD network", &[("joints", self.joints), ("window", self.window)])?;
         if !self.input_mean.is_empty()
             && (self.input_mean.len() != 3 * self.joints || self.input_std.len() != 3 * self.joints)
         {

@@ -33,6 +33,68 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::
     Ok(())
 }
 
+/// An output file being written by another program: on Linux an unnamed file in the output's
+/// folder (`O_TMPFILE`) that the program opens as `/dev/stdout` (it is the program's standard
+/// output), so a kill at any moment leaves nothing behind; elsewhere a hidden named temporary
+/// file beside the output.
+pub struct ChildOutput {
+    #[cfg(target_os = "linux")]
+    unnamed: Option<std::fs::File>,
+    named: Option<tempfile::NamedTempFile>,
+    dir: std::path::PathBuf,
+}
+
+impl ChildOutput {
+    /// A temporary output for `path`, in its folder.
+    pub fn for_path(path: &Path) -> std::io::Result<ChildOutput> {
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => std::path::PathBuf::from("."),
+        };
+        if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) {
+            return Err(std::io::Error::new(std::io::ErrorKind::IsADirectory, "the output path is a folder"));
+        }
+        #[cfg(target_os = "linux")]
+        if let Some(file) = unnamed::create(&dir)? {
+            return Ok(ChildOutput { unnamed: Some(file), named: None, dir });
+        }
+        let named = temp_file_in(&dir, ".unigesture-")?;
+        Ok(ChildOutput {
+            #[cfg(target_os = "linux")]
+            unnamed: None,
+            named: Some(named),
+            dir,
+        })
+    }
+
+    /// The path to give the program as its output file, and what to give it as its standard
+    /// output (the unnamed file, or nothing).
+    pub fn target(&self) -> std::io::Result<(std::path::PathBuf, std::process::Stdio)> {
+        #[cfg(target_os = "linux")]
+        if let Some(file) = &self.unnamed {
+            return Ok((std::path::PathBuf::from("/dev/stdout"), file.try_clone()?.into()));
+        }
+        let path = self.named.as_ref().map(|n| n.path().to_path_buf()).unwrap_or_default();
+        Ok((path, std::process::Stdio::null()))
+    }
+
+    /// Syncs the finished file and renames it over `path`.
+    pub fn persist(self, path: &Path) -> std::io::Result<()> {
+        #[cfg(target_os = "linux")]
+        if let Some(file) = self.unnamed {
+            file.sync_all()?;
+            return unnamed::link_over(file, &self.dir, path);
+        }
+        match self.named {
+            Some(named) => {
+                named.as_file().sync_all()?;
+                named.persist(path).map(drop).map_err(|e| e.error)
+            }
+            None => Err(std::io::Error::other(format!("no output in {}", self.dir.display()))),
+        }
+    }
+}
+
 /// Unnamed temporary files (`O_TMPFILE`), given a name only once complete.
 #[cfg(target_os = "linux")]
 mod unnamed {

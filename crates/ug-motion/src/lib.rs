@@ -23,7 +23,7 @@ pub mod skeleton;
 pub mod units;
 pub mod up;
 
-pub use bvh::{BvhError, BvhFile, BvhStream, ChannelLayout, ReadOptions, WriteOptions, read_bvh, write_bvh};
+pub use bvh::{BvhError, BvhFile, BvhReader, BvhStream, ChannelLayout, ReadOptions, WriteOptions, read_bvh, write_bvh};
 pub use motion::{Fk, Motion, MotionError};
 pub use profile::{Profile, ProfileError, ProfileSet};
 pub use rotation::{Axis, Mat3, Quat, RotationOrder, Vec3};

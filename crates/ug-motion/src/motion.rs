@@ -232,6 +232,28 @@ impl Motion {
             .collect()
     }
 
+    /// Appends the frames of `other`, a motion of the same skeleton, rotation orders, frame time
+    /// and animated joints (blocks of one file, say).
+    pub fn append(&mut self, other: &Motion) -> Result<(), MotionError> {
+        let same = self.skeleton == other.skeleton
+            && self.orders == other.orders
+            && self.frame_time == other.frame_time
+            && self.translations.iter().zip(&other.translations).all(|(a, b)| a.is_some() == b.is_some());
+        if !same {
+            return Err(MotionError::Subset(
+                "the motions appended differ in skeleton, rotation orders, frame time or animated joints".into(),
+            ));
+        }
+        self.rotations.extend_from_slice(&other.rotations);
+        for (track, more) in self.translations.iter_mut().zip(&other.translations) {
+            if let (Some(track), Some(more)) = (track, more) {
+                track.extend_from_slice(more);
+            }
+        }
+        self.frames += other.frames;
+        Ok(())
+    }
+
     /// Keeps only the first `frames` frames (no-op if the motion is shorter).
     pub fn truncate(&mut self, frames: usize) {
         if frames >= self.frames {

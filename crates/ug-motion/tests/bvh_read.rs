@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use proptest::prelude::*;
-use ug_motion::bvh::{BvhError, Channel, ParseErrorKind, parse_bvh};
+use ug_motion::bvh::{BvhError, BvhReader, Channel, ParseErrorKind, parse_bvh};
 use ug_motion::{ReadOptions, RotationOrder, Units, Vec3};
 
 /// A file exercising the quirks of real exporters: metres, a namespace prefix, names with spaces
@@ -236,6 +236,79 @@ fn the_first_bad_frame_line_is_reported() {
     }
 }
 
+/// What [`BvhReader`] makes of `text` in blocks of `block` frames: the blocks joined, or the
+/// first error's message and line.
+fn read_in_blocks(text: &str, block: usize) -> Result<ug_motion::Motion, (String, Option<usize>)> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("test.bvh");
+    std::fs::write(&path, text).unwrap();
+    let fail = |e: BvhError| (e.to_string().replace(&path.display().to_string(), "test.bvh"), e.line());
+    let mut reader = BvhReader::open(&path, &ReadOptions::default()).map_err(fail)?;
+    let mut joined = reader.empty_motion().map_err(fail)?;
+    while let Some(m) = reader.next_block(block).map_err(fail)? {
+        assert!(m.frames() <= block.max(1) && m.frames() > 0);
+        joined.append(&m).unwrap();
+    }
+    assert_eq!(reader.frames_read(), reader.declared_frames());
+    Ok(joined)
+}
+
+fn check_blocks_agree(text: &str) -> Result<(), TestCaseError> {
+    let whole = parse(text).map(|f| f.motion).map_err(|e| (e.to_string(), e.line()));
+    for block in [1, 2, 7, 64, 100_000] {
+        let blocks = read_in_blocks(text, block);
+        prop_assert!(
+            blocks == whole,
+            "block {}: {:?} against {:?}",
+            block,
+            blocks.as_ref().err(),
+            whole.as_ref().err()
+        );
+    }
+    Ok(())
+}
+
+/// The block reader gives the whole-file reader's motion, and its errors with their lines, on
+/// every file of this suite, on files that break lines oddly or end early, and on mutated files.
+#[test]
+fn the_block_reader_reads_what_the_whole_file_reader_reads() {
+    let mut long = String::from(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 600\nFrame Time: 0.1\n",
+    );
+    for f in 0..600 {
+        long.push_str(&format!("{f} 2 3\n"));
+        if f % 97 == 0 {
+            long.push_str("  \n");
+        }
+    }
+    let z_up = QUIRKS.replace("OFFSET 0 0.5 0", "OFFSET 0 0 50").replace("OFFSET 0 1.0E-1 0", "OFFSET 0 0 10");
+    let mut texts = vec![
+        QUIRKS.to_string(),
+        QUIRKS.replace('\n', "\r\n"),
+        QUIRKS.trim_end().to_string(),
+        QUIRKS.replace("Frame Time: 3.3333333e-02", "Frame\nTime:\n3.3333333e-02"),
+        QUIRKS.replace("Frame Time: 3.3333333e-02", "FRAME TIME:3.3333333e-02"),
+        QUIRKS.replace("Frames:\t2", "Frames: 3"),
+        QUIRKS.replace("Frames:\t2", "Frames: 1"),
+        QUIRKS.replace("Frames:\t2", "Frames: 0"),
+        QUIRKS.replace("Frame Time: 3.3333333e-02", "Frame Time: 0.03 x"),
+        QUIRKS.replace("Frame Time: 3.3333333e-02", "Frame Tim: 0.03"),
+        QUIRKS.replace("0.12 0 0", "0.12 nan 0"),
+        QUIRKS[..QUIRKS.find("MOTION").unwrap()].to_string(),
+        z_up,
+        long.clone(),
+        long.replace("\n417 2 3\n", "\n417 2\n"),
+        long.replace("\n130 2 3\n", "\n130 2 x3\n").replace("\n417 2 3\n", "\n417 2\n"),
+        long[..long.len() - 40].to_string(),
+        long[..long.len() - 1].to_string(),
+        long.clone() + "1 2 3\n\n4 5 6",
+    ];
+    texts.push(long.replace("Frames: 600", "Frames: 601"));
+    for text in &texts {
+        check_blocks_agree(text).unwrap();
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
 
@@ -254,6 +327,14 @@ proptest! {
                 prop_assert!(line >= 1 && line <= text.lines().count() + 1, "line {} of {}", line, e);
             }
         }
+    }
+
+    #[test]
+    fn the_block_reader_agrees_on_mutated_files(cut in 0usize..QUIRKS.len(), at in 0usize..QUIRKS.len(), byte in any::<u8>()) {
+        let mut bytes = QUIRKS.as_bytes().to_vec();
+        bytes[at] = byte;
+        check_blocks_agree(&String::from_utf8_lossy(&bytes))?;
+        check_blocks_agree(&QUIRKS[..cut])?;
     }
 
     #[test]

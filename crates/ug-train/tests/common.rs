@@ -30,6 +30,7 @@ pub fn corpus(root: &Path, minutes: f64, seed: u64) -> PathBuf {
             out: out.clone(),
             unknown_style: UnknownStyle::Skip,
             unification: Default::default(),
+            part_seconds: ug_data::prepare::PART_SECONDS,
         },
         &Silent,
     )

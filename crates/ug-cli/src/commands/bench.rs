@@ -355,6 +355,7 @@ fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
         out: dir.path().join("corpus"),
         unknown_style: UnknownStyle::Skip,
         unification: Default::default(),
+        part_seconds: ug_data::prepare::PART_SECONDS,
     };
     for pass in ["cold", "cached"] {
         let report = ug_data::prepare(&options, &Silent)?;
@@ -404,6 +405,7 @@ fn add_skeleton(profile: &str, minutes: f64, steps: usize, ctx: &super::Context)
             out: corpus.clone(),
             unknown_style: UnknownStyle::Skip,
             unification: Default::default(),
+            part_seconds: ug_data::prepare::PART_SECONDS,
         },
         &Silent,
     )?;
@@ -554,6 +556,7 @@ fn synthetic_corpus(dir: &Path, minutes: f64, ctx: &super::Context) -> anyhow::R
             out: corpus.clone(),
             unknown_style: UnknownStyle::Skip,
             unification: Default::default(),
+            part_seconds: ug_data::prepare::PART_SECONDS,
         },
         &Silent,
     )?;

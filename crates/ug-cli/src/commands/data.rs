@@ -31,6 +31,12 @@ pub struct PrepareArgs {
     /// (`encode` with such a run needs a corpus prepared this way).
     #[arg(long, value_enum, default_value_t = UnificationArg::Paper)]
     pub unification: UnificationArg,
+    /// Takes longer than this many seconds (motion or speech) are read block by block and
+    /// prepared as consecutive parts of this length, each a take of the corpus named
+    /// `STEM.partNN` and in its file's split, so memory does not grow with the recording; 0
+    /// prepares every take whole.
+    #[arg(long = "part", value_name = "SECONDS", default_value_t = ug_data::prepare::PART_SECONDS)]
+    pub part_seconds: f64,
     #[command(flatten)]
     pub features: FeatureArgs,
 }
@@ -122,7 +128,14 @@ pub fn prepare(args: &PrepareArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         UnificationArg::Paper => ug_motion::ops::Unification::Paper,
         UnificationArg::Compat => ug_motion::ops::Unification::Compat,
     };
-    let options = PrepareOptions { sources, out: args.out.clone(), unknown_style, unification };
+    if !(args.part_seconds == 0.0 || args.part_seconds >= 1.0) {
+        anyhow::bail!(
+            "--part {}: give the part length in seconds, at least 1 (0: every take whole)",
+            args.part_seconds
+        );
+    }
+    let part_seconds = if args.part_seconds == 0.0 { f64::INFINITY } else { args.part_seconds };
+    let options = PrepareOptions { sources, out: args.out.clone(), unknown_style, unification, part_seconds };
     let bar = Bar(ctx.progress(0, "preparing"));
     let report = run_prepare(&options, &bar);
     bar.0.finish_and_clear();

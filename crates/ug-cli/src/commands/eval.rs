@@ -10,9 +10,10 @@ use clap::{Args, ValueEnum};
 use ug_data::{Corpus, Split, Style};
 use ug_eval::fgd::{FgdConfig, FgdRun};
 use ug_eval::load::{
-    Layout, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion, read_positions,
+    Layout, PositionReader, common_joints, corpus_positions, edge_positions, pair_by_stem, positions_of_motion,
+    read_positions, select_joints,
 };
-use ug_eval::suite::{GroundTruth, Method, SuiteOptions, SuiteResult, evaluate};
+use ug_eval::suite::{GroundTruth, Method, SequenceSummary, SuiteOptions, SuiteResult, evaluate, evaluate_summaries};
 use ug_eval::{Positions, Protocol, report};
 use ug_generate::diffusion::GenerateOptions;
 use ug_generate::{Generator, Request, Speech};
@@ -109,6 +110,12 @@ pub struct EvalArgs {
     /// Print the JSON instead of the tables.
     #[arg(long)]
     pub json: bool,
+    /// Takes are read and summarised in parts of this many seconds, one part at a time, and the
+    /// parts' summaries merged (moments, histograms and FGD windows pooled, averages weighted),
+    /// so memory does not grow with the take; a take shorter than two parts is read whole. 0
+    /// reads every take whole.
+    #[arg(long = "part", value_name = "SECONDS", default_value_t = 300.0)]
+    pub part_seconds: f64,
 }
 
 #[derive(Debug, Args)]
@@ -284,12 +291,6 @@ fn named(s: &str, default_name: impl Fn(&str) -> String) -> (String, String) {
     }
 }
 
-/// Onset frames of a WAV file for the Beat Align Score.
-fn onsets_of(path: &Path) -> anyhow::Result<Vec<usize>> {
-    let samples = ug_audio::load_16k(path)?;
-    Ok(ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&samples, 16_000.0)))
-}
-
 /// Writes the report files into `out` and prints the tables (or the JSON).
 fn write_reports(out: &Path, result: &SuiteResult, json: bool, quiet: bool) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| out.display().to_string())?;
@@ -343,51 +344,31 @@ fn pair_methods(args: &EvalArgs) -> anyhow::Result<Pairing> {
     Ok((methods, paired, stems))
 }
 
-/// The ground truth of every stem, with the onsets of its speech when `--audio` is given.
-fn ground_truth(
-    args: &EvalArgs,
-    stems: &[String],
-    files: &BTreeMap<String, (PathBuf, PathBuf)>,
-    read: &dyn Fn(&Path) -> anyhow::Result<Positions>,
-) -> anyhow::Result<Vec<GroundTruth>> {
-    let wavs = match &args.audio {
-        Some(dir) => Some(ug_eval::load::files_by_stem(dir, "wav")?),
-        None => None,
-    };
-    let mut gt = Vec::new();
-    for stem in stems {
-        let onsets = match &wavs {
-            Some(w) => {
-                let wav = w.get(stem).with_context(|| {
-                    format!(
-                        "no {stem}.wav in {} for the Beat Align Score",
-                        args.audio.as_deref().unwrap_or(Path::new("")).display()
-                    )
-                })?;
-                Some(onsets_of(wav)?)
-            }
-            None => None,
-        };
-        gt.push(GroundTruth { name: stem.clone(), positions: read(&files[stem].1)?, onsets });
-    }
-    let names = &gt[0].positions.names;
-    for g in &gt {
-        anyhow::ensure!(&g.positions.names == names, "{}: the ground-truth files have different skeletons", g.name);
-    }
-    Ok(gt)
-}
+/// For each method and stem, the indices of the compared joints in its files.
+type JointPicks = Vec<Vec<Vec<usize>>>;
 
-/// The ground truth and the predictions restricted to the joints every method shares with it.
-fn common_to_all(
-    gt: Vec<GroundTruth>,
-    preds: Vec<(String, Vec<Positions>)>,
+/// The ground-truth joints compared (those every method's motions have, by name) and, for each
+/// method and stem, the indices of those joints in its files: from the files' headers.
+fn compared_joints(
     stems: &[String],
-) -> anyhow::Result<(Vec<GroundTruth>, Vec<Method>)> {
-    let gt_names = gt[0].positions.names.clone();
+    methods: &[(String, PathBuf)],
+    paired: &[BTreeMap<String, (PathBuf, PathBuf)>],
+) -> anyhow::Result<(Vec<usize>, JointPicks)> {
+    let names_of = |p: &Path| PositionReader::open(p).map(|r| r.names()).map_err(anyhow::Error::from);
+    let gt_names = names_of(&paired[0][&stems[0]].1)?;
+    for stem in stems {
+        anyhow::ensure!(
+            names_of(&paired[0][stem].1)? == gt_names,
+            "{stem}: the ground-truth files have different skeletons"
+        );
+    }
+    let mut pred_names = Vec::new();
     let mut keep: Vec<usize> = (0..gt_names.len()).collect();
-    for (name, seqs) in &preds {
-        let (_, gi) = common_joints(&seqs[0].names, &gt_names).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    for ((name, _), files) in methods.iter().zip(paired) {
+        let names: Vec<Vec<String>> = stems.iter().map(|s| names_of(&files[s].0)).collect::<anyhow::Result<_>>()?;
+        let (_, gi) = common_joints(&names[0], &gt_names).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
         keep.retain(|j| gi.contains(j));
+        pred_names.push(names);
     }
     let kept: Vec<String> = keep.iter().map(|&j| gt_names[j].clone()).collect();
     if keep.len() < gt_names.len() {
@@ -397,39 +378,97 @@ fn common_to_all(
             gt_names.len()
         );
     }
-    let gt: Vec<GroundTruth> = gt
-        .into_iter()
-        .map(|g| GroundTruth { positions: ug_eval::load::select_joints(&g.positions, &keep), ..g })
-        .collect();
-    let mut method_list = Vec::new();
-    for (name, seqs) in preds {
-        let mut out = Vec::new();
-        for (stem, p) in stems.iter().zip(seqs) {
-            let (pi, _) = common_joints(&p.names, &kept).map_err(|e| anyhow::anyhow!("{name}/{stem}: {e}"))?;
+    let mut picks = Vec::new();
+    for ((name, _), names) in methods.iter().zip(pred_names) {
+        let mut per_stem = Vec::new();
+        for (stem, n) in stems.iter().zip(names) {
+            let (pi, _) = common_joints(&n, &kept).map_err(|e| anyhow::anyhow!("{name}/{stem}: {e}"))?;
             anyhow::ensure!(pi.len() == kept.len(), "{name}/{stem}: lacks some of the compared joints");
-            out.push(ug_eval::load::select_joints(&p, &pi));
+            per_stem.push(pi);
         }
-        method_list.push(Method { name, sequences: out });
+        picks.push(per_stem);
     }
-    Ok((gt, method_list))
+    Ok((keep, picks))
+}
+
+/// Parts a take of `seconds` is read in: `part_seconds` each, the last up to twice that (one
+/// part for a take shorter than two, or with `part_seconds` 0).
+fn parts_of(seconds: f64, part_seconds: f64) -> usize {
+    if part_seconds > 0.0 { ((seconds / part_seconds).floor() as usize).max(1) } else { 1 }
+}
+
+/// Summarises one stem part by part: the ground truth, the speech's onsets (with `wav`) and
+/// each method's motion, holding one part at a time.
+#[allow(clippy::too_many_arguments)]
+fn summarise_stem(
+    stem: &str,
+    files: &[(PathBuf, PathBuf)],
+    method_names: &[&str],
+    keep: &[usize],
+    picks: &[&[usize]],
+    wav: Option<&Path>,
+    part_seconds: f64,
+    options: &SuiteOptions,
+    on_part: &dyn Fn(),
+) -> anyhow::Result<SequenceSummary> {
+    let mut gt_reader = PositionReader::open(&files[0].1)?;
+    let mut readers: Vec<PositionReader> =
+        files.iter().map(|(p, _)| PositionReader::open(p)).collect::<Result<_, _>>()?;
+    let mut speech = wav.map(ug_audio::SpeechReader::open).transpose()?;
+    let parts = parts_of(gt_reader.seconds(), part_seconds);
+    let mut summary: Option<SequenceSummary> = None;
+    let mut samples_read = 0usize;
+    for k in 0..parts {
+        let until = (k + 1 < parts).then(|| (k + 1) as f64 * part_seconds);
+        let positions = gt_reader.read_until(until)?;
+        if parts == 1 && positions.frames() < 4 {
+            anyhow::bail!("{}: {} frames; the metrics need at least 4", files[0].1.display(), positions.frames());
+        }
+        let onsets = match &mut speech {
+            Some(reader) => {
+                let want = until.map_or(usize::MAX, |t| (t * 16_000.0).round() as usize - samples_read);
+                let samples = reader.read(want)?;
+                samples_read += samples.len();
+                Some(ug_audio::onset::pick_onsets(&ug_audio::onset::onset_envelope(&samples, 16_000.0)))
+            }
+            None => None,
+        };
+        let gt = GroundTruth { name: stem.to_string(), positions: select_joints(&positions, keep), onsets };
+        let mut preds = Vec::new();
+        for ((reader, pick), name) in readers.iter_mut().zip(picks).zip(method_names) {
+            let p = reader.read_until(until)?;
+            if p.frames() < 4 {
+                anyhow::bail!(
+                    "{name}/{stem}: the motion ends {:.1} s into the take, before the ground truth's part from {:.1} s; evaluate motions of about the ground truth's length",
+                    reader.seconds(),
+                    k as f64 * part_seconds
+                );
+            }
+            preds.push(select_joints(&p, pick));
+        }
+        let refs: Vec<&Positions> = preds.iter().collect();
+        let part = SequenceSummary::new(&gt, &refs, options)?;
+        summary = Some(match summary {
+            Some(s) => s.merge(part),
+            None => part,
+        });
+        on_part();
+    }
+    summary.context("no parts")
 }
 
 pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.part_seconds == 0.0 || args.part_seconds >= 1.0,
+        "--part {}: give the part length in seconds, at least 1 (0: every take whole)",
+        args.part_seconds
+    );
     let (methods, paired, stems) = pair_methods(args)?;
-    let bar = ctx.progress(stems.len() * (1 + methods.len()), "reading");
-    let read = |path: &Path| -> anyhow::Result<Positions> {
-        let p = read_positions(path).map_err(anyhow::Error::from);
-        bar.inc(1);
-        p
+    let (keep, picks) = compared_joints(&stems, &methods, &paired)?;
+    let wavs = match &args.audio {
+        Some(dir) => Some(ug_eval::load::files_by_stem(dir, "wav")?),
+        None => None,
     };
-    let gt = ground_truth(args, &stems, &paired[0], &read)?;
-    let mut preds: Vec<(String, Vec<Positions>)> = Vec::new();
-    for ((name, _), files) in methods.iter().zip(&paired) {
-        let seqs = stems.iter().map(|s| read(&files[s].0)).collect::<anyhow::Result<Vec<_>>>()?;
-        preds.push((name.clone(), seqs));
-    }
-    bar.finish_and_clear();
-    let (gt, method_list) = common_to_all(gt, preds, &stems)?;
     let fgd = match &args.fgd {
         Some(p) => Some(FgdRun::open(p)?),
         None => None,
@@ -440,9 +479,43 @@ pub fn eval(args: &EvalArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         bootstrap: args.bootstrap,
         seed: args.seed,
     };
+    let mut parts = 0;
+    for stem in &stems {
+        parts += parts_of(PositionReader::open(&paired[0][stem].1)?.seconds(), args.part_seconds);
+    }
+    let bar = ctx.progress(parts, "evaluating");
     let clock = Instant::now();
-    let mut result = evaluate(&gt, &method_list, &options)?;
-    tracing::info!("metrics computed in {:.2} s", clock.elapsed().as_secs_f64());
+    let method_names: Vec<&str> = methods.iter().map(|(n, _)| n.as_str()).collect();
+    let mut summaries = Vec::new();
+    for (i, stem) in stems.iter().enumerate() {
+        let wav = match &wavs {
+            Some(w) => Some(w.get(stem).with_context(|| {
+                format!(
+                    "no {stem}.wav in {} for the Beat Align Score",
+                    args.audio.as_deref().unwrap_or(Path::new("")).display()
+                )
+            })?),
+            None => None,
+        };
+        let files: Vec<(PathBuf, PathBuf)> = paired.iter().map(|m| m[stem].clone()).collect();
+        let stem_picks: Vec<&[usize]> = picks.iter().map(|p| p[i].as_slice()).collect();
+        let part_seconds = args.part_seconds;
+        summaries.push(summarise_stem(
+            stem,
+            &files,
+            &method_names,
+            &keep,
+            &stem_picks,
+            wav.map(PathBuf::as_path),
+            part_seconds,
+            &options,
+            &|| bar.inc(1),
+        )?);
+    }
+    bar.finish_and_clear();
+    let names: Vec<String> = methods.iter().map(|(n, _)| n.clone()).collect();
+    let mut result = evaluate_summaries(&names, summaries, keep.len(), &options)?;
+    tracing::info!("read and computed in {:.2} s", clock.elapsed().as_secs_f64());
     if args.fgd.is_none() {
         result.notes.push("for FGD, pass an FGD network made by `unigesture train fgd` with --fgd RUN".into());
     }

@@ -201,8 +201,9 @@ fn write_gif(renderer: &Renderer, fps: f64, out: &Path, ctx: &Context) -> anyhow
     result.with_context(|| out.display().to_string())
 }
 
-/// H.264 (yuv420p, CRF 20) through ffmpeg's stdin, with the WAV as AAC, written to a temporary
-/// file beside `out` and renamed when ffmpeg succeeds.
+/// H.264 (yuv420p, CRF 20) through ffmpeg's stdin, with the WAV as AAC, written by ffmpeg to an
+/// unnamed file in `out`'s folder (its standard output, which it opens as `/dev/stdout`) that is
+/// named `out` when ffmpeg succeeds: a kill at any moment leaves nothing behind.
 fn write_mp4(
     renderer: &Renderer,
     fps: f64,
@@ -212,8 +213,8 @@ fn write_mp4(
     ctx: &Context,
 ) -> anyhow::Result<()> {
     let (w, h) = renderer.size();
-    let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let temp = ug_motion::fsutil::temp_file_in(dir, ".unigesture-")?;
+    let temp = ug_motion::fsutil::ChildOutput::for_path(out).with_context(|| out.display().to_string())?;
+    let (target, stdout) = temp.target()?;
     let mut cmd = Command::new(ffmpeg);
     cmd.args(["-y", "-hide_banner", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba"]).args([
         "-s",
@@ -227,9 +228,9 @@ fn write_mp4(
         cmd.arg("-i").arg(a).args(["-map", "0:v", "-map", "1:a", "-c:a", "aac", "-b:a", "160k"]);
     }
     cmd.args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "20", "-movflags", "+faststart", "-f", "mp4"])
-        .arg(temp.path())
+        .arg(&target)
         .stdin(Stdio::piped())
-        .stdout(Stdio::null())
+        .stdout(stdout)
         .stderr(Stdio::piped());
     let mut child = cmd.spawn().with_context(|| format!("starting {}", ffmpeg.display()))?;
     let frames = renderer.frames();
@@ -252,6 +253,6 @@ fn write_mp4(
         anyhow::bail!("ffmpeg failed ({}): {}", output.status, err.trim());
     }
     fed.context("writing frames to ffmpeg")?;
-    temp.persist(out).map_err(|e| e.error).with_context(|| out.display().to_string())?;
+    temp.persist(out).with_context(|| out.display().to_string())?;
     Ok(())
 }

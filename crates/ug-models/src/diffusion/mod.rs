@@ -140,7 +140,40 @@ impl DenoiserConfig {
 
     /// Checks the sizes fit together.
     pub fn validate(&self) -> Result<(), crate::ModelError> {
-        if self.style_emb + self.seed_emb != self.d_model {
+        crate::check_sizes(
+            "the denoiser",
+            &[
+                ("d_model", self.d_model),
+                ("ffn", self.ffn),
+                ("heads", self.heads),
+                ("local_heads", self.local_heads),
+                ("layers", self.layers),
+                ("window", self.window),
+                ("local_window", self.local_window),
+                ("x_dim", self.x_dim),
+                ("audio_dim", self.audio_dim),
+                ("audio_emb", self.audio_emb),
+                ("style_emb", self.style_emb),
+                ("seed_emb", self.seed_emb),
+                ("seed_frames", self.seed_frames),
+            ],
+        )?;
+        if self.heads == 0 || self.local_heads == 0 || self.local_window == 0 || self.layers == 0 {
+            return Err(crate::ModelError::Config(
+                "heads, local heads, local window and layers must be positive".into(),
+            ));
+        }
+        let d = self.d_model as u128;
+        let parameters = self.layers as u128 * (4 * d * d + 2 * d * self.ffn as u128)
+            + 2 * d * self.x_dim as u128
+            + (self.x_dim * self.seed_frames) as u128 * self.seed_emb as u128
+            + self.audio_dim as u128 * self.audio_emb as u128;
+        if parameters > 1 << 30 {
+            return Err(crate::ModelError::Config(format!(
+                "the denoiser would have {parameters} parameters, over 2^30; the configuration is damaged"
+            )));
+        }
+        if self.style_emb.checked_add(self.seed_emb) != Some(self.d_model) {
             return Err(crate::ModelError::Config(format!(
                 "style_emb + seed_emb must equal d_model ({} + {} ≠ {})",
                 self.style_emb, self.seed_emb, self.d_model
@@ -305,6 +338,32 @@ mod tests {
         let acc: Vec<f32> = (0..4).map(|t| x[t * w + 2]).collect();
         assert_eq!(vel, [0.0, 1.0, 2.0, 3.0]);
         assert_eq!(acc, [0.0, 0.0, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn damaged_sizes_are_refused_before_anything_is_built() {
+        let paper = DenoiserConfig::preset("paper", 363, 96).unwrap();
+        let with = |f: &dyn Fn(&mut DenoiserConfig)| {
+            let mut c = paper.clone();
+            f(&mut c);
+            c.validate().map(drop).map_err(|e| e.to_string())
+        };
+        // No heads used to divide by zero; a width of 2^20 tokens would allocate terabytes.
+        let zero = with(&|c| {
+            c.heads = 0;
+            c.local_heads = 0;
+        });
+        assert!(zero.unwrap_err().contains("must be positive"));
+        assert!(with(&|c| c.d_model = 1 << 20).unwrap_err().contains("d_model = 1048576 is over 65536"));
+        let wide = with(&|c| {
+            c.d_model = 1 << 15;
+            c.style_emb = 1 << 14;
+            c.seed_emb = 1 << 14;
+            c.heads = 8;
+            c.layers = 64;
+        });
+        assert!(wide.unwrap_err().contains("parameters, over 2^30"));
+        assert!(with(&|_| {}).is_ok());
     }
 
     #[test]

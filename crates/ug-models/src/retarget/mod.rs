@@ -79,6 +79,10 @@ impl RetargetConfig {
 
     /// Checks the values make a network.
     pub fn validate(&self) -> Result<(), crate::ModelError> {
+        let channels = self.motion_channels.iter().chain(&self.static_channels).chain(&self.disc_channels);
+        let mut sizes: Vec<(&str, usize)> = channels.map(|&c| ("a channel count", c)).collect();
+        sizes.extend([("kernel", self.kernel), ("neighbour_distance", self.neighbour_distance)]);
+        crate::check_sizes("the retargeting network", &sizes)?;
         if self.kernel.is_multiple_of(2) || self.kernel < 3 {
             return Err(crate::ModelError::Config(format!("kernel must be odd and at least 3, not {}", self.kernel)));
         }

@@ -11,7 +11,7 @@ mod write;
 
 use std::path::PathBuf;
 
-pub use read::{BvhFile, ReadOptions, parse_bvh, read_bvh};
+pub use read::{BvhFile, BvhReader, ReadOptions, parse_bvh, read_bvh};
 pub use write::{BvhStream, ChannelLayout, WriteOptions, write_bvh, write_bvh_to};
 
 use crate::motion::MotionError;

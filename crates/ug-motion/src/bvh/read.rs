@@ -378,6 +378,31 @@ fn parse_frames(
     declared: usize,
     path: &Path,
 ) -> Result<Vec<f64>, BvhError> {
+    let (values, found, extra, last_line) = parse_frame_lines(text, first_line, width, declared, 0, path)?;
+    if found < declared {
+        return Err(BvhError::Parse {
+            path: path.into(),
+            line: last_line,
+            kind: ParseErrorKind::Truncated { declared, found },
+        });
+    }
+    if extra > 0 {
+        tracing::warn!("{}: ignoring {extra} lines after the {declared} declared frames", path.display());
+    }
+    Ok(values)
+}
+
+/// Parses at most `wanted` non-blank frame lines of `text` (the first on line `first_line`,
+/// frame number `first_frame` in messages), returning the values, the lines parsed, the
+/// non-blank lines past `wanted` and the number of the text's last line.
+fn parse_frame_lines(
+    text: &str,
+    first_line: usize,
+    width: usize,
+    declared: usize,
+    first_frame: usize,
+    path: &Path,
+) -> Result<(Vec<f64>, usize, usize, usize), BvhError> {
     use rayon::prelude::*;
     let error = |line, kind| BvhError::Parse { path: path.into(), line, kind };
     // The declared count is untrusted: reserve no more than the text could hold.
@@ -441,20 +466,14 @@ fn parse_frames(
                 .iter()
                 .zip(out.chunks_mut(width.max(1)))
                 .enumerate()
-                .find_map(|(k, (line, row))| parse_line(task * FRAMES_PER_TASK + k, *line, row).err())
+                .find_map(|(k, (line, row))| parse_line(first_frame + task * FRAMES_PER_TASK + k, *line, row).err())
         })
         .collect();
     // Tasks are in file order, so the first failure is the file's first bad line.
     if let Some(first) = failures.into_iter().next() {
         return Err(first);
     }
-    if lines.len() < declared {
-        return Err(error(last_line, ParseErrorKind::Truncated { declared, found: lines.len() }));
-    }
-    if extra > 0 {
-        tracing::warn!("{}: ignoring {extra} lines after the {declared} declared frames", path.display());
-    }
-    Ok(values)
+    Ok((values, lines.len(), extra, last_line))
 }
 
 /// Converts the channel values into local rotations and translations.
@@ -546,6 +565,220 @@ fn position_axis(c: Channel) -> Option<usize> {
         Channel::Yposition => Some(1),
         Channel::Zposition => Some(2),
         _ => None,
+    }
+}
+
+/// The most header text [`BvhReader::open`] reads looking for the `Frame Time` line.
+const MAX_HEADER: usize = 64 << 20;
+
+/// A BVH file read block by block: the hierarchy and motion header when opened, then the frames
+/// in blocks of a chosen size, each a [`Motion`] of the file's skeleton. Units, up axis, channel
+/// orders and errors are [`read_bvh`]'s, and the blocks joined are its motion; only the block
+/// being read is held, so a file of any length is read in bounded memory.
+pub struct BvhReader {
+    path: PathBuf,
+    input: std::io::BufReader<std::fs::File>,
+    skeleton: Skeleton,
+    channels: Vec<Vec<Channel>>,
+    width: usize,
+    declared: usize,
+    frame_time: f64,
+    units: Units,
+    units_detected: bool,
+    up: UpAxis,
+    up_detected: bool,
+    /// Number of the next line to read.
+    line: usize,
+    /// Frames read so far.
+    read: usize,
+    text: Vec<u8>,
+}
+
+impl std::fmt::Debug for BvhReader {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BvhReader").field("path", &self.path).field("read", &self.read).finish_non_exhaustive()
+    }
+}
+
+impl BvhReader {
+    /// Opens `path` and reads its header.
+    pub fn open(path: impl AsRef<Path>, options: &ReadOptions) -> Result<BvhReader, BvhError> {
+        use std::io::BufRead;
+        let path = path.as_ref().to_path_buf();
+        let io = |source| BvhError::Io { path: path.clone(), source };
+        let mut input = std::io::BufReader::with_capacity(1 << 20, std::fs::File::open(&path).map_err(io)?);
+        // Lines up to the one that holds the `Frame Time` value (`Frame`, `Time:`, the value: the
+        // tokens the parser reads, wherever the lines break).
+        let mut header = Vec::new();
+        let mut lines = 0;
+        let mut state = 0u8;
+        'lines: loop {
+            let start = header.len();
+            if input.read_until(b'\n', &mut header).map_err(io)? == 0 {
+                break;
+            }
+            lines += 1;
+            for word in ascii_tokens(&header[start..]) {
+                let starts = |w: &[u8], p: &[u8]| w.len() >= p.len() && w[..p.len()].eq_ignore_ascii_case(p);
+                state = match state {
+                    1 if starts(word, b"Time:") && word.len() > 5 => break 'lines,
+                    1 if starts(word, b"Time") => 2,
+                    2 => break 'lines,
+                    _ => u8::from(word.eq_ignore_ascii_case(b"Frame")),
+                };
+            }
+            if header.len() > MAX_HEADER {
+                break;
+            }
+        }
+        let text = String::from_utf8_lossy(&header);
+        let mut parser = Parser { lex: Lexer::new(&text), path: &path };
+        let joints = parser.hierarchy()?;
+        let channels: Vec<Vec<Channel>> = joints.iter().map(|j| j.channels.clone()).collect();
+        let width: usize = channels.iter().map(Vec::len).sum();
+        let header_line = parser.lex.line();
+        let (declared, frame_time) = parser.motion_header()?;
+        if width == 0 {
+            return Err(parser.error(header_line, ParseErrorKind::NoChannels));
+        }
+        let mut skeleton = Skeleton::new(joints.into_iter().map(RawJoint::into_joint).collect())
+            .map_err(|source| BvhError::Skeleton { path: path.clone(), source })?;
+        let (units, units_detected) = match options.units {
+            Some(u) => (u, false),
+            None => (Units::detect(skeleton.rest_extent()), true),
+        };
+        skeleton.scale(units.to_cm());
+        let (up, up_detected) = match options.up.or_else(crate::up::default_up) {
+            Some(u) => (u, false),
+            None => (UpAxis::detect(&skeleton), true),
+        };
+        // The frame lines start on the line after `Frame Time`.
+        let line = lines + usize::from(header.ends_with(b"\n"));
+        Ok(BvhReader {
+            path,
+            input,
+            skeleton,
+            channels,
+            width,
+            declared,
+            frame_time,
+            units,
+            units_detected,
+            up,
+            up_detected,
+            line: line.max(1),
+            read: 0,
+            text: Vec::new(),
+        })
+    }
+
+    /// The frame count the header declares.
+    pub fn declared_frames(&self) -> usize {
+        self.declared
+    }
+
+    /// Frames read so far.
+    pub fn frames_read(&self) -> usize {
+        self.read
+    }
+
+    /// Seconds per frame.
+    pub fn frame_time(&self) -> f64 {
+        self.frame_time
+    }
+
+    /// The channels of each joint, in the order the file lists them.
+    pub fn channels(&self) -> &[Vec<Channel>] {
+        &self.channels
+    }
+
+    /// The unit the file is written in, and whether it was guessed.
+    pub fn units(&self) -> (Units, bool) {
+        (self.units, self.units_detected)
+    }
+
+    /// The up axis the file is written with, and whether it was guessed.
+    pub fn up(&self) -> (UpAxis, bool) {
+        (self.up, self.up_detected)
+    }
+
+    /// The next at most `frames` frames (at least one is read), or `None` after the last
+    /// declared frame. A file that ends early gives [`read_bvh`]'s error once its frames are
+    /// read; lines past the declared frames are ignored with a warning, as there.
+    pub fn next_block(&mut self, frames: usize) -> Result<Option<Motion>, BvhError> {
+        use std::io::BufRead;
+        let wanted = frames.max(1).min(self.declared - self.read);
+        if wanted == 0 {
+            return Ok(None);
+        }
+        let io = |source| BvhError::Io { path: self.path.clone(), source };
+        self.text.clear();
+        let (first_line, mut got, mut ended) = (self.line, 0, false);
+        while got < wanted {
+            let start = self.text.len();
+            if self.input.read_until(b'\n', &mut self.text).map_err(io)? == 0 {
+                ended = true;
+                break;
+            }
+            // A last line without a newline keeps its number (parse_bvh's numbering).
+            self.line += usize::from(self.text.ends_with(b"\n"));
+            if !self.text[start..].iter().all(u8::is_ascii_whitespace) {
+                got += 1;
+            }
+        }
+        let text = String::from_utf8_lossy(&self.text);
+        let (values, found, _, _) = parse_frame_lines(&text, first_line, self.width, wanted, self.read, &self.path)?;
+        self.read += found;
+        if ended && found < wanted {
+            let kind = ParseErrorKind::Truncated { declared: self.declared, found: self.read };
+            return Err(BvhError::Parse { path: self.path.clone(), line: self.line, kind });
+        }
+        if self.read == self.declared {
+            self.warn_extra_lines()?;
+        }
+        self.motion_of(&values).map(Some)
+    }
+
+    /// The file's skeleton, rotation orders and frame time, with no frames: what the blocks are
+    /// appended to.
+    pub fn empty_motion(&self) -> Result<Motion, BvhError> {
+        self.motion_of(&[])
+    }
+
+    fn motion_of(&self, values: &[f64]) -> Result<Motion, BvhError> {
+        let mut motion =
+            build_motion(self.skeleton.clone(), &self.channels, values, self.frame_time, self.units.to_cm())
+                .map_err(|source| BvhError::Motion { path: self.path.clone(), source })?;
+        if self.up == UpAxis::Z {
+            crate::up::z_up_to_y_up(&mut motion);
+        }
+        Ok(motion)
+    }
+
+    /// Counts the non-blank lines after the declared frames, as [`read_bvh`] warns of them.
+    fn warn_extra_lines(&mut self) -> Result<(), BvhError> {
+        use std::io::BufRead;
+        let mut extra = 0usize;
+        let mut line = Vec::new();
+        loop {
+            line.clear();
+            let n = self
+                .input
+                .read_until(b'\n', &mut line)
+                .map_err(|source| BvhError::Io { path: self.path.clone(), source })?;
+            if n == 0 {
+                break;
+            }
+            extra += usize::from(!line.iter().all(u8::is_ascii_whitespace));
+        }
+        if extra > 0 {
+            tracing::warn!(
+                "{}: ignoring {extra} lines after the {} declared frames",
+                self.path.display(),
+                self.declared
+            );
+        }
+        Ok(())
     }
 }
 
