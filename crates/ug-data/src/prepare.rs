@@ -10,7 +10,7 @@
 //! A take longer than [`PrepareOptions::part_seconds`] (motion or speech) is read block by block
 //! and prepared as consecutive parts of that length, each a take of the corpus ([`Part`]) in the
 //! split of the whole file: preparation then holds one part at a time, whatever the length of
-//! the recording, and so do the stages that load a take's shard.
+//! the recording, and no shard is larger than a part's.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -690,7 +690,8 @@ fn assemble(
     Ok(index)
 }
 
-/// Deletes shards and statistics files the index does not mention (left by earlier runs).
+/// Deletes shards and statistics files the index does not mention (left by earlier runs), and
+/// temporary files of killed writes.
 fn remove_unreferenced(out: &Path, index: &CorpusIndex) -> Result<(), PrepareError> {
     let keep: std::collections::HashSet<PathBuf> = index
         .takes
@@ -701,7 +702,11 @@ fn remove_unreferenced(out: &Path, index: &CorpusIndex) -> Result<(), PrepareErr
     for dir in [out.join("shards"), out.join("stats")] {
         for entry in std::fs::read_dir(&dir).map_err(io(&dir))?.filter_map(Result::ok) {
             let p = entry.path();
-            if p.extension().is_some_and(|e| e == "safetensors") && !keep.contains(&p) {
+            // Hidden temporary files are what a write killed between its link and its rename
+            // leaves behind.
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let stale = name.starts_with(".unigesture-") && name.ends_with(".tmp");
+            if stale || (p.extension().is_some_and(|e| e == "safetensors") && !keep.contains(&p)) {
                 std::fs::remove_file(&p).map_err(io(&p))?;
             }
         }

@@ -114,12 +114,18 @@ mod unnamed {
         }
     }
 
-    /// Gives the complete file a hidden name in `dir` through `/proc/self/fd` (a random one,
-    /// chosen by `tempfile`) and renames it over `path`; where `/proc` is not mounted, copies it
-    /// into a named temporary file instead.
+    /// Gives the complete file its name through `/proc/self/fd`: `path` itself when nothing is
+    /// there yet (one atomic link, so a kill leaves either no file or the complete one), else a
+    /// hidden name in `dir` (a random one, chosen by `tempfile`) renamed over `path`; where
+    /// `/proc` is not mounted, copies it into a named temporary file instead.
     pub fn link_over(mut file: File, dir: &Path, path: &Path) -> std::io::Result<()> {
         use std::os::fd::AsRawFd;
         let proc_path = format!("/proc/self/fd/{}", file.as_raw_fd());
+        match rustix::fs::linkat(CWD, proc_path.as_str(), CWD, path, AtFlags::SYMLINK_FOLLOW) {
+            Ok(()) => return Ok(()),
+            Err(Errno::EXIST | Errno::NOENT | Errno::PERM | Errno::ACCESS) => {}
+            Err(e) => return Err(e.into()),
+        }
         let linked = tempfile::Builder::new().prefix(".unigesture-").suffix(".tmp").make_in(dir, |name| {
             rustix::fs::linkat(CWD, proc_path.as_str(), CWD, name, AtFlags::SYMLINK_FOLLOW).map_err(Into::into)
         });
