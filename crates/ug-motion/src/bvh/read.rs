@@ -55,17 +55,40 @@ pub fn read_bvh(path: impl AsRef<Path>, options: &ReadOptions) -> Result<BvhFile
 /// Parses BVH text; `path` is only used in error messages.
 pub fn parse_bvh(text: &str, path: &Path, options: &ReadOptions) -> Result<BvhFile, BvhError> {
     let mut parser = Parser { lex: Lexer::new(text), path };
-    let joints = parser.hierarchy()?;
-    let channels: Vec<Vec<Channel>> = joints.iter().map(|j| j.channels.clone()).collect();
-    let width: usize = channels.iter().map(Vec::len).sum();
-    let header_line = parser.lex.line();
-    let (declared, frame_time) = parser.motion_header()?;
-    if width == 0 {
-        return Err(parser.error(header_line, ParseErrorKind::NoChannels));
-    }
+    let Header { joints, channels, width, declared, frame_time } = parser.header()?;
     let (rest, first_line) = parser.lex.remainder();
     let values = parse_frames(rest, first_line, width, declared, path)?;
+    let Placed { skeleton, units, units_detected, up, up_detected } = place(joints, path, options)?;
+    let mut motion = build_motion(skeleton, &channels, &values, frame_time, units.to_cm())
+        .map_err(|source| BvhError::Motion { path: path.into(), source })?;
+    if up == UpAxis::Z {
+        crate::up::z_up_to_y_up(&mut motion);
+    }
+    Ok(BvhFile { motion, channels, units, units_detected, up, up_detected })
+}
 
+/// What a BVH header declares.
+struct Header {
+    joints: Vec<RawJoint>,
+    channels: Vec<Vec<Channel>>,
+    /// Values per frame line.
+    width: usize,
+    declared: usize,
+    frame_time: f64,
+}
+
+/// The skeleton of a header in centimetres, with its units and up axis.
+struct Placed {
+    skeleton: Skeleton,
+    units: Units,
+    units_detected: bool,
+    up: UpAxis,
+    up_detected: bool,
+}
+
+/// The skeleton of `joints`, scaled to centimetres by the given or detected units, and its up
+/// axis (given, the process default, or detected).
+fn place(joints: Vec<RawJoint>, path: &Path, options: &ReadOptions) -> Result<Placed, BvhError> {
     let mut skeleton = Skeleton::new(joints.into_iter().map(RawJoint::into_joint).collect())
         .map_err(|source| BvhError::Skeleton { path: path.into(), source })?;
     let (units, units_detected) = match options.units {
@@ -77,12 +100,7 @@ pub fn parse_bvh(text: &str, path: &Path, options: &ReadOptions) -> Result<BvhFi
         Some(u) => (u, false),
         None => (UpAxis::detect(&skeleton), true),
     };
-    let mut motion = build_motion(skeleton, &channels, &values, frame_time, units.to_cm())
-        .map_err(|source| BvhError::Motion { path: path.into(), source })?;
-    if up == UpAxis::Z {
-        crate::up::z_up_to_y_up(&mut motion);
-    }
-    Ok(BvhFile { motion, channels, units, units_detected, up, up_detected })
+    Ok(Placed { skeleton, units, units_detected, up, up_detected })
 }
 
 struct RawJoint {
@@ -270,6 +288,19 @@ impl<'a> Parser<'a> {
         let offset = self.vec3("End Site OFFSET value")?;
         self.keyword("}")?;
         Ok(offset)
+    }
+
+    /// The hierarchy and the motion header; a hierarchy without channels is refused.
+    fn header(&mut self) -> Result<Header, BvhError> {
+        let joints = self.hierarchy()?;
+        let channels: Vec<Vec<Channel>> = joints.iter().map(|j| j.channels.clone()).collect();
+        let width: usize = channels.iter().map(Vec::len).sum();
+        let header_line = self.lex.line();
+        let (declared, frame_time) = self.motion_header()?;
+        if width == 0 {
+            return Err(self.error(header_line, ParseErrorKind::NoChannels));
+        }
+        Ok(Header { joints, channels, width, declared, frame_time })
     }
 
     /// `MOTION`, `Frames: N`, `Frame Time: dt`.
@@ -632,26 +663,9 @@ impl BvhReader {
             }
         }
         let text = String::from_utf8_lossy(&header);
-        let mut parser = Parser { lex: Lexer::new(&text), path: &path };
-        let joints = parser.hierarchy()?;
-        let channels: Vec<Vec<Channel>> = joints.iter().map(|j| j.channels.clone()).collect();
-        let width: usize = channels.iter().map(Vec::len).sum();
-        let header_line = parser.lex.line();
-        let (declared, frame_time) = parser.motion_header()?;
-        if width == 0 {
-            return Err(parser.error(header_line, ParseErrorKind::NoChannels));
-        }
-        let mut skeleton = Skeleton::new(joints.into_iter().map(RawJoint::into_joint).collect())
-            .map_err(|source| BvhError::Skeleton { path: path.clone(), source })?;
-        let (units, units_detected) = match options.units {
-            Some(u) => (u, false),
-            None => (Units::detect(skeleton.rest_extent()), true),
-        };
-        skeleton.scale(units.to_cm());
-        let (up, up_detected) = match options.up.or_else(crate::up::default_up) {
-            Some(u) => (u, false),
-            None => (UpAxis::detect(&skeleton), true),
-        };
+        let Header { joints, channels, width, declared, frame_time } =
+            Parser { lex: Lexer::new(&text), path: &path }.header()?;
+        let Placed { skeleton, units, units_detected, up, up_detected } = place(joints, &path, options)?;
         // The frame lines start on the line after `Frame Time`.
         let line = lines + usize::from(header.ends_with(b"\n"));
         Ok(BvhReader {
