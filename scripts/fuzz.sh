@@ -2,8 +2,9 @@
 # Runs every fuzz target of fuzz/ for SECONDS each (default 600), two at a time, and prints each
 # target's executions and coverage. Needs cargo-fuzz (`cargo install cargo-fuzz`); on the stable
 # toolchain RUSTC_BOOTSTRAP=1 stands in for nightly. Seed corpora come from the project's own
-# files (assets/, profiles/, the demo model's shards, the reference fixtures' .npy and .pt
-# files); crashes land in fuzz/artifacts/TARGET/.
+# files (assets/, profiles/, the demo model's shards and run configurations, the reference
+# fixtures' .npy and .pt files, the presets' configurations in fuzz/seeds/); crashes land in
+# fuzz/artifacts/TARGET/.
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET ...]
 set -euo pipefail
@@ -11,7 +12,7 @@ cd "$(dirname "$0")/../fuzz"
 seconds=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head npy pytorch_zip burn_pytorch)
+[ ${#targets[@]} -gt 0 ] || targets=(bvh wav profile_toml safetensors http_head npy pytorch_zip burn_pytorch run_config)
 export RUSTC_BOOTSTRAP=1
 unset CARGO_TARGET_DIR
 
@@ -25,6 +26,11 @@ seed() {
     safetensors) find ../models -name '*.safetensors' -size -2M -exec cp {} "$dir"/ \; ;;
     npy) find ../crates -name '*.npy' -size -1024k -exec cp {} "$dir"/ \; ;;
     pytorch_zip | burn_pytorch) find ../crates -name '*.pt' -size -2M | head -20 | while read -r f; do cp "$f" "$dir/$(echo "$f" | tr / _)"; done ;;
+    run_config)
+      cp seeds/run_config/* "$dir"/
+      for f in ../models/demo/*/config.toml ../models/demo/*/*/config.toml ../crates/ug-models/tests/golden/wavlm/*config.json; do
+        cp "$f" "$dir/$(echo "$f" | tr / _)"
+      done ;;
     http_head)
       printf 'GET /api/info HTTP/1.1\r\nHost: x\r\n\r\n' > "$dir/get"
       printf 'POST /api/generate?style=Happy&steps=10 HTTP/1.1\r\nContent-Length: 4\r\n\r\nRIFF' > "$dir/post"

@@ -610,3 +610,49 @@ fn z_up_takes_are_detected_and_turned_upright() {
     close(&p("classic_y.bvh"), &p("classic_z.bvh"), 1e-3, "bvh retarget-classic");
     close(&p("seeded_y.bvh"), &p("seeded_z.bvh"), 1e-2, "generate --seed-gesture");
 }
+
+/// A copy of the demo model's runs (diffusion and retargeting, the distilled student inside).
+fn demo_copy(dir: &Path) -> PathBuf {
+    let demo = dir.join("demo");
+    for (file, bytes) in tree(&root().join("models/demo")) {
+        let to = demo.join(file);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::write(to, bytes).unwrap();
+    }
+    demo
+}
+
+#[test]
+fn damaged_run_configurations_fail_in_one_line_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("talk.wav");
+    write_wav(&wav, 3.0);
+    let demo = demo_copy(dir.path());
+    let out = dir.path().join("out.bvh");
+    let generate = || run(&["generate", "--audio", s(&wav), "--run", s(&demo.join("diffusion")), "--out", s(&out)]);
+    let status = generate();
+    assert!(status.status.success() && out.is_file(), "the copy generates: {}", stderr(&status));
+    std::fs::remove_file(&out).unwrap();
+    // (file, a line of it, what replaces the line, words of the error)
+    let cases = [
+        ("diffusion/config.toml", "learning_rate = 0.0005", "learning_rate = nan", "learning_rate"),
+        ("diffusion/config.toml", "audio_dim = 100", "audio_dim = 96", "audio columns"),
+        ("diffusion/config.toml", "heads = 4", "heads = 0", "heads"),
+        ("diffusion/distilled/config.toml", "student_steps = 4", "student_steps = 0", "teacher steps"),
+        // The retargeting run as the diffusion run names it (`../retarget`, from its folder).
+        ("diffusion/../retarget/config.toml", "window = 64", "window = 10", "window"),
+        ("diffusion/../retarget/config.toml", "kernel = 5", "kernel = 1000000", "kernel"),
+    ];
+    for (file, line, damaged, words) in cases {
+        let path = demo.join(file);
+        let good = std::fs::read_to_string(&path).unwrap();
+        assert!(good.lines().any(|l| l == line), "{file} has no line '{line}'");
+        let text: String = good.lines().map(|l| if l == line { damaged } else { l }).collect::<Vec<_>>().join("\n");
+        std::fs::write(&path, text).unwrap();
+        let failed = generate();
+        one_error_line(&failed, &path, damaged);
+        assert!(stderr(&failed).contains(words), "{damaged}: {}", stderr(&failed));
+        assert!(!out.exists(), "{damaged}: an output was written");
+        std::fs::write(&path, good).unwrap();
+    }
+}

@@ -10,13 +10,12 @@ use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use ug_audio::Fbank96;
 use ug_data::Style;
 use ug_models::ModelError;
 use ug_models::diffusion::{
-    Condition, CosineSchedule, Denoiser, DenoiserConfig, DenoiserEngine, Guidance, Network, Sampler,
-    sample_traced_from, sample_traced_on, splice, splice_compat, window_count,
+    Condition, CosineSchedule, Denoiser, DenoiserEngine, Guidance, Network, Sampler, sample_traced_from,
+    sample_traced_on, splice, splice_compat, window_count,
 };
 
 use crate::features::{FeatureSpec, SAMPLES_PER_FRAME, window_speech};
@@ -24,128 +23,7 @@ use crate::retarget::RetargetRun;
 use crate::run::{RunDir, RunError};
 use crate::vq::VqRun;
 
-/// Everything that defines a diffusion run (`RUN/config.toml`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DiffusionTrainConfig {
-    /// Network sizes.
-    pub model: DenoiserConfig,
-    /// Windows per step.
-    pub batch_size: usize,
-    /// AdamW learning rate.
-    pub learning_rate: f64,
-    /// AdamW weight decay.
-    pub weight_decay: f64,
-    /// Total steps.
-    pub steps: usize,
-    /// Steps between checkpoints (and validation).
-    pub checkpoint_every: usize,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
-    /// Seed of initialisation, batches, noise and condition dropout.
-    pub seed: u64,
-    /// Stride between training windows, in latent frames.
-    pub stride: usize,
-    /// Probability of dropping the style and (independently) the seed of a sample.
-    pub condition_dropout: f64,
-    /// Per-block standardisation of the target (SPEC Q14): each dimension minus its mean, divided
-    /// by its block's scale (latent, velocity, acceleration, foot features: the RMS standard
-    /// deviation of the block's dimensions). Off in `paper`, which trains on the raw target as
-    /// the paper does; on in `small`, whose latents come from a small retargeting network and
-    /// vary by a few hundredths — far below the unit-variance noise of the schedule.
-    #[serde(default)]
-    pub standardise_target: bool,
-    /// Bring the audio features to the window's frames by averaging each frame's span
-    /// ([`ug_audio::pool_frames`]) instead of SPEC §3.2's linear interpolation, which reads only
-    /// the two feature frames next to each latent frame's position — FBANK96 has 6.8 frames
-    /// (20 ms hop) per latent frame (7.5 fps) — and misses the syllable onsets in between. Off in
-    /// `paper`, on in `small`.
-    #[serde(default)]
-    pub pool_audio: bool,
-    /// Append the speech's onset strength at each of a latent frame's four motion frames to its
-    /// speech features ([`crate::features::onset_columns`]), so the network can place strokes
-    /// within the 133 ms a latent frame spans. Off in `paper` (the paper's conditioning) and
-    /// `tiny`, on in `small`.
-    #[serde(default)]
-    pub onset_audio: bool,
-    /// The speech features the network is conditioned on (default: FBANK96).
-    #[serde(default)]
-    pub features: crate::features::FeatureSpec,
-    /// The share of training windows whose speech is cut at a random latent frame after the
-    /// seed, the frames after the cut reading as silence: what `unigesture stream` gives the
-    /// network, whose speech ends a lookahead after the frames it commits. 0 (the default)
-    /// trains on whole windows only.
-    #[serde(default)]
-    pub stream_cut: f64,
-    /// A diffusion run of the same sizes whose weights (and speech and target statistics) this
-    /// run starts from: fine-tuning. Empty: a fresh initialisation.
-    #[serde(default)]
-    pub init: String,
-    /// The corpus (audio).
-    pub corpus: String,
-    /// The encoded latents (`latents.json`'s folder).
-    pub latents: String,
-    /// The retargeting run that made the latents (its decoders turn generated latents into motion).
-    pub retarget_run: String,
-}
-
-impl DiffusionTrainConfig {
-    /// The defaults of a preset (`paper`: AdamW 3e-5, batch 256; `small`; `tiny` for tests), for
-    /// speech features `speech_dims` wide (the network's audio input adds the onset columns
-    /// where the preset has them).
-    pub fn preset(name: &str, x_dim: usize, speech_dims: usize) -> Option<DiffusionTrainConfig> {
-        let onset_audio = name == "small";
-        let audio_dim = crate::features::conditioning_dims(speech_dims, onset_audio);
-        let model = DenoiserConfig::preset(name, x_dim, audio_dim)?;
-        let (batch_size, learning_rate, steps, checkpoint_every) = match name {
-            "paper" => (256, 3e-5, 1_000_000, 50_000),
-            "small" => (32, 2e-4, 20_000, 1_000),
-            _ => (8, 1e-3, 300, 100),
-        };
-        Some(DiffusionTrainConfig {
-            model,
-            batch_size,
-            learning_rate,
-            weight_decay: 0.0,
-            steps,
-            checkpoint_every,
-            keep_checkpoints: 3,
-            seed: 0,
-            stride: 3,
-            condition_dropout: 0.1,
-            standardise_target: name == "small",
-            pool_audio: name == "small",
-            onset_audio,
-            features: crate::features::FeatureSpec::Fbank96,
-            stream_cut: 0.0,
-            init: String::new(),
-            corpus: String::new(),
-            latents: String::new(),
-            retarget_run: String::new(),
-        })
-    }
-
-    /// The width of the network's audio input: the speech features and, with `onset_audio`,
-    /// the onset columns.
-    pub fn audio_dims(&self) -> usize {
-        crate::features::conditioning_dims(self.features.dims(), self.onset_audio)
-    }
-
-    /// Checks the values.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        self.model.validate()?;
-        if self.batch_size == 0 || self.checkpoint_every == 0 || self.stride == 0 {
-            return Err(ModelError::Config("batch_size, checkpoint_every and stride must be positive".into()));
-        }
-        if !(0.0..1.0).contains(&self.condition_dropout) {
-            return Err(ModelError::Config("condition_dropout must be in [0, 1)".into()));
-        }
-        if !(0.0..=1.0).contains(&self.stream_cut) {
-            return Err(ModelError::Config("stream_cut must be in [0, 1]".into()));
-        }
-        Ok(())
-    }
-}
+pub use ug_config::{DiffusionTrainConfig, DistillConfig};
 
 /// A diffusion run's standardisation statistics (`audio_stats.safetensors`,
 /// `x0_mean.safetensors`): what its network's inputs were standardised with in training.
@@ -178,86 +56,6 @@ impl Standardisation {
 
 /// The folder of a diffusion run that holds its distilled few-step student.
 pub const DISTILLED_DIR: &str = "distilled";
-
-/// Progressive distillation of a diffusion run into a few-step student (`RUN/distilled/config.toml`).
-///
-/// Round r trains a student, initialised from its teacher, so that one deterministic DDIM step
-/// of the student on the trailing grid of N steps lands where two DDIM steps of the teacher on
-/// the grid of 2N land; the student then teaches the next round. Round 0's teacher is the run's
-/// own network sampling `teacher_steps` trailing steps; rounds halve the steps until
-/// `student_steps`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DistillConfig {
-    /// Trailing DDIM steps of the run's own network, the first teacher.
-    pub teacher_steps: usize,
-    /// Steps of the final student (`teacher_steps` divided by a power of two).
-    pub student_steps: usize,
-    /// Training steps per round (so `rounds × steps` in all).
-    pub steps: usize,
-    /// Windows per step.
-    pub batch_size: usize,
-    /// AdamW learning rate (the optimiser restarts each round).
-    pub learning_rate: f64,
-    /// Steps between checkpoints (and validation).
-    pub checkpoint_every: usize,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
-    /// Seed of batches, noise and condition dropout.
-    pub seed: u64,
-    /// Probability of dropping the style and (independently) the seed of a sample, as in
-    /// training, so that guidance still works with the student.
-    pub condition_dropout: f64,
-    /// The encoded latents to distil on (empty: the diffusion run's own).
-    pub latents: String,
-}
-
-impl DistillConfig {
-    /// Defaults for a run trained with `train`: 16 teacher steps to a 4-step student, 600
-    /// steps per round at the run's batch size and a tenth of a `small` run's learning rate.
-    pub fn for_run(train: &DiffusionTrainConfig) -> DistillConfig {
-        DistillConfig {
-            teacher_steps: 16,
-            student_steps: 4,
-            steps: 600,
-            batch_size: train.batch_size,
-            learning_rate: 1e-4,
-            checkpoint_every: 200,
-            keep_checkpoints: 2,
-            seed: 0,
-            condition_dropout: train.condition_dropout,
-            latents: String::new(),
-        }
-    }
-
-    /// Halvings from the teacher's steps to the student's.
-    pub fn rounds(&self) -> usize {
-        (self.teacher_steps / self.student_steps.max(1)).trailing_zeros() as usize
-    }
-
-    /// Checks the values.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        let ratio = self.teacher_steps / self.student_steps.max(1);
-        if self.student_steps == 0
-            || self.teacher_steps > 1000
-            || !self.teacher_steps.is_multiple_of(self.student_steps)
-            || !ratio.is_power_of_two()
-            || ratio < 2
-        {
-            return Err(ModelError::Config(format!(
-                "teacher steps {} must be the student's {} times 2, 4, 8, …, and at most 1000",
-                self.teacher_steps, self.student_steps
-            )));
-        }
-        if self.batch_size == 0 || self.checkpoint_every == 0 || self.steps == 0 {
-            return Err(ModelError::Config("batch_size, checkpoint_every and steps must be positive".into()));
-        }
-        if !(0.0..1.0).contains(&self.condition_dropout) {
-            return Err(ModelError::Config("condition_dropout must be in [0, 1)".into()));
-        }
-        Ok(())
-    }
-}
 
 /// A diffusion run's distilled few-step student, sampled by [`Sampler::Distilled`].
 struct Student {
@@ -396,12 +194,18 @@ fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
 }
 
+/// A configuration in `run`'s `config.toml` that does not make a run: the file and what is wrong.
+pub(crate) fn stored(run: &RunDir, e: ModelError) -> RunError {
+    RunError::Format { path: run.path.join("config.toml"), message: e.to_string() }
+}
+
 impl DiffusionRun {
     /// Loads a diffusion run (its exported weights, or its newest checkpoint) and the
     /// retargeting run it names (a relative path is taken from the diffusion run's folder when it exists there).
     pub fn open(path: &Path) -> Result<DiffusionRun, RunError> {
         let run = RunDir::open_stage(path, "diffusion", "a diffusion run")?;
         let config: DiffusionTrainConfig = run.read_toml("config.toml")?;
+        config.validate_stored().map_err(|e| stored(&run, e))?;
         let retarget_path = {
             let p = PathBuf::from(&config.retarget_run);
             // A relative path is taken from the run's folder first (a shipped or moved run pair).
@@ -419,6 +223,7 @@ impl DiffusionRun {
         let student = if student_path.join("config.toml").is_file() {
             let dir = RunDir::open_stage(&student_path, "distill", "a distilled sampler")?;
             let distill: DistillConfig = dir.read_toml("config.toml")?;
+            distill.validate().map_err(|e| stored(&dir, e))?;
             let fresh = Denoiser::new(&config.model, &device)?;
             let (model, _) = crate::weights::load_latest(fresh, &dir, "student.bpk")?;
             let engine = ug_models::engine_wanted().then(|| model.engine(&config.model));

@@ -5,121 +5,15 @@ use std::path::{Path, PathBuf};
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
-use serde::{Deserialize, Serialize};
-use ug_models::ModelError;
 use ug_models::vqvae::{Codebook, VqConfig, VqVae, quantise};
 
-use crate::latents::LatentIndex;
 use crate::run::{RunDir, RunError};
 
 fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
 }
 
-/// Everything that defines a VQ-VAE run (`RUN/config.toml`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VqTrainConfig {
-    /// Network sizes.
-    pub model: VqConfig,
-    /// The latents folder written by `unigesture encode`.
-    pub latents: String,
-    /// The upper-body channel range of the latent, [start, end).
-    pub upper: [usize; 2],
-    /// Latent channels per body node.
-    pub node_channels: usize,
-    /// Window length in latent frames (even).
-    pub window: usize,
-    /// Window stride.
-    pub stride: usize,
-    /// Windows per step.
-    pub batch_size: usize,
-    /// Adam learning rate.
-    pub learning_rate: f64,
-    /// Adam β1 and β2.
-    pub betas: [f64; 2],
-    /// Weight of the velocity term.
-    pub alpha1: f64,
-    /// Weight of the acceleration term.
-    pub alpha2: f64,
-    /// Weight of the commitment term.
-    pub beta: f64,
-    /// Total steps.
-    pub steps: usize,
-    /// Steps between checkpoints and validation.
-    pub checkpoint_every: usize,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
-    /// Seed of initialisation, batches and code resets.
-    pub seed: u64,
-}
-
-impl VqTrainConfig {
-    /// A preset (`paper`: width 512, 512 codes, batch 128, Adam 1e-4 with betas 0.5/0.98, β 0.1;
-    /// `small`; `tiny` for tests) for latents with this index.
-    pub fn preset(name: &str, latents: &str, index: &LatentIndex) -> Option<VqTrainConfig> {
-        let channels = index.upper[1] - index.upper[0];
-        let model = VqConfig::preset(name, channels)?;
-        let (batch_size, learning_rate, steps) = match name {
-            "paper" => (128, 1e-4, 40_000),
-            "small" => (64, 3e-4, 6000),
-            _ => (16, 2e-3, 300),
-        };
-        Some(VqTrainConfig {
-            model,
-            latents: latents.to_string(),
-            upper: index.upper,
-            node_channels: index.channels / 7,
-            window: 30,
-            stride: 3,
-            batch_size,
-            learning_rate,
-            betas: [0.5, 0.98],
-            alpha1: 1.0,
-            alpha2: 1.0,
-            beta: 0.1,
-            steps,
-            checkpoint_every: 500,
-            keep_checkpoints: 2,
-            seed: 0,
-        })
-    }
-
-    /// Checks the sizes.
-    pub fn validate(&self) -> Result<(), ModelError> {
-        let m = &self.model;
-        let sizes = [
-            ("channels", m.channels),
-            ("width", m.width),
-            ("code_width", m.code_width.unwrap_or(0)),
-            ("depth", m.depth),
-            ("codes", m.codes),
-            ("window", self.window),
-        ];
-        ug_models::check_sizes("the VQ-VAE", &sizes)?;
-        if m.depth > 64 || m.channels == 0 || m.width == 0 || m.codes == 0 {
-            return Err(ModelError::Config(format!(
-                "the VQ-VAE: {} channels, width {}, depth {} and {} codes do not make a network",
-                m.channels, m.width, m.depth, m.codes
-            )));
-        }
-        if self.window < 4 || !self.window.is_multiple_of(2) {
-            return Err(ModelError::Config(format!(
-                "window {} must be even and at least 4 latent frames",
-                self.window
-            )));
-        }
-        if self.upper[1] <= self.upper[0] || self.upper[1] - self.upper[0] != self.model.channels {
-            return Err(ModelError::Config("the upper-body channel range does not match the model's input".into()));
-        }
-        if self.batch_size == 0 || self.stride == 0 || self.checkpoint_every == 0 || self.node_channels == 0 {
-            return Err(ModelError::Config(
-                "batch, stride, node channels and checkpoint interval must be positive".into(),
-            ));
-        }
-        Ok(())
-    }
-}
+pub use ug_config::VqTrainConfig;
 
 /// Reads a codebook (`DIR/codebook.safetensors`) of the sizes in `config`.
 pub fn load_codebook(dir: &Path, config: &VqConfig) -> Result<Codebook, RunError> {

@@ -9,12 +9,10 @@
 pub mod checkpoint;
 pub mod device;
 pub mod diffusion;
-mod error;
 pub mod fgd;
 pub mod fk;
 mod init;
 pub mod kernels;
-mod profile;
 pub mod reference;
 pub mod retarget;
 pub mod reward;
@@ -22,23 +20,8 @@ pub mod vqvae;
 pub mod wavlm;
 
 pub use burn;
-pub use error::ModelError;
 pub use init::seeded;
-pub use profile::RunProfile;
-
-/// The largest any one size of a network's configuration may be: a configuration over it is
-/// damaged or not this program's, and is refused before anything is allocated.
-pub const MAX_DIMENSION: usize = 1 << 16;
-
-/// Refuses a configuration one of whose `sizes` (name, value) exceeds [`MAX_DIMENSION`].
-pub fn check_sizes(what: &str, sizes: &[(&str, usize)]) -> Result<(), ModelError> {
-    match sizes.iter().find(|(_, v)| *v > MAX_DIMENSION) {
-        Some((name, v)) => Err(ModelError::Config(format!(
-            "{what}: {name} = {v} is over {MAX_DIMENSION}; the configuration is damaged or not this program's"
-        ))),
-        None => Ok(()),
-    }
-}
+pub use ug_config::{MAX_DIMENSION, ModelError, RunProfile, check_sizes};
 
 /// The device everything runs on: the one [`device::choose`]n (`--device`), else
 /// `UNIGESTURE_DEVICE`, else burn's Flex CPU backend.

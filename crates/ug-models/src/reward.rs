@@ -15,47 +15,8 @@ use burn::nn::{
 };
 use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use serde::{Deserialize, Serialize};
 
-/// Sizes of a reward model.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RewardConfig {
-    /// Width of the speech features (96 for FBANK96, 1024 for WavLM).
-    pub audio_dim: usize,
-    /// Codebook size.
-    pub codes: usize,
-    /// Code steps per trajectory.
-    pub steps: usize,
-    /// Hidden width.
-    pub hidden: usize,
-    /// Attention heads.
-    pub heads: usize,
-    /// Transformer blocks.
-    pub blocks: usize,
-    /// Width of the MLP.
-    pub ff: usize,
-    /// Dropout.
-    pub dropout: f64,
-}
-
-impl RewardConfig {
-    /// The paper's model (hidden 768, 12 heads, one block, MLP 3072).
-    pub fn paper(audio_dim: usize, codes: usize) -> RewardConfig {
-        RewardConfig { audio_dim, codes, steps: 18, hidden: 768, heads: 12, blocks: 1, ff: 3072, dropout: 0.1 }
-    }
-
-    /// A preset by name (`paper`, `small`, `tiny`).
-    pub fn preset(name: &str, audio_dim: usize, codes: usize) -> Option<RewardConfig> {
-        let p = RewardConfig::paper(audio_dim, codes);
-        match name {
-            "paper" => Some(p),
-            "small" => Some(RewardConfig { hidden: 128, heads: 4, ff: 512, ..p }),
-            "tiny" => Some(RewardConfig { hidden: 32, heads: 4, ff: 64, ..p }),
-            _ => None,
-        }
-    }
-}
+pub use ug_config::RewardConfig;
 
 /// One post-LN transformer block.
 #[derive(Module, Debug)]

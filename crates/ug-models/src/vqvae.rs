@@ -19,53 +19,8 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
-/// Sizes of a VQ-VAE.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VqConfig {
-    /// Input channels (the upper-body latent: 64 for the paper's latent of 112).
-    pub channels: usize,
-    /// Width of the convolutions (and of the code vectors unless `code_width` says otherwise).
-    pub width: usize,
-    /// Width of the code vectors where it differs from `width` (the reference's `emb_width`):
-    /// the encoder's last convolution, the decoder's first and its transposed convolution's
-    /// output have this width.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub code_width: Option<usize>,
-    /// Residual blocks per side (dilations 3⁰, 3¹, …).
-    pub depth: usize,
-    /// Codebook size.
-    pub codes: usize,
-}
-
-impl VqConfig {
-    /// The paper's model: width 512, depth 3, 512 codes.
-    pub fn paper(channels: usize) -> VqConfig {
-        VqConfig { channels, width: 512, code_width: None, depth: 3, codes: 512 }
-    }
-
-    /// A few-thousand-parameter model for tests.
-    pub fn tiny(channels: usize) -> VqConfig {
-        VqConfig { channels, width: 16, code_width: None, depth: 2, codes: 32 }
-    }
-
-    /// Width of the code vectors.
-    pub fn code_width(&self) -> usize {
-        self.code_width.unwrap_or(self.width)
-    }
-
-    /// A preset by name.
-    pub fn preset(name: &str, channels: usize) -> Option<VqConfig> {
-        match name {
-            "paper" => Some(VqConfig::paper(channels)),
-            "small" => Some(VqConfig { channels, width: 128, code_width: None, depth: 3, codes: 256 }),
-            "tiny" => Some(VqConfig::tiny(channels)),
-            _ => None,
-        }
-    }
-}
+pub use ug_config::VqConfig;
 
 /// x + Conv1d_k1(ReLU(Conv1d_k3,dilation δ(ReLU(x)))).
 #[derive(Module, Debug)]

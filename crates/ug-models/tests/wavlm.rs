@@ -218,3 +218,27 @@ fn half_precision_checkpoints_load() {
         assert!(worst < bound, "{dtype:?}: {worst}");
     }
 }
+
+#[test]
+fn wavlm_configurations_that_make_no_front_end_are_refused() {
+    let text = std::fs::read_to_string(golden("base_like.config.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    WavLmConfig::from_hf_json(&text).unwrap();
+    let refused = |key: &str, value: serde_json::Value, words: &str| {
+        let mut damaged = json.clone();
+        damaged[key] = value;
+        let message = match WavLmConfig::from_hf_json(&damaged.to_string()) {
+            Err(WavLmError::Config(m)) => m,
+            other => panic!("{key}: {other:?}"),
+        };
+        assert!(message.contains(words), "{key}: '{message}' lacks '{words}'");
+    };
+    // A stride of 0 divided by zero when counting frames; a kernel of 0 made no frame.
+    refused("conv_stride", serde_json::json!([5, 2, 2, 2, 2, 2, 0]), "stride 0");
+    refused("conv_kernel", serde_json::json!([0, 3, 3, 3, 3, 2, 2]), "kernel 0");
+    // Sizes past any model's, and strides whose product overflows.
+    refused("hidden_size", serde_json::json!(1u64 << 40), "hidden");
+    refused("conv_stride", serde_json::json!([60000, 60000, 60000, 60000, 60000, 60000, 60000]), "2^20");
+    refused("num_hidden_layers", serde_json::json!(0), "layers");
+    refused("layer_norm_eps", serde_json::json!(-1.0), "epsilon");
+}

@@ -26,7 +26,6 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use ug_audio::{Fbank96, fbank, interpolate_frames};
 use ug_data::{Corpus, Split, Style};
 use ug_models::diffusion::{Denoiser, Sampler};
@@ -40,52 +39,7 @@ use crate::reward::RewardTrainConfig;
 use crate::run::{LossLog, RunDir, RunError, RunMeta};
 use ug_generate::diffusion::{DiffusionRun, DiffusionTrainConfig, GenerateOptions, WindowTrace};
 
-/// Everything that defines a REINFORCE run (`OUT/reinforce.toml`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ReinforceConfig {
-    /// The diffusion run to fine-tune (it needs a VQ-VAE: `RUN/vqvae`).
-    pub diffusion_run: String,
-    /// The reward run.
-    pub reward_run: String,
-    /// Passes over the training takes.
-    pub epochs: usize,
-    /// AdamW learning rate (paper 1e-6).
-    pub learning_rate: f64,
-    /// AdamW weight decay (paper 0).
-    pub weight_decay: f64,
-    /// Gradient-norm clip (paper 0.1).
-    pub max_grad_norm: f64,
-    /// DDIM steps of the rollouts.
-    pub sampler_steps: usize,
-    /// Standardise the rewards over each take's windows.
-    pub normalise: bool,
-    /// Updates (takes) between validations.
-    pub checkpoint_every: usize,
-    /// Validation takes used (at most).
-    pub val_takes: usize,
-    /// Seed of take order, rollouts and actions.
-    pub seed: u64,
-}
-
-impl ReinforceConfig {
-    /// The paper's settings.
-    pub fn paper(diffusion_run: &str, reward_run: &str) -> ReinforceConfig {
-        ReinforceConfig {
-            diffusion_run: diffusion_run.to_string(),
-            reward_run: reward_run.to_string(),
-            epochs: 1,
-            learning_rate: 1e-6,
-            weight_decay: 0.0,
-            max_grad_norm: 0.1,
-            sampler_steps: 50,
-            normalise: true,
-            checkpoint_every: 20,
-            val_takes: 8,
-            seed: 0,
-        }
-    }
-}
+pub use ug_config::ReinforceConfig;
 
 fn other(e: impl std::fmt::Display) -> RunError {
     RunError::Other(e.to_string())
@@ -156,6 +110,9 @@ impl Critic {
     fn open(path: &Path) -> Result<Critic, RunError> {
         let run = RunDir::open(path)?;
         let config: RewardTrainConfig = run.read_toml("config.toml")?;
+        config
+            .validate()
+            .map_err(|e| RunError::Format { path: run.path.join("config.toml"), message: e.to_string() })?;
         let device = ug_models::default_device();
         let fresh = crate::seeded(&device, 0, || RewardModel::new(&config.model, &device));
         let (model, _) = crate::weights::import(fresh, &run)?
@@ -301,6 +258,7 @@ pub fn train_reinforce(
     config: &ReinforceConfig,
     progress: &dyn ReinforceProgress,
 ) -> Result<ReinforceReport, RunError> {
+    config.validate()?;
     let run_path = Path::new(&config.diffusion_run);
     let run = DiffusionRun::open(run_path)?;
     let vq = run.vq.as_ref().ok_or_else(|| {

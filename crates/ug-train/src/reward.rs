@@ -21,11 +21,10 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::seq::index::sample;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use ug_audio::{Fbank96, fbank, interpolate_frames};
 use ug_data::corpus::tensors_from_bytes;
 use ug_data::{Corpus, Split};
-use ug_models::reward::{RewardConfig, RewardModel};
+use ug_models::reward::RewardModel;
 
 use crate::diffusion::data::standardise;
 use crate::features::{SAMPLES_PER_FRAME, window_features};
@@ -33,65 +32,7 @@ use crate::retarget::encode::LatentIndex;
 use crate::run::{Progress, RunDir, RunError, RunMeta, Schedule, TrainReport, run_steps};
 use ug_generate::vq::VqRun;
 
-/// Everything that defines a reward run (`RUN/config.toml`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RewardTrainConfig {
-    /// Network sizes.
-    pub model: RewardConfig,
-    /// The latents folder written by `unigesture encode`.
-    pub latents: String,
-    /// The VQ-VAE run that gives the gesture units.
-    pub vq_run: String,
-    /// Corrupted units per level, noisiest first.
-    pub levels: Vec<usize>,
-    /// Pairs per step.
-    pub batch_size: usize,
-    /// Adam learning rate.
-    pub learning_rate: f64,
-    /// L2 penalty (coupled, as in classic Adam).
-    pub weight_decay: f64,
-    /// Gradient-norm clip.
-    pub grad_clip: f64,
-    /// Held-out pairs for the validation accuracy.
-    pub val_pairs: usize,
-    /// Total steps.
-    pub steps: usize,
-    /// Steps between checkpoints and validation.
-    pub checkpoint_every: usize,
-    /// Checkpoints kept.
-    pub keep_checkpoints: usize,
-    /// Seed of initialisation, corruption, pairs and dropout.
-    pub seed: u64,
-}
-
-impl RewardTrainConfig {
-    /// A preset (`paper`: hidden 768, batch 128, Adam 5e-4 with L2 2.5e-3, clip 0.25; `small`;
-    /// `tiny`) for a VQ-VAE with `codes` codes.
-    pub fn preset(name: &str, latents: &str, vq_run: &str, codes: usize) -> Option<RewardTrainConfig> {
-        let model = RewardConfig::preset(name, fbank::DIMS, codes)?;
-        let (batch_size, learning_rate, steps) = match name {
-            "paper" => (128, 5e-4, 20_000),
-            "small" => (64, 5e-4, 4000),
-            _ => (32, 1e-3, 300),
-        };
-        Some(RewardTrainConfig {
-            model,
-            latents: latents.to_string(),
-            vq_run: vq_run.to_string(),
-            levels: vec![18, 13, 9, 4, 0],
-            batch_size,
-            learning_rate,
-            weight_decay: 2.5e-3,
-            grad_clip: 0.25,
-            val_pairs: 2000,
-            steps,
-            checkpoint_every: 500,
-            keep_checkpoints: 2,
-            seed: 0,
-        })
-    }
-}
+pub use ug_config::RewardTrainConfig;
 
 /// Ranked demonstrations: states and, per level, every window's units.
 #[derive(Clone, Debug, Default)]
@@ -357,6 +298,7 @@ pub fn train_reward(
 ) -> Result<RewardReport, RunError> {
     let run = RunDir::new(run_path)?;
     let config = run.session_config(config, resume, |c: &mut RewardTrainConfig| &mut c.steps)?;
+    config.validate()?;
     let data = load(&config).map_err(other)?;
     if !resume {
         run.write_toml("config.toml", &config)?;

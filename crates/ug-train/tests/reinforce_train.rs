@@ -29,7 +29,7 @@ fn reinforce_raises_the_held_out_reward() {
     d.retarget_run = index.run.clone();
     let diffusion = root.join("diffusion");
     let untrained = train_diffusion(&diffusion, &d, false, &Quiet).unwrap().untrained_val.unwrap();
-    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), index.upper, index.channels).unwrap();
     (v.steps, v.checkpoint_every) = (150, 150);
     train_vqvae(&diffusion.join("vqvae"), &v, false, &Quiet).unwrap();
     let codes = VqRun::open(&diffusion.join("vqvae")).unwrap().codes();

@@ -32,7 +32,7 @@ fn tiny_reward_model_ranks_held_out_trajectories() {
     let root = dir.path();
     let latents = common::latents(root, 1.5, 8, 60);
     let index = LatentIndex::read(&latents).unwrap();
-    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), index.upper, index.channels).unwrap();
     (v.steps, v.checkpoint_every) = (150, 150);
     let vq = root.join("vq");
     train_vqvae(&vq, &v, false, &Quiet).unwrap();

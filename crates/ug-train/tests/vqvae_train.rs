@@ -32,7 +32,7 @@ fn latents(root: &Path) -> PathBuf {
 
 fn config(latents: &Path, steps: usize) -> VqTrainConfig {
     let index = LatentIndex::read(latents).unwrap();
-    let mut c = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    let mut c = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), index.upper, index.channels).unwrap();
     (c.steps, c.checkpoint_every, c.seed) = (steps, 50, 2);
     c
 }

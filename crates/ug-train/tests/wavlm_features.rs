@@ -82,7 +82,7 @@ fn wavlm_features_train_and_generate() {
 
     // REINFORCE fine-tunes a WavLM run: its rollouts take each take's cached features (the
     // reward model keeps its own FBANK96 state).
-    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), &index).unwrap();
+    let mut v = VqTrainConfig::preset("tiny", latents.to_str().unwrap(), index.upper, index.channels).unwrap();
     (v.steps, v.checkpoint_every) = (40, 40);
     train_vqvae(&run.join("vqvae"), &v, false, &Quiet).unwrap();
     let codes = VqRun::open(&run.join("vqvae")).unwrap().codes();

@@ -666,7 +666,7 @@ pub fn train_vq(args: &TrainVqArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
     let mut config = match &args.latents {
         Some(dir) => {
             let index = LatentIndex::read(dir)?;
-            VqTrainConfig::preset(&args.preset, &dir.display().to_string(), &index)
+            VqTrainConfig::preset(&args.preset, &dir.display().to_string(), index.upper, index.channels)
                 .with_context(|| format!("unknown preset '{}' (use paper, small or tiny)", args.preset))?
         }
         None => ug_generate::run::RunDir::open(&args.training.run)?.read_toml("config.toml")?,

@@ -8,15 +8,7 @@
 
 use ug_motion::{Profile, Skeleton};
 
-/// How the global node's neighbour list is built.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum GlobalRule {
-    /// The global node is its own neighbour (the paper's intent).
-    Paper,
-    /// The reference implementation's rule: the global node's list excludes itself (SPEC Q16).
-    Compat,
-}
+pub use ug_config::GlobalRule;
 
 /// Why a skeleton does not give a valid primal skeleton.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

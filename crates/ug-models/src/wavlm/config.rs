@@ -88,8 +88,36 @@ impl WavLmConfig {
     /// Checks the sizes fit together.
     pub fn validate(&self) -> Result<(), WavLmError> {
         let bad = |m: String| Err(WavLmError::Config(m));
-        if self.conv.is_empty() {
-            return bad("no feature-extractor convolutions".into());
+        if self.conv.is_empty() || self.conv.len() > 64 {
+            return bad(format!("{} feature-extractor convolutions (1 to 64 make an extractor)", self.conv.len()));
+        }
+        let mut sizes = vec![
+            ("hidden", self.hidden),
+            ("layers", self.layers),
+            ("heads", self.heads),
+            ("intermediate", self.intermediate),
+            ("pos_conv_kernel", self.pos_conv_kernel),
+            ("num_buckets", self.num_buckets),
+            ("max_distance", self.max_distance),
+        ];
+        sizes.extend(
+            self.conv.iter().flat_map(|&(d, k, s)| [("a convolution's channels", d), ("a kernel", k), ("a stride", s)]),
+        );
+        ug_config::check_sizes("WavLM", &sizes).map_err(|e| WavLmError::Config(e.to_string()))?;
+        if let Some(&(d, k, s)) = self.conv.iter().find(|&&(d, k, s)| d == 0 || k == 0 || s == 0) {
+            return bad(format!("a feature-extractor convolution of {d} channels, kernel {k} and stride {s}"));
+        }
+        let field = self.conv.iter().rev().try_fold(1usize, |r, &(_, k, s)| (r - 1).checked_mul(s)?.checked_add(k));
+        if self.conv.iter().try_fold(1usize, |h, c| h.checked_mul(c.2)).is_none_or(|h| h > 1 << 20)
+            || field.is_none_or(|f| f > 1 << 20)
+        {
+            return bad("the feature extractor's strides and kernels span over 2^20 samples".into());
+        }
+        if self.layers == 0 || self.intermediate == 0 || self.pos_conv_kernel == 0 {
+            return bad("layers, intermediate size and positional kernel must be positive".into());
+        }
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            return bad(format!("layer-norm epsilon {} must be a positive number", self.eps));
         }
         if self.heads == 0 || !self.hidden.is_multiple_of(self.heads) {
             return bad(format!("hidden size {} is not divisible by {} heads", self.hidden, self.heads));
