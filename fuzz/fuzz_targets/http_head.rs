@@ -1,5 +1,5 @@
-//! `unigesture serve`'s request heads, of any bytes: a head or a refusal with a status, never a
-//! panic. The server's HTTP layer is compiled in from its source file.
+//! `unigesture serve`'s request heads and their query strings, of any bytes: a head or a refusal
+//! with a status, never a panic. The server's HTTP layer is compiled in from its source file.
 #![no_main]
 
 #[allow(dead_code)]
@@ -15,6 +15,9 @@ fuzz_target!(|data: &[u8]| {
         if let Ok(Some((head, end))) = http::parse_head(&data[..cut], &limits) {
             assert!(end <= cut);
             let _ = (head.path(), head.header("Content-Length"));
+            for (key, value) in http::query(&head.url) {
+                assert!(key.len() + value.len() <= head.url.len() * 3, "a decoded pair outgrew its query");
+            }
         }
     }
 });

@@ -1,7 +1,8 @@
 //! The HTTP/1.1 layer of `unigesture serve`: one request per connection, read with limits a
 //! server facing arbitrary clients needs and that `tiny_http` does not offer — a cap on the
 //! request head (431), a deadline for the head and for the body (408), a `Content-Length` body
-//! only (411 otherwise), and timeouts on every read and write. Request parsing is `httparse`'s.
+//! only (411 otherwise), and timeouts on every read and write. Request parsing is `httparse`'s;
+//! query strings are split and percent-decoded here ([`query`]).
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -211,6 +212,43 @@ pub fn accept_websocket(stream: &mut TcpStream, key: &str) -> std::io::Result<()
     stream.flush()
 }
 
+/// `key=value` pairs of a query string, percent-decoded.
+pub fn query(url: &str) -> Vec<(String, String)> {
+    let Some((_, q)) = url.split_once('?') else { return Vec::new() };
+    q.split('&')
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (k, v) = p.split_once('=').unwrap_or((p, ""));
+            (decode(k), decode(v))
+        })
+        .collect()
+}
+
+fn decode(s: &str) -> String {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'+' => out.push(b' '),
+            b'%' => match std::str::from_utf8(&bytes[i + 1..(i + 3).min(bytes.len())])
+                .ok()
+                .filter(|h| h.len() == 2)
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+            {
+                Some(b) => {
+                    out.push(b);
+                    i += 2;
+                }
+                None => out.push(b'%'),
+            },
+            b => out.push(b),
+        }
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,5 +264,16 @@ mod tests {
         let many: String = (0..100).map(|i| format!("X-{i}: v\r\n")).collect();
         let text = format!("GET / HTTP/1.1\r\n{many}\r\n");
         assert_eq!(parse_head(text.as_bytes(), &l).unwrap_err().0, Some(431));
+    }
+
+    #[test]
+    fn query_strings_are_decoded() {
+        let q = query("/api/generate?style=Happy&style_to=&gamma=1.5&x=a%20b+c&bad=%zz&end=%4");
+        assert_eq!(q[0], ("style".into(), "Happy".into()));
+        assert_eq!(q[1], ("style_to".into(), String::new()));
+        assert_eq!(q[3], ("x".into(), "a b c".into()));
+        assert_eq!(q[4], ("bad".into(), "%zz".into()));
+        assert_eq!(q[5], ("end".into(), "%4".into()));
+        assert!(query("/").is_empty());
     }
 }

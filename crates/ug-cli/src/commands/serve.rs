@@ -36,7 +36,7 @@ use ug_models::diffusion::Sampler;
 
 use super::Context;
 use super::FeatureArgs;
-use super::http::{self, Head, Limits, Refusal};
+use super::http::{self, Head, Limits, Refusal, query};
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -336,43 +336,6 @@ fn handle(stream: &mut TcpStream, head: &Head, shared: &Shared, jobs: &SyncSende
         ("GET", "/favicon.ico") => respond(stream, 204, "text/plain", b"", &[]),
         _ => respond(stream, 404, "text/plain", format!("not found: {path}").as_bytes(), &[]),
     }
-}
-
-/// `key=value` pairs of a query string, percent-decoded.
-fn query(url: &str) -> Vec<(String, String)> {
-    let Some((_, q)) = url.split_once('?') else { return Vec::new() };
-    q.split('&')
-        .filter(|p| !p.is_empty())
-        .map(|p| {
-            let (k, v) = p.split_once('=').unwrap_or((p, ""));
-            (decode(k), decode(v))
-        })
-        .collect()
-}
-
-fn decode(s: &str) -> String {
-    let bytes = s.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'+' => out.push(b' '),
-            b'%' => match std::str::from_utf8(&bytes[i + 1..(i + 3).min(bytes.len())])
-                .ok()
-                .filter(|h| h.len() == 2)
-                .and_then(|h| u8::from_str_radix(h, 16).ok())
-            {
-                Some(b) => {
-                    out.push(b);
-                    i += 2;
-                }
-                None => out.push(b'%'),
-            },
-            b => out.push(b),
-        }
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 impl Worker<'_> {
@@ -679,21 +642,5 @@ impl Shared {
             "wav" => respond(stream, 200, "audio/wav", &bytes, &[]),
             _ => respond(stream, 404, "text/plain", b"results are .bvh or .wav", &[]),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn query_strings_are_decoded() {
-        let q = query("/api/generate?style=Happy&style_to=&gamma=1.5&x=a%20b+c&bad=%zz&end=%4");
-        assert_eq!(q[0], ("style".into(), "Happy".into()));
-        assert_eq!(q[1], ("style_to".into(), String::new()));
-        assert_eq!(q[3], ("x".into(), "a b c".into()));
-        assert_eq!(q[4], ("bad".into(), "%zz".into()));
-        assert_eq!(q[5], ("end".into(), "%4".into()));
-        assert!(query("/").is_empty());
     }
 }
