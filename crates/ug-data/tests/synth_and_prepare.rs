@@ -76,6 +76,47 @@ fn synth_is_deterministic_and_its_gesture_is_the_rule() {
     assert_ne!(files(a.path()), files(synth_into(tempfile::tempdir().unwrap().path(), 12).out.as_path()));
 }
 
+#[test]
+fn paired_takes_are_one_performance_on_rigs_with_other_spines() {
+    // Trinity and ZEGGS have six spine joints between root and head, mixamo22 four and toon16
+    // two: the seed's draws of arm strokes, sway and knees must not depend on that.
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/profiles");
+    let mut rigs = profiles();
+    for name in ["mixamo22", "toon16"] {
+        rigs.push(ug_motion::Profile::from_file(&assets.join(format!("{name}.toml"))).unwrap());
+    }
+    let voice = ug_data::synth::speech::Voice::new(200.0, Style::Happy);
+    let audio = ug_data::synth::speech::procedural_speech(12.0, voice, 7);
+    // Per rig and frame: the root's rotation and both arms' upper-arm and forearm rotations.
+    let performances: Vec<Vec<[ug_motion::Quat; 5]>> = rigs
+        .iter()
+        .map(|p| {
+            let rest = p.rest_skeleton().unwrap();
+            let m =
+                gesture::gesture_for_audio(&audio, Style::Happy, &rest, p, ug_motion::RotationOrder::Zyx, 9).unwrap();
+            let [_, _, _, l, r] = p.end_effector_indices(&rest).unwrap();
+            let fore = |h: usize| rest.parent(h).unwrap();
+            let upper = |h: usize| rest.parent(fore(h)).unwrap();
+            (0..m.frames()).map(|f| [0, upper(l), fore(l), upper(r), fore(r)].map(|j| m.rotation(f, j))).collect()
+        })
+        .collect();
+    let strokes = performances[0].iter().filter(|q| q[1].angle_to(&performances[0][0][1]) > 0.1).count();
+    assert!(strokes > 30, "the take should have strokes: {strokes} frames");
+    for (p, perf) in rigs.iter().zip(&performances).skip(1) {
+        assert_eq!(perf.len(), performances[0].len(), "{}", p.name);
+        for (f, (a, b)) in perf.iter().zip(&performances[0]).enumerate() {
+            for k in 0..5 {
+                assert!(
+                    a[k].angle_to(&b[k]) < 1e-9,
+                    "{} frame {f}: rotation {k} differs from {}'s",
+                    p.name,
+                    rigs[0].name
+                );
+            }
+        }
+    }
+}
+
 /// Mean speed of both hands (cm per frame) of a motion.
 fn hand_speed(m: &ug_motion::Motion, profile: &ug_motion::Profile) -> f64 {
     let [_, _, _, l, r] = profile.end_effector_indices(m.skeleton()).unwrap();

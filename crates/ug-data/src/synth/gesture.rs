@@ -174,6 +174,10 @@ fn arm_activation(audio: &[f32], energy: &[f64], params: &StyleParams, rng: &mut
     act
 }
 
+/// Spine phase pairs every take draws first from its seed's stream (the most spine joints, root
+/// and head left out, of the shipped profiles: Trinity's and ZEGGS's six).
+const SPINE_PHASES: usize = 6;
+
 /// The synthetic gesture for 16 kHz `audio` on `skeleton` (a rest skeleton of `profile`):
 /// ⌊duration · 30⌋ frames at 30 fps, written with Euler order `order`.
 pub fn gesture_for_audio(
@@ -188,8 +192,16 @@ pub fn gesture_for_audio(
     let rig = rig(skeleton, profile)?;
     let frames = (audio.len() as f64 / 16_000.0 * FPS).floor() as usize;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let phases: Vec<(f64, f64)> =
-        rig.spine.iter().map(|_| (rng.random::<f64>() * 6.3, rng.random::<f64>() * 6.3)).collect();
+    // The take's stream gives SPINE_PHASES phase pairs whatever the rig's spine, so that every
+    // later draw (sway, knees, the arms' strokes) is the same on every rig and paired takes are
+    // one performance; a longer spine takes its further pairs from a stream of its own.
+    let mut phases: Vec<(f64, f64)> =
+        (0..SPINE_PHASES).map(|_| (rng.random::<f64>() * 6.3, rng.random::<f64>() * 6.3)).collect();
+    let mut further = ChaCha8Rng::seed_from_u64(seed);
+    further.set_stream(1);
+    while phases.len() < rig.spine.len() {
+        phases.push((further.random::<f64>() * 6.3, further.random::<f64>() * 6.3));
+    }
     let sway_phase = rng.random::<f64>() * 6.3;
     let knee_phase = rng.random::<f64>() * 6.3;
     let energy = energy_envelope(audio, frames);
