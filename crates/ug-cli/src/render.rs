@@ -45,15 +45,10 @@ impl Figure {
             .filter(|&(_, j)| s.joint(j).offset.norm() > 1e-6 || motion.translation_track(j).is_some())
             .collect();
         let side = (0..s.len())
-            .map(|j| {
-                let n = s.name(j).to_ascii_lowercase();
-                if n.starts_with("left") || n.starts_with("l_") || n.contains(":left") {
-                    -1
-                } else if n.starts_with("right") || n.starts_with("r_") || n.contains(":right") {
-                    1
-                } else {
-                    0
-                }
+            .map(|j| match ug_motion::profile_init::side_of_name(s.name(j)) {
+                Some(true) => -1,
+                Some(false) => 1,
+                None => 0,
             })
             .collect();
         let head = s.find("Head").or_else(|| (0..s.len()).find(|&j| s.name(j).to_ascii_lowercase().contains("head")));
@@ -311,6 +306,25 @@ mod tests {
         let skeleton = profile.rest_skeleton().unwrap_or_else(|| panic!("rest skeleton"));
         let motion = Motion::rest_pose(skeleton, 1, 1.0 / 30.0).unwrap_or_else(|e| panic!("{e}"));
         Figure::of_motion(&motion, "rest")
+    }
+
+    #[test]
+    fn limbs_take_their_side_from_every_usual_naming_scheme() {
+        let trinity = rest_figure();
+        let toon = ug_motion::Profile::from_file(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/profiles/toon16.toml"),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let skeleton = toon.rest_skeleton().unwrap_or_else(|| panic!("rest skeleton"));
+        let names: Vec<String> = (0..skeleton.len()).map(|j| skeleton.name(j).to_string()).collect();
+        let toon =
+            Figure::of_motion(&Motion::rest_pose(skeleton, 1, 1.0 / 30.0).unwrap_or_else(|e| panic!("{e}")), "toon16");
+        for (figure, left, right, centre) in [(&trinity, 9, 9, 8), (&toon, 6, 6, 4)] {
+            let count = |side: i8| figure.side.iter().filter(|&&s| s == side).count();
+            assert_eq!((count(-1), count(1), count(0)), (left, right, centre), "{}: {:?}", figure.label, figure.side);
+        }
+        let side = |name: &str| toon.side[names.iter().position(|n| n == name).unwrap_or_else(|| panic!("{name}"))];
+        assert_eq!((side("Wrist.L"), side("Thigh.R"), side("Chest")), (-1, 1, 0));
     }
 
     #[test]

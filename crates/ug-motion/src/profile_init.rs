@@ -21,9 +21,9 @@ use crate::ops::{Unification, apply_profile, unify_with};
 use crate::profile::{Profile, RestSkeleton};
 use crate::{Motion, Vec3};
 
-/// Which side a joint's name says, if any: the whole word anywhere (`LeftArm`), its letter as a
+/// Which side a joint's name says, if any (`Some(true)` for left): the whole word anywhere (`LeftArm`), its letter as a
 /// prefix or suffix (`L_Arm`, `Arm.L`, `arm-l`), or its abbreviation first (`LftArm`).
-fn side_of_name(name: &str) -> Option<bool> {
+pub fn side_of_name(name: &str) -> Option<bool> {
     let n = name.to_ascii_lowercase();
     let says = |word: &str, letter: char, short: &str| {
         n.contains(word)
