@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::{ModelError, check_sizes};
+use crate::{ModelError, check_rates, check_sizes};
 use serde::{Deserialize, Serialize};
 
 /// The settings of one `add-skeleton` run (`OUT/add_skeleton.toml`).
@@ -71,18 +71,21 @@ impl AddSkeletonConfig {
 
     /// Checks the values.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |m: &str| Err(ModelError::Config(m.into()));
         if self.batch_size == 0 || self.steps == 0 || self.checkpoint_every == 0 {
-            return bad("batch size, steps and checkpoint interval must be positive");
+            return Err(ModelError::Config("batch size, steps and checkpoint interval must be positive".into()));
         }
         check_sizes("add-skeleton", &[("batch_size", self.batch_size)])?;
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad("the learning rate must be positive");
-        }
         let w = self.weights;
-        if [w.rec, w.cycle, w.latent, w.ee, w.ee_pos].iter().any(|x| !x.is_finite() || *x < 0.0) {
-            return bad("loss weights must be finite and not negative");
-        }
-        Ok(())
+        check_rates(
+            "add-skeleton",
+            &[("learning_rate", self.learning_rate)],
+            &[
+                ("weights.rec", w.rec),
+                ("weights.cycle", w.cycle),
+                ("weights.latent", w.latent),
+                ("weights.ee", w.ee),
+                ("weights.ee_pos", w.ee_pos),
+            ],
+        )
     }
 }

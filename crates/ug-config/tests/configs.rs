@@ -104,6 +104,12 @@ fn learning_rates_that_are_not_numbers_are_refused() {
     let mut p = ReinforceConfig::paper("d", "r");
     p.max_grad_norm = 0.0;
     refused(p.validate(), "max_grad_norm");
+    let mut a = AddSkeletonConfig::new(Path::new("run"), Path::new("bvh"));
+    a.learning_rate = 0.0;
+    refused(a.validate(), "learning_rate");
+    a.learning_rate = 1e-3;
+    a.weights.ee_pos = f64::NAN;
+    refused(a.validate(), "weights.ee_pos");
 }
 
 #[test]
