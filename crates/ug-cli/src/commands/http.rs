@@ -1,8 +1,8 @@
 //! The HTTP/1.1 layer of `unigesture serve`: one request per connection, read with limits a
 //! server facing arbitrary clients needs and that `tiny_http` does not offer — a cap on the
 //! request head (431), a deadline for the head and for the body (408), a `Content-Length` body
-//! only (411 otherwise), and timeouts on every read and write. Request parsing is `httparse`'s;
-//! query strings are split and percent-decoded here ([`query`]).
+//! only (411 otherwise), and timeouts on every read and write. Request parsing is `httparse`'s,
+//! query strings `form_urlencoded`'s ([`query`]).
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -212,41 +212,11 @@ pub fn accept_websocket(stream: &mut TcpStream, key: &str) -> std::io::Result<()
     stream.flush()
 }
 
-/// `key=value` pairs of a query string, percent-decoded.
+/// `key=value` pairs of a query string, percent-decoded (`+` is a space; a `%` not followed by
+/// two hex digits stays as it is; bytes that are not UTF-8 become U+FFFD).
 pub fn query(url: &str) -> Vec<(String, String)> {
     let Some((_, q)) = url.split_once('?') else { return Vec::new() };
-    q.split('&')
-        .filter(|p| !p.is_empty())
-        .map(|p| {
-            let (k, v) = p.split_once('=').unwrap_or((p, ""));
-            (decode(k), decode(v))
-        })
-        .collect()
-}
-
-fn decode(s: &str) -> String {
-    let bytes = s.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'+' => out.push(b' '),
-            b'%' => match std::str::from_utf8(&bytes[i + 1..(i + 3).min(bytes.len())])
-                .ok()
-                .filter(|h| h.len() == 2)
-                .and_then(|h| u8::from_str_radix(h, 16).ok())
-            {
-                Some(b) => {
-                    out.push(b);
-                    i += 2;
-                }
-                None => out.push(b'%'),
-            },
-            b => out.push(b),
-        }
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
+    form_urlencoded::parse(q.as_bytes()).map(|(k, v)| (k.into_owned(), v.into_owned())).collect()
 }
 
 #[cfg(test)]
