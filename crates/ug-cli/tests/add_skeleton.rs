@@ -92,6 +92,7 @@ fn added_skeletons_retarget_within_twice_the_trained_skeletons_error() {
         "procedural",
         "--seed",
         "31",
+        "--all-styles",
         "--out",
         s(&train),
     ]);
@@ -194,16 +195,16 @@ fn added_skeletons_retarget_within_twice_the_trained_skeletons_error() {
     };
     let trained = (cross("zeggs", "trinity").0 + cross("trinity", "zeggs").0) / 2.0;
     println!("between the trained skeletons: {trained:.2}% of the height");
-    // mixamo22 within 2× both ways (0.9–1.04× here). toon16 (short wide-hipped legs without
-    // toes) has measured 1.2–2.4× over seeds and step settings, the largest from it into ZEGGS
-    // (its latent widens the stance decoded there); its rows are held within 2.3× here (1.85×).
+    // Within 2× both ways. Measured at these settings over three seeds of the added networks:
+    // mixamo22 0.89–1.09×, toon16 (short wide-hipped legs without toes) 1.11–1.56×. The
+    // training takes hold every style (`--all-styles`) as the paired takes do: added from
+    // Neutral takes alone, one seed in three decoded the sad take's forward bend 3× off.
     for new in ["mixamo22", "toon16"] {
         for old in ["zeggs", "trinity"] {
             for (a, b) in [(new, old), (old, new)] {
                 let (e, classical) = cross(a, b);
                 println!("{a} → {b}: {e:.2}% (name mapping: {classical:?})");
-                let bound = if new == "toon16" { 2.3 } else { 2.0 };
-                assert!(e <= bound * trained, "{a} → {b}: {e:.2}% against {trained:.2}% between the trained skeletons");
+                assert!(e <= 2.0 * trained, "{a} → {b}: {e:.2}% against {trained:.2}% between the trained skeletons");
                 assert!(
                     classical.is_some_and(|c| e < c),
                     "{a} → {b}: {e:.2}% not below the name mapping's {classical:?}"

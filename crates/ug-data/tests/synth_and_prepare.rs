@@ -24,6 +24,7 @@ fn synth_into(dir: &Path, seed: u64) -> SynthOptions {
         speech: SpeechSource::Procedural,
         take_seconds: (4.0, 8.0),
         paired: false,
+        all_styles: false,
     };
     synth_corpus(&options, &Silent).unwrap();
     options
@@ -74,6 +75,41 @@ fn synth_is_deterministic_and_its_gesture_is_the_rule() {
         }
     }
     assert_ne!(files(a.path()), files(synth_into(tempfile::tempdir().unwrap().path(), 12).out.as_path()));
+}
+
+#[test]
+fn all_styles_gives_a_fixed_label_profile_every_style() {
+    // mixamo22's [style] rule is the fixed label Neutral: its takes hold Neutral motion only,
+    // unless all seven styles are asked for, which its take names then carry.
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/profiles");
+    let mixamo = ug_motion::Profile::from_file(&assets.join("mixamo22.toml")).unwrap();
+    let mut options = SynthOptions {
+        profiles: vec![mixamo.clone()],
+        minutes: 2.0,
+        out: "unused".into(),
+        seed: 3,
+        speech: SpeechSource::Procedural,
+        take_seconds: (8.0, 12.0),
+        paired: false,
+        all_styles: false,
+    };
+    let styles = |takes: &[ug_data::synth::SynthTake]| -> std::collections::BTreeSet<String> {
+        takes.iter().map(|t| t.style.name().to_string()).collect()
+    };
+    let fixed = plan(&options);
+    assert_eq!(styles(&fixed), ["Neutral".to_string()].into());
+    assert!(fixed.iter().all(|t| t.name.starts_with("mixamo22_synth_") && t.name.len() == "mixamo22_synth_000".len()));
+    options.all_styles = true;
+    let all = plan(&options);
+    assert_eq!(styles(&all).len(), Style::ALL.len(), "{:?}", styles(&all));
+    for t in &all {
+        let neutral = t.style == Style::Neutral;
+        assert_eq!(t.name.ends_with(&format!("_{}", t.style.name())), !neutral, "{} ({})", t.name, t.style.name());
+    }
+    // The fixed rule still reads its own label back from every name.
+    for t in &all {
+        assert_eq!(mixamo.style.label(&t.name).as_deref(), Some("Neutral"), "{}", t.name);
+    }
 }
 
 #[test]
@@ -293,6 +329,7 @@ fn espeak_speech_when_installed() {
         speech: SpeechSource::Espeak,
         take_seconds: (5.0, 6.0),
         paired: false,
+        all_styles: false,
     };
     let manifest = synth_corpus(&options, &Silent).unwrap();
     assert!(manifest.takes.iter().all(|t| t.speech == SpeechSource::Espeak));
@@ -462,6 +499,7 @@ fn long_takes_are_prepared_in_parts() {
         speech: SpeechSource::Procedural,
         take_seconds: (45.0, 45.0),
         paired: false,
+        all_styles: false,
     };
     synth_corpus(&options, &Silent).unwrap();
     let run = |out: &Path, part_seconds: f64| {

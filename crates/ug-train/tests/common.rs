@@ -20,6 +20,7 @@ pub fn corpus(root: &Path, minutes: f64, seed: u64) -> PathBuf {
         speech: SpeechSource::Procedural,
         take_seconds: (8.0, 12.0),
         paired: false,
+        all_styles: false,
     };
     synth_corpus(&options, &Silent).unwrap();
     let out = root.join("corpus");

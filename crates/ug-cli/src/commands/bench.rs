@@ -173,9 +173,10 @@ pub enum BenchCommand {
         seconds: f64,
     },
     /// Adding a skeleton (`unigesture add-skeleton`) to the embedded demo model's retargeting run:
-    /// the wall time for `--minutes` of unpaired synthetic motion of the profile, and the
-    /// retargeting error it reaches from and to the trained skeletons on new paired takes,
-    /// beside the error between the trained skeletons and the classical name-mapping baseline.
+    /// the wall time for `--minutes` of unpaired synthetic motion of the profile (all seven
+    /// styles, `synth --all-styles`), and the retargeting error it reaches from and to the
+    /// trained skeletons on new paired takes, beside the error between the trained skeletons
+    /// and the classical name-mapping baseline.
     AddSkeleton {
         /// The skeleton to add (a profile name or .toml path with a `[rest]`).
         #[arg(long, default_value = "assets/profiles/mixamo22.toml")]
@@ -344,6 +345,7 @@ fn prepare(minutes: f64, ctx: &super::Context) -> anyhow::Result<ExitCode> {
         speech: SpeechSource::Procedural,
         take_seconds: (20.0, 40.0),
         paired: false,
+        all_styles: false,
     };
     let t = Instant::now();
     synth_corpus(&synth, &Silent)?;
@@ -391,6 +393,9 @@ fn add_skeleton(profile: &str, minutes: f64, steps: usize, ctx: &super::Context)
             speech: SpeechSource::Procedural,
             take_seconds: (8.0, 12.0),
             paired,
+            // Training takes of every style, as the trained skeletons' corpora hold, for a
+            // test of every style.
+            all_styles: true,
         };
         synth_corpus(&options, &Silent)
     };
@@ -546,6 +551,7 @@ fn synthetic_corpus(dir: &Path, minutes: f64, ctx: &super::Context) -> anyhow::R
         speech: SpeechSource::Procedural,
         take_seconds: (20.0, 30.0),
         paired: false,
+        all_styles: false,
     };
     synth_corpus(&synth, &Silent)?;
     let corpus = dir.join("corpus");

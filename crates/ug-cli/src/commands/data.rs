@@ -85,6 +85,12 @@ pub struct SynthArgs {
     /// measures cross-skeleton retargeting against. For evaluation; train on unpaired takes.
     #[arg(long)]
     pub paired: bool,
+    /// Cycle through all seven styles on every profile, also on a profile whose `[style]` rule
+    /// is one fixed label (mixamo22, toon16): its takes then hold every style, named
+    /// `<profile>_synth_<index>_<Style>`, though `prepare` still gives them the fixed label.
+    /// For stages that read no style labels: `add-skeleton`, retargeting training.
+    #[arg(long)]
+    pub all_styles: bool,
 }
 
 /// See [`SynthArgs::speech`].
@@ -219,6 +225,7 @@ pub fn synth(args: &SynthArgs, ctx: &Context) -> anyhow::Result<ExitCode> {
         speech,
         take_seconds: parse_range(&args.take_seconds)?,
         paired: args.paired,
+        all_styles: args.all_styles,
     };
     let bar = Bar(ctx.progress(0, "generating"));
     let manifest = ug_data::synth::synth_corpus(&options, &bar);

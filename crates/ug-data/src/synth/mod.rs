@@ -1,11 +1,12 @@
 //! A synthetic speech–gesture corpus whose rules are known: paired WAV + BVH takes on any
 //! skeleton profile that has a `[rest]` skeleton.
 //!
-//! Each take has a style (cycling through the seven, or the profile's fixed label), a voice
-//! (the first profile speaks with a 200 Hz voice, the second with 115 Hz, alternating), speech
-//! from [`speech`] and the gesture that [`gesture::gesture_for_audio`] computes from that speech.
-//! The audio is quantised to 16-bit before the gesture is computed, so recomputing the gesture
-//! from the written WAV gives the written BVH. Everything is deterministic for a seed.
+//! Each take has a style (cycling through the seven, or the profile's fixed label unless
+//! [`SynthOptions::all_styles`]), a voice (the first profile speaks with a 200 Hz voice, the
+//! second with 115 Hz, alternating), speech from [`speech`] and the gesture that
+//! [`gesture::gesture_for_audio`] computes from that speech. The audio is quantised to 16-bit
+//! before the gesture is computed, so recomputing the gesture from the written WAV gives the
+//! written BVH. Everything is deterministic for a seed.
 //!
 //! ```text
 //! OUT/synth.json                 what was generated (styles, durations, seeds)
@@ -66,6 +67,11 @@ pub struct SynthOptions {
     pub take_seconds: (f64, f64),
     /// The same takes (speech, style, seed and name) on every profile.
     pub paired: bool,
+    /// Cycle through all seven styles on every profile, also on those whose style rule is one
+    /// fixed label (their take names then carry the style after the index, but `prepare` reads
+    /// the fixed label back): motion of every style for stages that read no style labels, such
+    /// as `add-skeleton` and retargeting training.
+    pub all_styles: bool,
 }
 
 /// One generated take.
@@ -131,9 +137,20 @@ pub fn styles_for(profile: &Profile) -> Vec<Style> {
     }
 }
 
-/// A take name from which the profile's style rule reads `style` back.
+/// The styles a profile's takes cycle through under `options`: [`styles_for`], or all seven
+/// with [`SynthOptions::all_styles`].
+fn styles_of(profile: &Profile, options: &SynthOptions) -> Vec<Style> {
+    if options.all_styles { Style::ALL.to_vec() } else { styles_for(profile) }
+}
+
+/// A take name from which the profile's style rule reads `style` back. Under a fixed label
+/// the name carries `style` after the index when it is another style than the label's
+/// ([`SynthOptions::all_styles`]), so that the files say what they hold.
 pub fn take_name(profile: &Profile, index: usize, style: Style) -> String {
     match &profile.style {
+        StyleRule::Fixed { label } if Style::from_label(label).unwrap_or(Style::Neutral) != style => {
+            format!("{}_synth_{index:03}_{}", profile.name, style.name())
+        }
         StyleRule::Fixed { .. } => format!("{}_synth_{index:03}", profile.name),
         StyleRule::NameField { separator, field } => {
             let fields: Vec<String> = (0..=(*field).max(2))
@@ -155,7 +172,7 @@ pub fn plan(options: &SynthOptions) -> Vec<SynthTake> {
     }
     let mut takes = Vec::new();
     for (p, profile) in options.profiles.iter().enumerate() {
-        let styles = styles_for(profile);
+        let styles = styles_of(profile, options);
         let f0 = if p % 2 == 0 { 200.0 } else { 115.0 };
         let total = options.minutes * 60.0;
         let (lo, hi) = options.take_seconds;
@@ -190,7 +207,7 @@ pub fn plan(options: &SynthOptions) -> Vec<SynthTake> {
 fn plan_paired(options: &SynthOptions) -> Vec<SynthTake> {
     let Some(first) = options.profiles.first() else { return Vec::new() };
     let namer = options.profiles.iter().find(|p| matches!(p.style, StyleRule::NameField { .. })).unwrap_or(first);
-    let styles = styles_for(namer);
+    let styles = styles_of(namer, options);
     let total = options.minutes * 60.0;
     let (lo, hi) = options.take_seconds;
     let mut one = Vec::new();
