@@ -9,6 +9,7 @@
 pub mod checkpoint;
 pub mod device;
 pub mod diffusion;
+pub mod dropout;
 pub mod fgd;
 pub mod fk;
 mod init;

@@ -8,11 +8,10 @@
 //! outputs, Linear([h(m_t); h(p_t)]) → r_t. The trajectory reward is Σ_t r_t. Weights start
 //! N(0, 0.02).
 
+use crate::dropout::Dropout;
 use burn::module::Module;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::nn::{
-    Dropout, DropoutConfig, Embedding, EmbeddingConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig,
-};
+use burn::nn::{Embedding, EmbeddingConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::gelu;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
@@ -62,11 +61,11 @@ impl RewardModel {
                 .with_dropout(c.dropout)
                 .with_initializer(INIT)
                 .init(device),
-            attn_out_dropout: DropoutConfig::new(c.dropout).init(),
+            attn_out_dropout: Dropout::new(c.dropout),
             ln1: LayerNormConfig::new(c.hidden).init(device),
             ff1: lin(c.hidden, c.ff),
             ff2: lin(c.ff, c.hidden),
-            ff_dropout: DropoutConfig::new(c.dropout).init(),
+            ff_dropout: Dropout::new(c.dropout),
             ln2: LayerNormConfig::new(c.hidden).init(device),
         };
         RewardModel {

@@ -8,9 +8,11 @@
 //! and once before the self-attention stack, whose layers see no further position information.
 
 use burn::module::Module;
-use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{gelu, softmax};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
+
+use crate::dropout::Dropout;
 
 /// PE(t) ∈ R^d: `PE[2i] = sin(t·10000^{−2i/d})`, `PE[2i+1] = cos(…)` (SPEC §5.3, T7).
 pub fn timestep_encoding(t: usize, d: usize) -> Vec<f32> {
@@ -116,7 +118,7 @@ impl LocalAttention {
             TensorData::new(local_mask(positions, window), [positions, positions]),
             device,
         );
-        LocalAttention { heads, rotate_values: false, dropout: DropoutConfig::new(dropout).init(), mask, cos, sin }
+        LocalAttention { heads, rotate_values: false, dropout: Dropout::new(dropout), mask, cos, sin }
     }
 
     /// The compat form: the rotated features are the values too.
@@ -165,7 +167,7 @@ impl EncoderLayer {
             linear2: LinearConfig::new(ffn, d).init(device),
             norm1: LayerNormConfig::new(d).init(device),
             norm2: LayerNormConfig::new(d).init(device),
-            dropout: DropoutConfig::new(dropout).init(),
+            dropout: Dropout::new(dropout),
             heads,
             rope: true,
         }
