@@ -4,7 +4,10 @@ the shapes `unigesture bench` uses, with random weights, so both columns of the 
 from one sitting on one machine. Needs PyTorch (installed by hand; never in CI) and an extracted
 snapshot of the reference:
 
-    REF=<extracted snapshot> THREADS=2 python scripts/time_reference.py [ZEGGS.bvh]
+    python3 -m venv /tmp/tv && /tmp/tv/bin/pip install torch numpy pyyaml easydict einops
+    REF=<extracted snapshot> THREADS=2 /tmp/tv/bin/python scripts/time_reference.py [ZEGGS.bvh]
+
+(the reference's model package imports yaml, easydict and einops at load time).
 
 Prints one JSON object per figure: {"figure", "ms", "runs"} (the median of the runs).
 - denoiser step: `MDM` (`cross_local_attention3_style1`, latent 256, 8 layers, feed-forward 1024,
