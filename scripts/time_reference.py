@@ -5,7 +5,8 @@ from one sitting on one machine. Needs PyTorch (installed by hand; never in CI) 
 snapshot of the reference:
 
     python3 -m venv /tmp/tv && /tmp/tv/bin/pip install torch numpy pyyaml easydict einops
-    REF=<extracted snapshot> THREADS=2 /tmp/tv/bin/python scripts/time_reference.py [ZEGGS.bvh]
+    REF=<extracted snapshot> THREADS=2 [FIGURES=denoiser,train,wavlm,bvh] \
+        /tmp/tv/bin/python scripts/time_reference.py [ZEGGS.bvh]
 
 (the reference's model package imports yaml, easydict and einops at load time).
 
@@ -29,6 +30,8 @@ import numpy as np
 
 REF = Path(os.environ.get("REF", "/tmp/ref")).resolve()
 THREADS = int(os.environ.get("THREADS", "2"))
+# Which groups of figures to time: any of denoiser, train, wavlm, bvh (default: all).
+FIGURES = set(os.environ.get("FIGURES", "denoiser,train,wavlm,bvh").split(","))
 
 
 def median_ms(f, runs, warmup=2):
@@ -75,7 +78,7 @@ def main():
 
     model.eval()
     with torch.no_grad():
-        for b in (1, 8):
+        for b in (1, 8) if "denoiser" in FIGURES else ():
             x, t, y = inputs(b)
             report(f"denoiser step, paper size, batch {b}", median_ms(lambda: model(x, t, y), 30), 30)
     model.train()
@@ -88,7 +91,8 @@ def main():
         loss.backward()
         optimiser.step()
 
-    report("training step, paper size, batch 64 (forward, MSE, backward, AdamW)", median_ms(step, 5, 1), 5)
+    if "train" in FIGURES:
+        report("training step, paper size, batch 64 (forward, MSE, backward, AdamW)", median_ms(step, 5, 1), 5)
 
     sys.path.insert(0, str(REF / "diffusion_latent/WavLM"))
     from WavLM import WavLM, WavLMConfig
@@ -98,14 +102,14 @@ def main():
                        "num_buckets": 320, "max_distance": 800, "gru_rel_pos": True})
     wavlm = WavLM(cfg).eval()
     with torch.no_grad():
-        for seconds in (10, 60):
+        for seconds in (10, 60) if "wavlm" in FIGURES else ():
             wav = torch.randn(1, 16000 * seconds) * 0.1  # one pass over the whole file, as the class takes it
             report(f"WavLM Large, {seconds} s of speech", median_ms(lambda: wavlm.extract_features(wav), 3, 1), 3)
 
     bvh = Path(sys.argv[1]) if len(sys.argv) > 1 else REF.parent / "shared/data/zeggs/067_Speech_2_x_1_0.bvh"
     if not bvh.is_file():
         bvh = Path("/work/shared/data/zeggs/067_Speech_2_x_1_0.bvh")
-    if bvh.is_file():
+    if bvh.is_file() and "bvh" in FIGURES:
         import Animation
         import BVH
         import BVH_mod
