@@ -6,7 +6,7 @@ mod render;
 
 use std::process::ExitCode;
 
-/// mimalloc, which reuses freed memory in the process (see [`keep_freed_memory`]).
+/// mimalloc, which keeps freed memory for reuse where asked (see [`set_purge_delay`]).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
@@ -18,6 +18,12 @@ fn main() -> ExitCode {
         eprintln!("error: {}", one_line(&e));
         return ExitCode::FAILURE;
     }
+    // Training allocates and frees the same buffers step after step; the other commands keep
+    // mimalloc's default, which returns freed memory, so that their peak follows what they hold
+    // (generation, `prepare` and `eval` of long inputs in bounded memory).
+    let training =
+        matches!(cli.command, cli::Command::Train(_) | cli::Command::AddSkeleton(_) | cli::Command::Bench(_));
+    set_purge_delay(if training { -1 } else { 0 });
     init_logging(cli.verbose, cli.quiet);
     if let Some(up) = cli.up {
         ug_motion::up::set_default_up(up);
@@ -92,8 +98,8 @@ fn init_logging(verbose: u8, quiet: bool) {
 
 /// The process environment the libraries read: `--threads N` sets RAYON_NUM_THREADS, which every
 /// rayon-based stage (and burn's CPU backend) reads; without it, all cores are used. Also
-/// points burn's default device at the CPU unless BURN_DEVICE says otherwise, ignores SIGXFSZ,
-/// and has the allocator keep freed memory.
+/// points burn's default device at the CPU unless BURN_DEVICE says otherwise, and ignores
+/// SIGXFSZ.
 fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
     // burn's own default device (where it materialises a loaded optimiser state before moving
     // it to each parameter's device) is the CPU, whichever backends the build has, so that a
@@ -117,7 +123,6 @@ fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
         #[cfg(unix)]
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
-    keep_freed_memory();
     Ok(())
 }
 
@@ -125,17 +130,19 @@ fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
 /// that libmimalloc-sys builds (`mi_option_use_numa_nodes`, the next one, is 16 there).
 const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 
-/// Has the allocator keep freed memory for the next allocation instead of returning it to the
-/// kernel (`purge_delay` −1). The networks allocate and free buffers of the same few sizes at
-/// every operation; returned pages come back as fresh zeroed ones, each first touch a page
-/// fault. With glibc's allocator or mimalloc's default (purging after 1 s), a CPU training
-/// step of the paper-size denoiser took 1.9–2.2 s here; with this, 1.6–1.7 s. The process
-/// keeps its peak memory until it exits.
-fn keep_freed_memory() {
+/// How long the allocator keeps freed memory before returning it to the kernel, in ms (−1:
+/// never). The networks allocate and free buffers of the same few sizes at every operation;
+/// memory returned to the kernel comes back as fresh zeroed pages, each first touch a page
+/// fault. Keeping it (−1), a CPU training step of the paper-size denoiser takes 1.6–1.7 s here,
+/// against 1.9–2.2 s with glibc's allocator or mimalloc's default (1 s). But a process that
+/// keeps freed memory keeps its peak, and a delay lets the peak of a long generation grow
+/// with the input's length, so the other commands return freed memory at once (0), as glibc
+/// returns large blocks.
+fn set_purge_delay(ms: std::ffi::c_long) {
     // SAFETY: sets one integer option of the allocator; mimalloc reads its options atomically.
     #[allow(unsafe_code)]
     unsafe {
-        libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1);
+        libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, ms);
     }
 }
 
@@ -176,7 +183,9 @@ mod tests {
         // option (use_numa_nodes) 0.
         assert_eq!(get(MI_OPTION_PURGE_DELAY), 1000);
         assert_eq!(get(MI_OPTION_PURGE_DELAY + 1), 0, "use_numa_nodes");
-        keep_freed_memory();
+        set_purge_delay(-1);
         assert_eq!(get(MI_OPTION_PURGE_DELAY), -1);
+        set_purge_delay(0);
+        assert_eq!(get(MI_OPTION_PURGE_DELAY), 0);
     }
 }
