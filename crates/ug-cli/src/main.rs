@@ -6,10 +6,6 @@ mod render;
 
 use std::process::ExitCode;
 
-/// mimalloc, which keeps freed memory for reuse where asked (see [`set_purge_delay`]).
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 use clap::Parser;
 
 fn main() -> ExitCode {
@@ -18,12 +14,6 @@ fn main() -> ExitCode {
         eprintln!("error: {}", one_line(&e));
         return ExitCode::FAILURE;
     }
-    // Training allocates and frees the same buffers step after step; the other commands keep
-    // mimalloc's default, which returns freed memory, so that their peak follows what they hold
-    // (generation, `prepare` and `eval` of long inputs in bounded memory).
-    let training =
-        matches!(cli.command, cli::Command::Train(_) | cli::Command::AddSkeleton(_) | cli::Command::Bench(_));
-    set_purge_delay(if training { -1 } else { 0 });
     init_logging(cli.verbose, cli.quiet);
     if let Some(up) = cli.up {
         ug_motion::up::set_default_up(up);
@@ -126,26 +116,6 @@ fn init_environment(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// mimalloc's `purge_delay` option: its position in the `mi_option_e` enum of the mimalloc v3
-/// that libmimalloc-sys builds (`mi_option_use_numa_nodes`, the next one, is 16 there).
-const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
-
-/// How long the allocator keeps freed memory before returning it to the kernel, in ms (−1:
-/// never). The networks allocate and free buffers of the same few sizes at every operation;
-/// memory returned to the kernel comes back as fresh zeroed pages, each first touch a page
-/// fault. Keeping it (−1), a CPU training step of the paper-size denoiser takes 1.6–1.7 s here,
-/// against 1.9–2.2 s with glibc's allocator or mimalloc's default (1 s). But a process that
-/// keeps freed memory keeps its peak, and a delay lets the peak of a long generation grow
-/// with the input's length, so the other commands return freed memory at once (0), as glibc
-/// returns large blocks.
-fn set_purge_delay(ms: std::ffi::c_long) {
-    // SAFETY: sets one integer option of the allocator; mimalloc reads its options atomically.
-    #[allow(unsafe_code)]
-    unsafe {
-        libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, ms);
-    }
-}
-
 /// Chooses the networks' device: `--device`, else a checked `UNIGESTURE_DEVICE`.
 fn init_device(device: Option<ug_models::device::DeviceName>) -> anyhow::Result<()> {
     use ug_models::device;
@@ -172,20 +142,5 @@ mod tests {
         assert!(hint(&anyhow::Error::from(wrapped)).is_some_and(|h| h.contains("--no-vq")));
         assert_eq!(hint(&anyhow::anyhow!("something else")), None);
         assert_eq!(hint(&anyhow::Error::from(RunError::Other("x".into()))), None);
-    }
-
-    #[test]
-    fn the_purge_delay_option_is_the_one_set() {
-        #[allow(unsafe_code)]
-        // SAFETY: reads and sets integer options of the allocator.
-        let get = |o| unsafe { libmimalloc_sys::mi_option_get(o) };
-        // The vendored mimalloc's defaults (src/options.c): purge_delay 1000 ms, the next
-        // option (use_numa_nodes) 0.
-        assert_eq!(get(MI_OPTION_PURGE_DELAY), 1000);
-        assert_eq!(get(MI_OPTION_PURGE_DELAY + 1), 0, "use_numa_nodes");
-        set_purge_delay(-1);
-        assert_eq!(get(MI_OPTION_PURGE_DELAY), -1);
-        set_purge_delay(0);
-        assert_eq!(get(MI_OPTION_PURGE_DELAY), 0);
     }
 }
