@@ -129,10 +129,15 @@ pub fn take_seed(seed: u64, profile: &str, index: usize) -> u64 {
     u64::from_le_bytes([digest[0], digest[1], digest[2], digest[3], digest[4], digest[5], digest[6], digest[7]])
 }
 
+/// The style a fixed label gives a take (Neutral for a label that is not one of the seven).
+fn fixed_style(label: &str) -> Style {
+    Style::from_label(label).unwrap_or(Style::Neutral)
+}
+
 /// The styles a profile's takes cycle through: its fixed label, or all seven.
 pub fn styles_for(profile: &Profile) -> Vec<Style> {
     match &profile.style {
-        StyleRule::Fixed { label } => vec![Style::from_label(label).unwrap_or(Style::Neutral)],
+        StyleRule::Fixed { label } => vec![fixed_style(label)],
         StyleRule::NameField { .. } => Style::ALL.to_vec(),
     }
 }
@@ -148,7 +153,7 @@ fn styles_of(profile: &Profile, options: &SynthOptions) -> Vec<Style> {
 /// ([`SynthOptions::all_styles`]), so that the files say what they hold.
 pub fn take_name(profile: &Profile, index: usize, style: Style) -> String {
     match &profile.style {
-        StyleRule::Fixed { label } if Style::from_label(label).unwrap_or(Style::Neutral) != style => {
+        StyleRule::Fixed { label } if fixed_style(label) != style => {
             format!("{}_synth_{index:03}_{}", profile.name, style.name())
         }
         StyleRule::Fixed { .. } => format!("{}_synth_{index:03}", profile.name),
