@@ -8,6 +8,11 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// The system allocator; training loops switch on its reuse of freed large blocks while they
+/// run (`ug_train::alloc`), every other command allocates exactly as with the system's.
+#[global_allocator]
+static ALLOC: ug_train::alloc::ReuseAlloc = ug_train::alloc::ReuseAlloc;
+
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     if let Err(e) = init_environment(cli.threads).and_then(|()| init_device(cli.device)) {

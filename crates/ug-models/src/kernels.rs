@@ -178,8 +178,8 @@ pub fn exp(x: f32) -> f32 {
     if below { 0.0 } else { y * scale }
 }
 
-/// erf(x) in single precision: an odd/even rational function on [−4, 4] (±1 beyond), within a
-/// few units in the last place.
+/// erf(x) in single precision: an odd/even rational function on (−3.92, 3.92) (±1 beyond, where
+/// erf rounds to ±1), within a few units in the last place.
 #[inline(always)]
 pub fn erf(x: f32) -> f32 {
     let x = x.clamp(-4.0, 4.0);
@@ -194,7 +194,9 @@ pub fn erf(x: f32) -> f32 {
     q = x2 * q - 1.682_827e-3;
     q = x2 * q - 7.373_329e-3;
     q = x2 * q - 1.426_474e-2;
-    x * p / q
+    // Beyond ±3.92, erf rounds to ±1 in single precision; the rational function is a few units
+    // in the last place short of it, which GELU would scale by x.
+    if x.abs() >= 3.92 { 1.0f32.copysign(x) } else { x * p / q }
 }
 
 /// Exact (erf) GELU in place: x·½(1 + erf(x/√2)).
@@ -202,6 +204,23 @@ pub fn gelu(x: &mut [f32]) {
     simd!(Gelu { x: &'a mut [f32] } -> () {
         for v in x {
             *v = *v * 0.5 * (1.0 + erf(*v * std::f32::consts::FRAC_1_SQRT_2));
+        }
+    })
+}
+
+/// GELU and its derivative at every `x`: `y = x·Φ(x)` and `d = Φ(x) + x·φ(x)`, with Φ and φ the
+/// standard normal distribution and density.
+///
+/// # Panics
+/// When `y` or `d` is shorter than `x`.
+pub fn gelu_and_derivative(x: &[f32], y: &mut [f32], d: &mut [f32]) {
+    assert!(y.len() >= x.len() && d.len() >= x.len(), "gelu_and_derivative: output shorter than input");
+    simd!(GeluDerivative { x: &'a [f32], y: &'a mut [f32], d: &'a mut [f32] } -> () {
+        for ((v, y), d) in x.iter().zip(y.iter_mut()).zip(d.iter_mut()) {
+            let cdf = 0.5 * (1.0 + erf(*v * std::f32::consts::FRAC_1_SQRT_2));
+            let pdf = 0.398_942_3 * exp(-0.5 * *v * *v);
+            *y = *v * cdf;
+            *d = cdf + *v * pdf;
         }
     })
 }

@@ -12,6 +12,7 @@ pub mod diffusion;
 pub mod dropout;
 pub mod fgd;
 pub mod fk;
+pub mod gelu;
 mod init;
 pub mod kernels;
 pub mod reference;

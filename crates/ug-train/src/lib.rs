@@ -3,6 +3,7 @@
 //! model and the reinforcement-learning fine-tuning. Runs are read back for use by
 //! `ug-generate`, which also defines their directories and configurations.
 
+pub mod alloc;
 pub mod diffusion;
 pub mod fgd;
 pub mod reinforce;

@@ -296,6 +296,8 @@ pub fn run_steps(
         None => (0, LossLog::open(run.path.join(LOSSES), &names, 0)?),
     };
     progress.start(start, schedule.steps);
+    // Where `ReuseAlloc` is the global allocator, the steps reuse each other's freed buffers.
+    let _keep = crate::alloc::KeepFreed::new();
     let clock = std::time::Instant::now();
     let mut step = start;
     while step < schedule.steps {

@@ -9,10 +9,11 @@
 
 use burn::module::Module;
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
-use burn::tensor::activation::{gelu, softmax};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 use crate::dropout::Dropout;
+use crate::gelu::gelu;
 
 /// PE(t) ∈ R^d: `PE[2i] = sin(t·10000^{−2i/d})`, `PE[2i+1] = cos(…)` (SPEC §5.3, T7).
 pub fn timestep_encoding(t: usize, d: usize) -> Vec<f32> {

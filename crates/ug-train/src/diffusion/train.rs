@@ -149,6 +149,8 @@ pub fn time_training_steps(
         Tensor::<3>::from_data(TensorData::new(normal(rng, shape.iter().product()), shape), &device)
     };
     let mut times = Vec::with_capacity(runs);
+    // As in `run_steps`: freed buffers are kept for the next step where `ReuseAlloc` is installed.
+    let _keep = crate::alloc::KeepFreed::new();
     for run in 0..=runs {
         let x0 = random(&mut rng, [b, x, t]);
         let batch = Batch {
