@@ -57,7 +57,7 @@ fn class_size(c: usize) -> usize {
 
 /// The smallest class that holds `size` bytes, if blocks of that size are kept.
 fn class_for_request(size: usize) -> Option<usize> {
-    if size < 1 << MIN_LOG || size >= 1 << MAX_LOG {
+    if !(1 << MIN_LOG..1 << MAX_LOG).contains(&size) {
         return None;
     }
     let log = usize::BITS - 1 - size.leading_zeros();
