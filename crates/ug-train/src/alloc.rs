@@ -191,8 +191,10 @@ unsafe impl GlobalAlloc for ReuseAlloc {
         // SAFETY: the caller guarantees a valid alignment and a nonzero size that does not
         // overflow when rounded up to it.
         let new_layout = unsafe { Layout::from_size_align_unchecked(new_size, layout.align()) };
-        if !(eligible(layout) || eligible(new_layout)) {
-            // SAFETY: the caller's block and sizes; neither size is ever kept or rounded.
+        // Switched off, glibc's own realloc (which may move a large block by remapping it); a
+        // block it returns is read back by its usable size when freed later.
+        if !ON.load(Ordering::Relaxed) || !(eligible(layout) || eligible(new_layout)) {
+            // SAFETY: the caller's block and sizes, from `System` directly or through a bin.
             return unsafe { System.realloc(ptr, layout, new_size) };
         }
         // SAFETY: as for `alloc`; then both blocks are live and hold the bytes copied.

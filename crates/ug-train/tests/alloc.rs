@@ -1,7 +1,7 @@
 //! `ReuseAlloc` as this test binary's global allocator: freed large blocks are kept and handed
 //! out again only while keeping is switched on, within the limit, with their contents and
 //! zeroing as the system allocator's; switched off, nothing is kept.
-#![allow(unsafe_code)]
+#![allow(unsafe_code, clippy::unwrap_used, clippy::expect_used)]
 
 use std::alloc::{GlobalAlloc, Layout};
 use std::sync::Mutex;
@@ -104,7 +104,30 @@ fn a_block_from_before_the_switch_serves_only_requests_it_holds() {
 #[test]
 fn vectors_grow_shrink_and_cross_threads_with_their_contents() {
     let _s = serial();
-    let _keep = alloc::KeepFreed::new();
+    // The same churn with the store off, on, and off again.
+    churn();
+    let keep = alloc::KeepFreed::new();
+    churn();
+    assert!(alloc::kept_bytes() <= alloc::DEFAULT_LIMIT);
+    // A vector made while the store is on, grown by glibc's realloc with it off, freed with it
+    // on again (kept by its usable size) and its block handed out for a request it holds.
+    let mut v: Vec<u32> = (0..300_000).collect();
+    drop(keep);
+    assert_eq!(alloc::kept_bytes(), 0);
+    v.extend(300_000..1_000_000);
+    assert!(v.iter().enumerate().all(|(i, &x)| x == i as u32));
+    let keep = alloc::KeepFreed::new();
+    drop(v);
+    let w = vec![7u32; 1_000_000];
+    assert!(w.iter().all(|&x| x == 7));
+    drop(w);
+    drop(keep);
+    churn();
+}
+
+/// Four threads allocating, growing, shrinking and freeing vectors (some on other threads),
+/// checking their contents throughout.
+fn churn() {
     let threads: Vec<_> = (0..4u32)
         .map(|t| {
             std::thread::spawn(move || {
@@ -136,7 +159,4 @@ fn vectors_grow_shrink_and_cross_threads_with_their_contents() {
     for t in threads {
         t.join().unwrap();
     }
-    assert!(alloc::kept_bytes() <= alloc::DEFAULT_LIMIT);
-    drop(_keep);
-    assert_eq!(alloc::kept_bytes(), 0);
 }
