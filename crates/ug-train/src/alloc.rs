@@ -100,22 +100,45 @@ fn usable_size(_ptr: *mut u8) -> usize {
 }
 
 impl ReuseAlloc {
-    /// A kept block for a request of `size` bytes, or the class to allocate it in.
-    fn take(size: usize) -> (Option<*mut u8>, Option<usize>) {
-        // Switched off, requests go to the system allocator as they are, not rounded.
-        if !ON.load(Ordering::Relaxed) {
-            return (None, None);
-        }
-        let Some(c) = class_for_request(size) else { return (None, None) };
+    /// A kept block of class `c`, if one is kept.
+    fn take(c: usize) -> Option<*mut u8> {
         let mut bin = lock(c);
         if bin.len == 0 {
-            return (None, Some(c));
+            return None;
         }
         bin.len -= 1;
         let ptr = bin.blocks[bin.len] as *mut u8;
         drop(bin);
         KEPT.fetch_sub(class_size(c), Ordering::Relaxed);
-        (Some(ptr), Some(c))
+        Some(ptr)
+    }
+
+    /// `alloc` or, with `zeroed`, `alloc_zeroed`: switched on, an eligible request is served by a
+    /// kept block of its class or a new block of the class's size; anything else (and every
+    /// request while switched off, not rounded) goes to the system allocator as it is.
+    ///
+    /// # Safety
+    /// As `GlobalAlloc::alloc`: `layout` has a nonzero size.
+    unsafe fn allocate(layout: Layout, zeroed: bool) -> *mut u8 {
+        let class =
+            if eligible(layout) && ON.load(Ordering::Relaxed) { class_for_request(layout.size()) } else { None };
+        // SAFETY: a kept block holds at least its class's size, which holds the request; a
+        // class's size is nonzero with a valid alignment; otherwise the caller's layout.
+        unsafe {
+            let layout = match class {
+                Some(c) => {
+                    if let Some(ptr) = Self::take(c) {
+                        if zeroed {
+                            ptr.write_bytes(0, layout.size());
+                        }
+                        return ptr;
+                    }
+                    Layout::from_size_align_unchecked(class_size(c), ALIGN)
+                }
+                None => layout,
+            };
+            if zeroed { System.alloc_zeroed(layout) } else { System.alloc(layout) }
+        }
     }
 
     /// Keeps a freed block if the switch is on and there is room; whether it was kept.
@@ -145,37 +168,13 @@ impl ReuseAlloc {
 // bin, from which it is handed out once.
 unsafe impl GlobalAlloc for ReuseAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if eligible(layout) {
-            match Self::take(layout.size()) {
-                (Some(ptr), _) => return ptr,
-                // SAFETY: a nonzero size with a valid alignment.
-                (None, Some(c)) => {
-                    return unsafe { System.alloc(Layout::from_size_align_unchecked(class_size(c), ALIGN)) };
-                }
-                (None, None) => {}
-            }
-        }
         // SAFETY: the caller's layout, as `GlobalAlloc::alloc` requires.
-        unsafe { System.alloc(layout) }
+        unsafe { Self::allocate(layout, false) }
     }
 
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if eligible(layout) {
-            match Self::take(layout.size()) {
-                (Some(ptr), _) => {
-                    // SAFETY: the block holds at least `layout.size()` bytes.
-                    unsafe { ptr.write_bytes(0, layout.size()) };
-                    return ptr;
-                }
-                // SAFETY: a nonzero size with a valid alignment.
-                (None, Some(c)) => {
-                    return unsafe { System.alloc_zeroed(Layout::from_size_align_unchecked(class_size(c), ALIGN)) };
-                }
-                (None, None) => {}
-            }
-        }
         // SAFETY: the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
+        unsafe { Self::allocate(layout, true) }
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
