@@ -4,11 +4,12 @@ the shapes `unigesture bench` uses, with random weights, so both columns of the 
 from one sitting on one machine. Needs PyTorch (installed by hand; never in CI) and an extracted
 snapshot of the reference:
 
-    python3 -m venv /tmp/tv && /tmp/tv/bin/pip install torch numpy pyyaml easydict einops
+    python3 -m venv /tmp/tv && /tmp/tv/bin/pip install torch numpy scipy pyyaml easydict einops
     REF=<extracted snapshot> THREADS=2 [FIGURES=denoiser,train,wavlm,bvh] \
         /tmp/tv/bin/python scripts/time_reference.py [ZEGGS.bvh]
 
-(the reference's model package imports yaml, easydict and einops at load time).
+(the reference's model package imports yaml, easydict and einops at load time, and its BVH
+utilities scipy).
 
 Prints one JSON object per figure: {"figure", "ms", "runs"} (the median of the runs).
 - denoiser step: `MDM` (`cross_local_attention3_style1`, latent 256, 8 layers, feed-forward 1024,

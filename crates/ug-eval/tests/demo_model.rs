@@ -128,16 +128,18 @@ fn generated_arm_speed_follows_the_audio_onsets() {
     assert!(mean(&hits_real) > mean(&hits_shuf) + 0.05, "peaks {:.2} vs {:.2}", mean(&hits_real), mean(&hits_shuf));
 }
 
-/// The demo model's distilled sampler (`unigesture train distill`: 4 network evaluations per
-/// window) against the paper's DDPM-1000 (1000) on new synthetic speech whose true gestures the
-/// rules give, on the ZEGGS skeleton: how the hand speed follows the true hand speed (as above),
-/// and FGD to the true motion with an FGD network trained on other synthetic mocap of the
-/// skeleton. The first must be within 5% of DDPM-1000's, FGD within 10%.
-#[test]
-fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
+/// Hand-speed following and FGD of DDPM-1000 and of the distilled sampler, for one seed set.
+type SeedSet = [(f64, f64); 2];
+
+/// DDPM-1000 against the demo model's distilled sampler on new synthetic speech whose true
+/// gestures the rules give, on the ZEGGS skeleton, for each set of sampling seeds (set `s` draws
+/// clip `c`'s noise from seed `c + 1000·s`): how the hand speed follows the true hand speed (as
+/// above), and FGD to the true motion with an FGD network trained on other synthetic mocap of the
+/// skeleton. `None` (with the reason printed) when the model or espeak-ng is missing.
+fn distilled_against_ddpm(sets: std::ops::Range<u64>) -> Option<(Sampler, Vec<SeedSet>)> {
     if !demo().join("weights.safetensors").is_file() || !espeak_available() {
         eprintln!("skipping: needs the demo model and espeak-ng (see the test above)");
-        return;
+        return None;
     }
     let run = DiffusionRun::open(&demo()).unwrap();
     let Ok(distilled) = run.distilled_sampler() else {
@@ -158,31 +160,75 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
     let redraw: Vec<Positions> = clips.iter().map(|(a, s)| positions(&truth_of(a, *s, 2), &run, k)).collect();
     let spread = ug_eval::frechet::frechet_of_features(&truth_features, &features(&redraw));
     let hands = common::hands(&run, k);
-    let measure = |sampler: Sampler| -> (f64, f64) {
+    let measure = |sampler: Sampler, set: u64| -> (f64, f64) {
         let mut generated = Vec::new();
         let mut following = 0.0;
         for (c, (audio, style)) in clips.iter().enumerate() {
             let frames = truth_positions[c].frames();
-            let p = common::generated_positions(&run, k, (audio, *style), c as u64, sampler, frames);
+            let seed = c as u64 + 1000 * set;
+            let p = common::generated_positions(&run, k, (audio, *style), seed, sampler, frames);
             let true_speed = follow::hand_speed(&truth_positions[c], &hands);
             following += onset_following(&follow::hand_speed(&p, &hands), &true_speed) / clips.len() as f64;
             generated.push(p);
         }
         (following, ug_eval::frechet::frechet_of_features(&truth_features, &features(&generated)))
     };
-    let (ddpm, fast) = (measure(Sampler::Ddpm), measure(distilled));
-    println!(
-        "hand speed follows the truth: DDPM-1000 {:.3}, {} {:.3}; FGD to the truth: DDPM-1000 {:.2}, {} {:.2} (another draw of the rules: {spread:.2})",
-        ddpm.0,
+    let results: Vec<SeedSet> = sets
+        .map(|set| {
+            let (ddpm, fast) = (measure(Sampler::Ddpm, set), measure(distilled, set));
+            println!(
+                "seed set {set}: hand speed follows the truth: DDPM-1000 {:.3}, {} {:.3}; FGD to the truth: DDPM-1000 {:.2}, {} {:.2} (another draw of the rules: {spread:.2})",
+                ddpm.0,
+                distilled.label(),
+                fast.0,
+                ddpm.1,
+                distilled.label(),
+                fast.1
+            );
+            [ddpm, fast]
+        })
+        .collect();
+    Some((distilled, results))
+}
+
+/// The demo model's distilled sampler (`unigesture train distill`: 4 network evaluations per
+/// window) against the paper's DDPM-1000 (1000) on the first set of seeds: the hand speed's
+/// following within 5% of DDPM-1000's, FGD within 10% (one set's FGD varies by a few percent
+/// with the seeds; the test below averages sixteen).
+#[test]
+fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
+    let Some((distilled, results)) = distilled_against_ddpm(0..1) else { return };
+    let [ddpm, fast] = results[0];
+    // Measured with the shipped model (16 → 4 steps, 2 × 600 steps): following 0.380 vs 0.379,
+    // FGD 35.8 vs 33.6 (+6.6%). The undistilled network on the same 4 trailing steps: 0.384,
+    // 36.3; on the reference's evenly spaced DDIM-4 grid, 0.301, 37.5.
+    assert!(
+        fast.0 >= 0.95 * ddpm.0,
+        "{}: hand speed following {:.3} vs DDPM-1000's {:.3}",
         distilled.label(),
         fast.0,
-        ddpm.1,
-        distilled.label(),
-        fast.1
+        ddpm.0
     );
-    // Measured with the shipped model (16 → 4 steps, 2 × 600 steps): following 0.380 vs 0.379,
-    // FGD 35.7 vs 33.5 (+6.6%). The undistilled network on the same 4 trailing steps: 0.384,
-    // 36.3; on the reference's evenly spaced DDIM-4 grid, 0.301, 37.5.
-    assert!(fast.0 >= 0.95 * ddpm.0, "hand speed following {:.3} vs DDPM-1000's {:.3}", fast.0, ddpm.0);
-    assert!(fast.1 <= 1.10 * ddpm.1, "FGD {:.2} vs DDPM-1000's {:.2}", fast.1, ddpm.1);
+    assert!(fast.1 <= 1.10 * ddpm.1, "{}: FGD {:.2} vs DDPM-1000's {:.2}", distilled.label(), fast.1, ddpm.1);
+}
+
+/// The same over sixteen sets of sampling seeds (three minutes on two cores, so run by hand):
+/// the mean FGD within 5% of DDPM-1000's and the mean hand-speed following at least 95% of it.
+#[test]
+#[ignore = "about 3 minutes on 2 cores: cargo test --release --workspace --test demo_model -- --ignored"]
+fn over_sixteen_seed_sets_the_distilled_sampler_is_within_five_percent_of_ddpm() {
+    let Some((distilled, results)) = distilled_against_ddpm(0..16) else { return };
+    let mean = |i: usize, j: usize| {
+        results.iter().map(|r| if j == 0 { r[i].0 } else { r[i].1 }).sum::<f64>() / results.len() as f64
+    };
+    let (follow_ddpm, fgd_ddpm, follow_fast, fgd_fast) = (mean(0, 0), mean(0, 1), mean(1, 0), mean(1, 1));
+    println!(
+        "over {} seed sets: hand speed following DDPM-1000 {follow_ddpm:.3}, {} {follow_fast:.3}; FGD DDPM-1000 {fgd_ddpm:.2}, {} {fgd_fast:.2} ({:+.1}%)",
+        results.len(),
+        distilled.label(),
+        distilled.label(),
+        (fgd_fast / fgd_ddpm - 1.0) * 100.0
+    );
+    assert!(fgd_fast <= 1.05 * fgd_ddpm, "mean FGD {fgd_fast:.2} vs DDPM-1000's {fgd_ddpm:.2}");
+    assert!(follow_fast >= 0.95 * follow_ddpm, "mean following {follow_fast:.3} vs DDPM-1000's {follow_ddpm:.3}");
 }

@@ -61,6 +61,20 @@ impl Axis {
         Quat::new_unchecked(nalgebra::Quaternion::new(c, v[0], v[1], v[2]))
     }
 
+    /// `q · r`, with `r` the rotation [`Axis::rotation_from_half`] gives for `s` and `c`: the
+    /// Hamilton product without the terms of r's two zero components (8 multiplications, not
+    /// 16; the same value as the full product, tested).
+    #[inline(always)]
+    pub fn then_rotate_by_half(self, q: Quat, s: f64, c: f64) -> Quat {
+        let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+        let r = match self {
+            Axis::X => nalgebra::Quaternion::new(w * c - x * s, w * s + x * c, y * c + z * s, z * c - y * s),
+            Axis::Y => nalgebra::Quaternion::new(w * c - y * s, x * c - z * s, w * s + y * c, z * c + x * s),
+            Axis::Z => nalgebra::Quaternion::new(w * c - z * s, x * c + y * s, y * c - x * s, w * s + z * c),
+        };
+        Quat::new_unchecked(r)
+    }
+
     /// Upper-case letter, as in channel names.
     pub fn letter(self) -> char {
         match self {
@@ -401,9 +415,23 @@ pub fn half_angle_sin_cos(degrees: f64) -> (f64, f64) {
 
 /// [`half_angle_sin_cos`] of every value of `degrees` into `sin` and `cos`.
 pub fn half_angle_sin_cos_all(degrees: &[f64], sin: &mut [f64], cos: &mut [f64]) {
-    for ((d, s), c) in degrees.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
-        (*s, *c) = half_angle_sin_cos(*d);
+    // Compiled for the CPU's widest vector extension (pulp's run-time dispatch), so that the
+    // branch-free polynomial runs on eight (AVX-512) or four (AVX2) angles at once.
+    struct All<'a> {
+        degrees: &'a [f64],
+        sin: &'a mut [f64],
+        cos: &'a mut [f64],
     }
+    impl pulp::WithSimd for All<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, _: S) {
+            for ((d, s), c) in self.degrees.iter().zip(self.sin.iter_mut()).zip(self.cos.iter_mut()) {
+                (*s, *c) = half_angle_sin_cos(*d);
+            }
+        }
+    }
+    pulp::Arch::new().dispatch(All { degrees, sin: &mut *sin, cos: &mut *cos });
     for ((d, s), c) in degrees.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
         if d.abs() >= 1e15 {
             (*s, *c) = (d.to_radians() / 2.0).sin_cos();
@@ -414,6 +442,28 @@ pub fn half_angle_sin_cos_all(degrees: &[f64], sin: &mut [f64], cos: &mut [f64])
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The sparse product against nalgebra's full Hamilton product, on random quaternions and
+    /// angles about every axis.
+    #[test]
+    fn sparse_axis_product_is_the_full_product() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20_000 {
+            let q = Quat::new_normalize(nalgebra::Quaternion::new(next(), next(), next(), next()));
+            for axis in [Axis::X, Axis::Y, Axis::Z] {
+                let (s, c) = half_angle_sin_cos(next() * 720.0);
+                let want = q * axis.rotation_from_half(s, c);
+                let got = axis.then_rotate_by_half(q, s, c);
+                assert_eq!(got.coords, want.coords, "{axis:?}");
+            }
+        }
+    }
 
     #[test]
     fn half_angle_sin_cos_matches_libm() {

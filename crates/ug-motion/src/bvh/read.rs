@@ -361,18 +361,10 @@ fn plain_decimal(b: &[u8]) -> Option<(f64, usize)> {
         1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19,
         1e20, 1e21, 1e22,
     ];
-    let mut i = 0;
-    let negative = match b.first() {
-        Some(b'-') => {
-            i = 1;
-            true
-        }
-        Some(b'+') => {
-            i = 1;
-            false
-        }
-        _ => false,
-    };
+    // The sign without branches (signs of frame values are as good as random).
+    let first = b.first().copied().unwrap_or(0);
+    let negative = first == b'-';
+    let mut i = usize::from(negative || first == b'+');
     let (mut mantissa, mut digits, mut fraction) = (0u64, 0usize, 0usize);
     while let Some(d) = b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|d| *d < 10) {
         mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
@@ -392,7 +384,7 @@ fn plain_decimal(b: &[u8]) -> Option<(f64, usize)> {
         return None;
     }
     let v = mantissa as f64 / POW10[fraction];
-    Some((if negative { -v } else { v }, i))
+    Some((f64::from_bits(v.to_bits() | (u64::from(negative) << 63)), i))
 }
 
 /// Frames parsed per parallel task.
@@ -558,7 +550,7 @@ fn build_motion(
                     for (k, ch) in channels[j].iter().enumerate() {
                         let at = starts[j] + k;
                         match (rotation_axis(*ch), position_axis(*ch)) {
-                            (Some(axis), _) => q *= axis.rotation_from_half(sin[at], cos[at]),
+                            (Some(axis), _) => q = axis.then_rotate_by_half(q, sin[at], cos[at]),
                             (_, Some(i)) => t[i] = row[at] * scale,
                             _ => {}
                         }
