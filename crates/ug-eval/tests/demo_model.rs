@@ -212,10 +212,10 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
     assert!(fast.1 <= 1.10 * ddpm.1, "{}: FGD {:.2} vs DDPM-1000's {:.2}", distilled.label(), fast.1, ddpm.1);
 }
 
-/// The same over sixteen sets of sampling seeds (three minutes on two cores, so run by hand):
+/// The same over sixteen sets of sampling seeds (about four minutes on two cores, so run by hand):
 /// the mean FGD within 5% of DDPM-1000's and the mean hand-speed following at least 95% of it.
 #[test]
-#[ignore = "about 3 minutes on 2 cores: cargo test --release --workspace --test demo_model -- --ignored"]
+#[ignore = "about 4 minutes on 2 cores: cargo test --release --workspace --test demo_model -- --ignored"]
 fn over_sixteen_seed_sets_the_distilled_sampler_is_within_five_percent_of_ddpm() {
     let Some((distilled, results)) = distilled_against_ddpm(0..16) else { return };
     let mean = |i: usize, j: usize| {

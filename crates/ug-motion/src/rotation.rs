@@ -472,6 +472,15 @@ mod tests {
         angles.extend([0.0, -0.0, 90.0, 180.0, -180.0, 270.0, 360.0, 720.0, -45.0, 1e6 + 0.3, 3e15, -1e300]);
         let (mut s, mut c) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
         half_angle_sin_cos_all(&angles, &mut s, &mut c);
+        // The vectorised pass gives the scalar function's values exactly (same operations).
+        for ((d, s), c) in angles.iter().zip(&s).zip(&c) {
+            if d.abs() < 1e15 {
+                assert_eq!((s.to_bits(), c.to_bits()), {
+                    let (ws, wc) = half_angle_sin_cos(*d);
+                    (ws.to_bits(), wc.to_bits())
+                });
+            }
+        }
         for ((d, s), c) in angles.iter().zip(&s).zip(&c) {
             let (ws, wc) = (d.to_radians() / 2.0).sin_cos();
             // libm's own reduction of d·π/180 errs by about |d|·1e-18.
