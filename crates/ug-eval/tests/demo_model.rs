@@ -218,10 +218,9 @@ fn the_distilled_sampler_keeps_ddpm_quality_in_four_evaluations() {
 #[ignore = "about 4 minutes on 2 cores: cargo test --release --workspace --test demo_model -- --ignored"]
 fn over_sixteen_seed_sets_the_distilled_sampler_is_within_five_percent_of_ddpm() {
     let Some((distilled, results)) = distilled_against_ddpm(0..16) else { return };
-    let mean = |i: usize, j: usize| {
-        results.iter().map(|r| if j == 0 { r[i].0 } else { r[i].1 }).sum::<f64>() / results.len() as f64
-    };
-    let (follow_ddpm, fgd_ddpm, follow_fast, fgd_fast) = (mean(0, 0), mean(0, 1), mean(1, 0), mean(1, 1));
+    let mean = |of: fn(&SeedSet) -> f64| results.iter().map(of).sum::<f64>() / results.len() as f64;
+    let (follow_ddpm, fgd_ddpm) = (mean(|r| r[0].0), mean(|r| r[0].1));
+    let (follow_fast, fgd_fast) = (mean(|r| r[1].0), mean(|r| r[1].1));
     println!(
         "over {} seed sets: hand speed following DDPM-1000 {follow_ddpm:.3}, {} {follow_fast:.3}; FGD DDPM-1000 {fgd_ddpm:.2}, {} {fgd_fast:.2} ({:+.1}%)",
         results.len(),
